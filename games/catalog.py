@@ -1,0 +1,193 @@
+"""The built-in games. Importing this module registers them (the registry does it lazily)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from games.registry import GameSpec, register
+
+# --- normal-form games (repeated-game ParallelEnv; exact model: NormalFormGame) ---------------
+_MATRIX = {
+    "rps": ("rock-paper-scissors", "zero-sum"),
+    "biased_rps": ("biased rock-paper-scissors (OpenSpiel matrix_brps)", "zero-sum"),
+    "matching_pennies": ("matching pennies", "zero-sum"),
+    "prisoners_dilemma": ("the prisoner's dilemma", "general-sum"),
+    "battle_of_sexes": ("battle of the sexes", "general-sum"),
+    "stag_hunt": ("stag hunt", "general-sum"),
+    "chicken": ("chicken (hawk-dove)", "general-sum"),
+    "shapley": ("Shapley's 3x3 game (fictitious play cycles)", "general-sum"),
+    "coordination": ("a pure coordination game (identical payoffs)", "cooperative"),
+}
+
+
+def _matrix_model(name: str):
+    def build(options: dict[str, Any]):
+        from games.normal_form import matrix_game
+
+        return matrix_game(name)
+
+    return build
+
+
+def _matrix_env(name: str):
+    def build(options: dict[str, Any]):
+        from games.normal_form import matrix_game
+
+        return matrix_game(name).parallel_env(rounds=options["rounds"])
+
+    return build
+
+
+for _name, (_desc, _kind) in _MATRIX.items():
+    register(
+        GameSpec(
+            id=f"matrix/{_name}",
+            description=f"{_desc}; the env is the repeated game, observation = previous joint action",
+            api="parallel",
+            kind=_kind,  # type: ignore[arg-type]
+            exact_model="normal-form",
+            options={"rounds": 1},
+            env_fn=_matrix_env(_name),
+            model_fn=_matrix_model(_name),
+        )
+    )
+
+# --- tabular Markov games (exact model: MarkovGame) -----------------------------------------
+_MARKOV = {
+    "soccer": ("Littman's (1994) two-player zero-sum soccer on a 4x5 grid", "zero-sum"),
+    "grid_game": ("Hu & Wellman's (2003) general-sum grid game 1 on a 3x3 grid", "general-sum"),
+}
+
+
+def _markov_model(name: str):
+    def build(options: dict[str, Any]):
+        from games.markov import markov_game
+
+        return markov_game(name)
+
+    return build
+
+
+def _markov_env(name: str):
+    def build(options: dict[str, Any]):
+        from games.markov import markov_game
+
+        return markov_game(name).parallel_env(max_steps=options["max_steps"])
+
+    return build
+
+
+for _name, (_desc, _kind) in _MARKOV.items():
+    register(
+        GameSpec(
+            id=f"markov/{_name}",
+            description=_desc,
+            api="parallel",
+            kind=_kind,  # type: ignore[arg-type]
+            exact_model="markov",
+            options={"max_steps": 100},
+            env_fn=_markov_env(_name),
+            model_fn=_markov_model(_name),
+        )
+    )
+
+# --- OpenSpiel games (exact model: pyspiel.Game); options are OpenSpiel game parameters -------
+_OPENSPIEL = {
+    "kuhn_poker": ("Kuhn poker (2 or more players: ?players=3)", "aec"),
+    "leduc_poker": ("Leduc hold'em", "aec"),
+    "liars_dice": ("Liar's dice", "aec"),
+    "tic_tac_toe": ("tic-tac-toe (OpenSpiel)", "aec"),
+    "connect_four": ("connect four (OpenSpiel)", "aec"),
+    "goofspiel": ("Goofspiel, simultaneous bids (default ?num_cards=4)", "parallel"),
+    "matrix_rps": ("rock-paper-scissors as an OpenSpiel matrix game", "parallel"),
+}
+_OPENSPIEL_DEFAULTS: dict[str, dict[str, Any]] = {"goofspiel": {"num_cards": 4}}
+
+
+def _openspiel_model(name: str):
+    def build(options: dict[str, Any]):
+        from games.openspiel_env import load_game
+
+        return load_game(name, options)
+
+    return build
+
+
+def _openspiel_env(name: str, api: str):
+    def build(options: dict[str, Any]):
+        from games.openspiel_env import OpenSpielAECEnv, OpenSpielParallelEnv, load_game
+
+        game = load_game(name, options)
+        return OpenSpielAECEnv(game) if api == "aec" else OpenSpielParallelEnv(game)
+
+    return build
+
+
+for _name, (_desc, _api) in _OPENSPIEL.items():
+    register(
+        GameSpec(
+            id=f"openspiel/{_name}",
+            description=_desc,
+            api=_api,  # type: ignore[arg-type]
+            kind="zero-sum",
+            exact_model="openspiel",
+            options=dict(_OPENSPIEL_DEFAULTS.get(_name, {})),
+            players_fn=lambda options: int(options.get("players", 2)),
+            env_fn=_openspiel_env(_name, _api),
+            model_fn=_openspiel_model(_name),
+            open_options=True,
+        )
+    )
+
+# --- MPE (mpe2) and PettingZoo classic: metadata lives with their adapters --------------------
+
+
+def _register_family(prefix: str, table: dict[str, dict[str, Any]], factory_name: str, module: str) -> None:
+    for name, meta in table.items():
+
+        def build(options: dict[str, Any], _name: str = name):
+            import importlib
+
+            return getattr(importlib.import_module(module), factory_name)(_name, options)
+
+        register(
+            GameSpec(
+                id=f"{prefix}/{name}",
+                description=meta["description"],
+                api=meta["api"],
+                kind=meta["kind"],
+                exact_model="none",
+                options=dict(meta["options"]),
+                players_fn=meta["players"],
+                env_fn=build,
+            )
+        )
+
+
+from games.classic import CLASSIC_GAMES  # noqa: E402  (light: no pettingzoo import at top)
+from games.mpe import MPE_SCENARIOS  # noqa: E402  (light: no mpe2 import at top)
+
+_register_family("mpe", MPE_SCENARIOS, "make_mpe", "games.mpe")
+_register_family("classic", CLASSIC_GAMES, "make_classic", "games.classic")
+
+# --- DIAL's switch riddle ----------------------------------------------------------------------
+
+
+def _switch_env(options: dict[str, Any]):
+    from games.switch_riddle import SwitchRiddleEnv
+
+    return SwitchRiddleEnv(n=options["n"])
+
+
+register(
+    GameSpec(
+        id="switch_riddle",
+        description="DIAL's switch riddle: n prisoners, a 1-bit switch, tell when all have visited",
+        api="parallel",
+        kind="cooperative",
+        exact_model="none",
+        options={"n": 3},
+        players_fn=lambda options: int(options["n"]),
+        env_fn=_switch_env,
+    )
+)

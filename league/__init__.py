@@ -1,0 +1,1 @@
+"""league: populations of agents, payoff tables, matchmaking, PSRO and the resumable league loop."""
