@@ -1,0 +1,64 @@
+"""The `marl` command line: the only module that imports games, marl and league.
+
+Subcommands live in one module each (`games_cmd`, `eval_cmd`, ...), each with a
+`register(subparsers)` that adds its parser and sets `handler` to a function
+`(args) -> int`. Heavy libraries are imported inside handlers so `marl --help` is fast.
+Any `games.GameError` (bad input) becomes one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+EPILOG = """examples:
+  marl games list
+  marl games play openspiel/kuhn_poker --episodes 100 --seed 0
+  marl eval nash --game matrix/battle_of_sexes --all
+  marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json
+"""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser with every subcommand registered."""
+    from marl.cli import eval_cmd, games_cmd
+
+    parser = _Parser(
+        prog="marl",
+        description="Multi-agent and game-theoretic RL: games, equilibria, learners and leagues.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    games_cmd.register(sub)
+    eval_cmd.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `marl` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from games.errors import GameError
+
+    try:
+        return int(args.handler(args) or 0)
+    except GameError as error:
+        sys.stderr.write(f"marl: error: {error}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("marl: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
