@@ -1,0 +1,56 @@
+"""Shared helpers of the benchmarks: machine description and the results file format."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import sys
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def machine() -> dict[str, Any]:
+    """What made the numbers: CPU, cores, Python and library versions."""
+    info: dict[str, Any] = {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+    }
+    try:
+        with open("/proc/cpuinfo") as handle:
+            for line in handle:
+                if line.startswith("model name"):
+                    info["cpu"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    for module in ("numpy", "pyspiel", "pettingzoo", "mpe2", "torch", "scipy"):
+        try:
+            mod = __import__(module)
+            info[module] = getattr(mod, "__version__", "installed")
+        except ImportError:
+            pass
+    return info
+
+
+def write_results(name: str, command: str, seeds: list[int], results: dict[str, Any]) -> Path:
+    """Write `bench/results/NAME.json` in the format DESIGN.md fixes, atomically."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    document = {
+        "benchmark": name,
+        "command": command,
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(),
+        "seeds": seeds,
+        "results": results,
+    }
+    path = RESULTS / f"{name}.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(document, indent=2) + "\n")
+    os.replace(tmp, path)
+    return path
