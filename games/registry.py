@@ -143,8 +143,12 @@ def spec(game_id: str) -> GameSpec:
     names = list(_SPECS)
     close = difflib.get_close_matches(bare, names, n=3, cutoff=0.5)
     if not close:
-        short = {name.split("/")[-1]: name for name in names}
-        close = [short[c] for c in difflib.get_close_matches(bare.split("/")[-1], list(short), n=3, cutoff=0.5)]
+        # Match on the name without its family: "rps" suggests matrix/rps and classic/rps.
+        short: dict[str, list[str]] = {}
+        for name in names:
+            short.setdefault(name.split("/")[-1], []).append(name)
+        for match in difflib.get_close_matches(bare.split("/")[-1], list(short), n=3, cutoff=0.5):
+            close.extend(short[match])
     hint = f"; did you mean {', '.join(close)}?" if close else "; see `marl games list`"
     raise UnknownGameError(f"unknown game {bare!r}{hint}")
 
