@@ -1,0 +1,505 @@
+"""`marl eval`: equilibria, exploitability, alpha-rank, correlated equilibria, Elo, CFR and Markov solvers.
+
+Numpy, scipy, pygambit and pyspiel are imported inside the handlers, so `marl --help` stays fast.
+Every problem with the input (files, payoffs, policies, methods that do not apply) is raised as
+a `games.GameError`, which `marl.cli.main` prints as one line with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from marl.cli.output import emit, table
+
+# Kept in step with games.nash.METHODS (a test checks it); spelled out here so that building
+# the parser does not import numpy.
+NASH_METHODS = (
+    "auto",
+    "lp",
+    "enumerate",
+    "lemke-howson",
+    "simplicial",
+    "gnm",
+    "logit",
+    "pure",
+    "regret-matching",
+    "fictitious-play",
+    "replicator",
+)
+CFR_METHODS = ("cfr", "cfr+", "mccfr")
+
+
+# --- argument types ----------------------------------------------------------------------------------
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _population_size(text: str) -> int:
+    value = _positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"the population size must be at least 2, got {value}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = _non_negative_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+# --- registration -----------------------------------------------------------------------------------------
+
+
+def _game_source(parser: argparse.ArgumentParser, file_flag: str = "--payoffs", file_help: str | None = None) -> None:
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument("--game", metavar="ID", help="a registered game id (see `marl games list`)")
+    group.add_argument(
+        file_flag,
+        metavar="FILE",
+        help=file_help or "a payoff file: .json {\"payoffs\": ...}, .npy [N, A_0, ..] or .csv (see games.normal_form)",
+    )
+
+
+def register(sub: Any) -> None:
+    """Add `marl eval nash|exploitability|alpharank|correlated|elo|solve|markov`."""
+    eval_parser = sub.add_parser(
+        "eval",
+        help="equilibria, exploitability, alpha-rank, ratings",
+        description="Game-theoretic evaluation. Example: marl eval nash --game matrix/battle_of_sexes --all",
+    )
+    eval_sub = eval_parser.add_subparsers(dest="eval_command", metavar="SUBCOMMAND", parser_class=type(eval_parser))
+    eval_sub.required = True
+
+    p = eval_sub.add_parser(
+        "nash",
+        help="Nash equilibria of a normal-form game",
+        description="Nash equilibria of a normal-form game: LP (zero-sum), Gambit enumeration and path "
+        "following, pure equilibria, or learning dynamics. "
+        "Example: marl eval nash --game matrix/battle_of_sexes --method enumerate --json",
+    )
+    _game_source(p)
+    p.add_argument("--method", choices=NASH_METHODS, default="auto", help="solver (default auto)")
+    p.add_argument("--all", action="store_true", help="list every equilibrium the method can find")
+    p.add_argument("--iterations", type=_positive_int, default=None, help="iterations of the learning dynamics")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_nash)
+
+    p = eval_sub.add_parser(
+        "exploitability",
+        help="NashConv and exploitability of a policy",
+        description="NashConv (sum of best-response gains) and exploitability (NashConv / players) of a "
+        "policy. For normal-form games the policy file is {\"profile\": [[p0 probabilities], [p1 ...]]}; "
+        "for OpenSpiel games it is a tabular policy file (as written by `marl eval solve`). "
+        "Example: marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json",
+    )
+    _game_source(p)
+    p.add_argument("--policy", required=True, metavar="uniform|FILE", help="'uniform' or a policy file")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_exploitability)
+
+    p = eval_sub.add_parser(
+        "alpharank",
+        help="alpha-rank of a normal-form game",
+        description="Alpha-rank (Omidshafiei et al. 2019): the stationary distribution of a finite-population "
+        "Moran process over pure profiles, with its attractor classes. One population per player, or one "
+        "population with --symmetric (or a payoff file holding one matrix). "
+        "Example: marl eval alpharank --game matrix/battle_of_sexes --alpha 100 --json",
+    )
+    _game_source(p)
+    p.add_argument("--alpha", type=_non_negative_float, default=100.0, help="selection intensity (default 100)")
+    p.add_argument("--population-size", type=_population_size, default=50, help="population size m (default 50)")
+    p.add_argument(
+        "--local", action="store_true", help="local selection model (single population: payoff against the resident only)"
+    )
+    p.add_argument("--symmetric", action="store_true", help="one population (the game must be symmetric)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_alpharank)
+
+    p = eval_sub.add_parser(
+        "correlated",
+        help="welfare-maximising (coarse) correlated equilibrium",
+        description="The correlated (or coarse correlated, --coarse) equilibrium of maximum social welfare, "
+        "by linear programming. Example: marl eval correlated --game matrix/chicken --json",
+    )
+    _game_source(p)
+    p.add_argument("--coarse", action="store_true", help="coarse correlated equilibrium (CCE) instead of CE")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_correlated)
+
+    p = eval_sub.add_parser(
+        "elo",
+        help="Elo ratings from a results matrix",
+        description="Elo ratings (Bradley-Terry on the Elo scale, mean 0) with standard deviations, from a JSON "
+        "file {\"wins\": [[...]], \"draws\": [[...]], \"names\": [...]} where wins[i][j] counts wins of i over j "
+        "(draws and names are optional). Example: marl eval elo --results results.json --json",
+    )
+    p.add_argument("--results", required=True, metavar="FILE", help="the results file (JSON)")
+    p.add_argument("--prior-sd", type=_positive_float, default=1000.0, help="sd of the Gaussian prior (default 1000)")
+    p.add_argument("--offset", type=float, default=0.0, help="mean rating to report (default 0; 1500 for chess)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_elo)
+
+    p = eval_sub.add_parser(
+        "solve",
+        help="CFR / CFR+ / MCCFR on an OpenSpiel game",
+        description="Run OpenSpiel's CFR, CFR+ or external-sampling MCCFR and write the average policy to a "
+        "file (usable with `marl eval exploitability --policy FILE`). "
+        "Example: marl eval solve --game openspiel/kuhn_poker --method cfr+ --iterations 100 --out kuhn.json",
+    )
+    p.add_argument("--game", required=True, metavar="ID", help="an OpenSpiel game id (openspiel/...)")
+    p.add_argument("--method", choices=CFR_METHODS, default="cfr+", help="solver (default cfr+)")
+    p.add_argument("--iterations", type=_positive_int, default=100, help="iterations (default 100)")
+    p.add_argument("--out", required=True, metavar="FILE", help="where to write the average policy")
+    p.add_argument("--seed", type=int, default=0, help="random seed (MCCFR; default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_solve)
+
+    p = eval_sub.add_parser(
+        "markov",
+        help="Shapley value iteration on a zero-sum Markov game",
+        description="Values and maximin policies of a two-player zero-sum Markov game by Shapley's value "
+        "iteration. Example: marl eval markov --game markov/soccer --epsilon 1e-8 --json",
+    )
+    _game_source(p, "--file", "a Markov game JSON file (see games.markov)")
+    p.add_argument("--epsilon", type=_positive_float, default=1e-8, help="value accuracy (default 1e-8)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_markov)
+
+
+# --- game resolution ----------------------------------------------------------------------------------------
+
+
+def _normal_form_game(args: argparse.Namespace, purpose: str) -> Any:
+    """The NormalFormGame named by --game (a normal-form or OpenSpiel matrix game) or read from --payoffs."""
+    import games
+    from games.errors import SolverError
+    from games.normal_form import NormalFormGame, load_payoffs
+
+    if args.payoffs is not None:
+        return load_payoffs(args.payoffs)
+    spec = games.spec(args.game)
+    if spec.exact_model == "normal-form":
+        return games.model(args.game)
+    if spec.exact_model == "openspiel":
+        import pyspiel
+
+        game = games.model(args.game)
+        if isinstance(game, (pyspiel.MatrixGame, pyspiel.TensorGame)):
+            from open_spiel.python.egt.utils import game_payoffs_array
+
+            payoffs = game_payoffs_array(game)
+            if isinstance(game, pyspiel.MatrixGame):
+                rows, cols = payoffs.shape[1:]
+                actions = [[game.row_action_name(a) for a in range(rows)], [game.col_action_name(a) for a in range(cols)]]
+            else:
+                actions = [[game.action_name(p, a) for a in range(n)] for p, n in enumerate(payoffs.shape[1:])]
+            try:
+                return NormalFormGame(payoffs, actions=actions, name=spec.id)
+            except games.GameError:
+                return NormalFormGame(payoffs, name=spec.id)  # repeated or empty action names
+        raise SolverError(
+            f"{purpose} needs a normal-form game; {spec.id} is an extensive-form OpenSpiel game "
+            "(use `marl eval exploitability` or `marl eval solve`)"
+        )
+    if spec.exact_model == "markov":
+        raise SolverError(f"{purpose} needs a normal-form game; {spec.id} is a Markov game (use `marl eval markov`)")
+    raise SolverError(f"{purpose} needs a normal-form game; {spec.id} has no exact model")
+
+
+def _single_matrix_file(path: str) -> bool:
+    """True when a payoff file holds one matrix (a .json 2-D "payoffs" or a .csv with one number per cell)."""
+    suffix = Path(path).suffix.lower()
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    if suffix == ".json":
+        try:
+            payoffs = json.loads(text).get("payoffs")
+        except (json.JSONDecodeError, AttributeError):
+            return False
+        depth = 0
+        while isinstance(payoffs, list) and payoffs:
+            depth += 1
+            payoffs = payoffs[0]
+        return depth == 2
+    if suffix == ".csv":
+        for line in text.splitlines():
+            cells = line.split(",")
+            if not line.strip() or cells[0].lstrip().startswith("#"):
+                continue
+            return len(cells[0].split()) == 1
+    return False
+
+
+def _read_json(path: str, error: type, what: str) -> Any:
+    """Parse a JSON file, turning every failure into `error` naming the file."""
+    file = Path(path)
+    if not file.exists():
+        raise error(f"{what} {path}: no such file")
+    if not file.is_file():
+        raise error(f"{what} {path}: not a regular file")
+    try:
+        text = file.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{what} {path}: not a UTF-8 text file") from None
+    except OSError as e:
+        raise error(f"{what} {path}: cannot read the file ({e.strerror})") from None
+    if not text.strip():
+        raise error(f"{what} {path}: the file is empty")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise error(f"{what} {path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+
+
+def _game_name(args: argparse.Namespace, game: Any) -> str:
+    return args.game if getattr(args, "game", None) else (getattr(game, "name", None) or str(args.payoffs))
+
+
+def _format_strategy(names: list[str], probabilities: Any) -> str:
+    shown = [f"{n} {p:.6g}" for n, p in zip(names, probabilities) if p > 1e-12]
+    return ", ".join(shown) if shown else "(none)"
+
+
+# --- handlers ---------------------------------------------------------------------------------------------------
+
+
+def _nash(args: argparse.Namespace) -> int:
+    from games.nash import solve_nash
+
+    game = _normal_form_game(args, "nash")
+    result = solve_nash(game, method=args.method, all_equilibria=args.all, iterations=args.iterations)
+    document = result.to_dict()
+    rows = []
+    for k, equilibrium in enumerate(result.equilibria, start=1):
+        for p, (strategy, payoff) in enumerate(zip(equilibrium.strategies, equilibrium.payoffs)):
+            rows.append((k if p == 0 else "", game.players[p], _format_strategy(game.actions[p], strategy), float(payoff)))
+    count = len(result.equilibria)
+    header = (
+        f"{_game_name(args, game)}: {result.method}, {count} equilibri{'um' if count == 1 else 'a'}"
+        f"{' (complete)' if result.complete else ''}"
+    )
+    text = "\n".join([header, result.note, "", table(["#", "player", "strategy", "payoff"], rows)])
+    emit(document, text, args.json)
+    return 0
+
+
+def _exploitability(args: argparse.Namespace) -> int:
+    import games
+    from games.errors import PolicyError, SolverError
+
+    model_kind = "normal-form"
+    if args.game is not None:
+        spec = games.spec(args.game)
+        model_kind = spec.exact_model
+        if model_kind == "openspiel":
+            from games.extensive import exploitability_from_file
+
+            path = None if args.policy == "uniform" else args.policy
+            result = exploitability_from_file(games.model(args.game), path)
+            _print_exploitability(args, spec.id, result, None)
+            return 0
+        if model_kind == "markov":
+            raise SolverError("exploitability of Markov games: use `marl eval markov`")
+        if model_kind != "normal-form":
+            raise SolverError(f"game {spec.id} has no exact model, so its exploitability cannot be computed exactly")
+    from games.nash import nash_conv
+
+    game = _normal_form_game(args, "exploitability")
+    if args.policy == "uniform":
+        profile: Any = [[1.0 / n] * n for n in game.num_actions]
+    else:
+        document = _read_json(args.policy, PolicyError, "policy file")
+        if not isinstance(document, dict) or "profile" not in document:
+            raise PolicyError(
+                f"policy file {args.policy}: expected a JSON object {{\"profile\": [[...], ...]}} with one "
+                f"probability vector per player ({game.num_players} players, {list(game.num_actions)} actions)"
+            )
+        profile = document["profile"]
+    try:
+        result = nash_conv(game, profile)
+    except PolicyError as error:
+        where = "the uniform policy" if args.policy == "uniform" else f"policy file {args.policy}"
+        raise PolicyError(f"{where} does not fit game {_game_name(args, game)}: {error}") from None
+    _print_exploitability(args, _game_name(args, game), result, game.players)
+    return 0
+
+
+def _print_exploitability(args: argparse.Namespace, name: str, result: Any, players: list[str] | None) -> None:
+    document = result.to_dict()
+    rows = [
+        (players[p] if players else f"player_{p}", float(v), float(b), float(b - v))
+        for p, (v, b) in enumerate(zip(result.values, result.best_response_values))
+    ]
+    text = "\n".join(
+        [
+            f"{name}: policy {args.policy}",
+            f"NashConv {result.nash_conv:.6g}, exploitability {result.exploitability:.6g}",
+            "",
+            table(["player", "value", "best-response value", "gain"], rows),
+        ]
+    )
+    emit(document, text, args.json)
+
+
+def _alpharank(args: argparse.Namespace) -> int:
+    from games.alpharank import alpharank
+
+    game = _normal_form_game(args, "alpha-rank")
+    if args.payoffs is not None and _single_matrix_file(args.payoffs):
+        # One matrix M: the symmetric game M[i, j] = payoff of i against j, one population.
+        result = alpharank(
+            [game.payoffs[0]],
+            alpha=args.alpha,
+            population_size=args.population_size,
+            local=args.local,
+            action_names=[game.actions[0]],
+        )
+    else:
+        result = alpharank(
+            game, alpha=args.alpha, population_size=args.population_size, local=args.local, symmetric=args.symmetric
+        )
+    document = result.to_dict()
+    rows = [(" ".join(labels) if len(labels) > 1 else labels[0], mass) for labels, mass in result.ranking()]
+    class_lines = [
+        f"  class {k}: mass {c.mass:.6g}: "
+        + ", ".join(f"({','.join(lab)}) {p:.4g}" for lab, p in zip(c.labels, c.pi))
+        for k, c in enumerate(result.classes, start=1)
+    ]
+    populations = "one population" if result.single_population else "one population per player"
+    text = "\n".join(
+        [
+            f"{_game_name(args, game)}: alpha-rank, alpha {result.alpha:g}, population size "
+            f"{result.population_size}, {populations}{', local selection' if result.local else ''}",
+            "",
+            table(["profile", "mass"], rows),
+            "",
+            f"{len(result.classes)} attractor class(es) (sink components of the response graph):",
+            *class_lines,
+        ]
+    )
+    emit(document, text, args.json)
+    return 0
+
+
+def _correlated(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from games.nash import correlated_equilibrium
+
+    game = _normal_form_game(args, "correlated equilibrium")
+    joint, payoffs = correlated_equilibrium(game, coarse=args.coarse)
+    support = [
+        {"actions": [game.actions[p][a] for p, a in enumerate(index)], "probability": float(joint[index])}
+        for index in np.ndindex(*joint.shape)
+        if joint[index] > 1e-12
+    ]
+    document = {
+        "coarse": bool(args.coarse),
+        "joint": joint.tolist(),
+        "payoffs": [float(v) for v in payoffs],
+        "welfare": float(np.sum(payoffs)),
+        "support": support,
+    }
+    concept = "coarse correlated equilibrium" if args.coarse else "correlated equilibrium"
+    rows = [(", ".join(s["actions"]), s["probability"]) for s in support]
+    text = "\n".join(
+        [
+            f"{_game_name(args, game)}: welfare-maximising {concept}, welfare {float(np.sum(payoffs)):.6g}",
+            "payoffs: " + ", ".join(f"{game.players[p]} {float(v):.6g}" for p, v in enumerate(payoffs)),
+            "",
+            table(["joint action", "probability"], rows),
+        ]
+    )
+    emit(document, text, args.json)
+    return 0
+
+
+def _elo(args: argparse.Namespace) -> int:
+    from games.errors import PayoffError
+    from games.ratings import fit_elo
+
+    data = _read_json(args.results, PayoffError, "results file")
+    if not isinstance(data, dict) or "wins" not in data:
+        raise PayoffError(f"results file {args.results}: expected a JSON object with a 'wins' matrix")
+    unknown = sorted(set(data) - {"wins", "draws", "names"})
+    if unknown:
+        raise PayoffError(f"results file {args.results}: unknown key {unknown[0]!r} (valid keys: wins, draws, names)")
+    names = data.get("names")
+    if names is not None and (not isinstance(names, list) or not all(isinstance(n, str) for n in names)):
+        raise PayoffError(f"results file {args.results}: 'names' must be a list of strings")
+    try:
+        fit = fit_elo(data["wins"], data.get("draws"), names, prior_sd=args.prior_sd, offset=args.offset)
+    except PayoffError as error:
+        raise PayoffError(f"results file {args.results}: {error}") from None
+    document = fit.to_dict()
+    order = sorted(range(len(fit.names)), key=lambda i: -fit.ratings[i])
+    rows = [(fit.names[i], float(fit.ratings[i]), float(fit.stddev[i]), document["games"][i]) for i in order]
+    text = "\n".join(
+        [
+            f"Elo ratings (Bradley-Terry, mean {args.offset:g}) from {args.results}",
+            "",
+            table(["player", "rating", "stddev", "games"], rows),
+        ]
+    )
+    emit(document, text, args.json)
+    return 0
+
+
+def _solve(args: argparse.Namespace) -> int:
+    import games
+    from games.errors import SolverError
+
+    spec = games.spec(args.game)
+    if spec.exact_model != "openspiel":
+        raise SolverError(f"`marl eval solve` runs CFR on OpenSpiel games; {spec.id} is not one (try `marl eval nash`)")
+    from games.extensive import solve_to_file
+
+    summary = solve_to_file(games.model(args.game), args.method, args.iterations, args.out, args.seed)
+    lines = [f"{k}: {v}" for k, v in summary.items()]
+    emit(summary, "\n".join(lines), args.json)
+    return 0
+
+
+def _markov(args: argparse.Namespace) -> int:
+    import games
+    from games.errors import SolverError
+
+    if args.file is not None:
+        from games.markov import MarkovGame
+
+        game = MarkovGame.from_json(args.file)
+    else:
+        spec = games.spec(args.game)
+        if spec.exact_model != "markov":
+            raise SolverError(f"`marl eval markov` needs a Markov game; {spec.id} is not one (see `marl games list`)")
+        game = games.model(args.game)
+    from games.markov_solvers import solve_markov_cli
+
+    document, text = solve_markov_cli(game, args.epsilon)
+    emit(document, text, args.json)
+    return 0
