@@ -191,3 +191,50 @@ register(
         env_fn=_switch_env,
     )
 )
+
+# --- gymnasium single-agent environments, as one-agent ParallelEnvs (agent "agent_0") ----------
+# `max_episode_steps` is the TimeLimit, a truncation; the defaults are gymnasium's registered
+# limits, except CliffWalking-v1, which gymnasium registers without one: a uniformly random walk
+# there can take tens of thousands of steps to reach the goal, so 500 keeps contract tests and
+# early exploration bounded (the optimal episode takes 13).
+_GYM: dict[str, tuple[str, dict[str, Any]]] = {
+    "CartPole-v1": ("gymnasium CartPole-v1: balance a pole (Discrete(2) actions, Box(4) observations)", {"max_episode_steps": 500}),
+    "Acrobot-v1": ("gymnasium Acrobot-v1: swing a two-link arm up (Discrete(3), Box(6))", {"max_episode_steps": 500}),
+    "Pendulum-v1": ("gymnasium Pendulum-v1: swing a pendulum up (Box(1) torque, Box(3))", {"max_episode_steps": 200}),
+    "MountainCarContinuous-v0": (
+        "gymnasium MountainCarContinuous-v0: drive up a hill (Box(1) force, Box(2))",
+        {"max_episode_steps": 999},
+    ),
+    "CliffWalking-v1": (
+        "gymnasium CliffWalking-v1: Discrete(48) cells, 4 moves, -100 off the cliff; time limit 500 added",
+        {"max_episode_steps": 500, "is_slippery": False},
+    ),
+    "FrozenLake-v1": (
+        "gymnasium FrozenLake-v1: Discrete cells, 4 moves, slippery ice (?is_slippery=false)",
+        {"max_episode_steps": 100, "is_slippery": True, "map_name": "4x4"},
+    ),
+}
+
+
+def _gym_env(name: str):
+    def build(options: dict[str, Any]):
+        from games.gym_env import make_gym
+
+        return make_gym(name, options)
+
+    return build
+
+
+for _name, (_desc, _options) in _GYM.items():
+    register(
+        GameSpec(
+            id=f"gym/{_name}",
+            description=f"{_desc}; single agent agent_0",
+            api="parallel",
+            kind="cooperative",  # one player: its interests coincide with the "team's"
+            exact_model="none",
+            options=dict(_options),
+            players_fn=lambda options: 1,
+            env_fn=_gym_env(_name),
+        )
+    )

@@ -1,0 +1,121 @@
+"""A gymnasium single-agent environment served as a one-agent PettingZoo ParallelEnv.
+
+The one agent is ``"agent_0"``. Spaces are gymnasium's own objects, passed through unchanged
+(Discrete stays Discrete, Box stays Box), so a learner sees exactly what gymnasium defines.
+Termination and truncation are passed through separately: a `TimeLimit` cut is a truncation,
+never a termination, and learners must bootstrap there. Seeding is gymnasium's:
+``reset(seed=s)`` reseeds the environment's generator.
+
+`games.catalog` registers a few of them as ``gym/<id>`` and builds them with `make_gym`; like
+the other adapters this module is imported only when an environment is built, so listing
+games does not pay for gymnasium.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+from pettingzoo.utils.env import ParallelEnv
+
+from games.errors import GameError, GameOptionError, UnknownGameError
+
+AGENT = "agent_0"
+
+
+def make_gym(name: str, options: dict[str, Any]) -> "GymParallelEnv":
+    """The gymnasium environment `name` with the registry's resolved `options` (gymnasium.make kwargs)."""
+    kwargs = dict(options)
+    limit = kwargs.pop("max_episode_steps", None)
+    return GymParallelEnv(name, max_episode_steps=limit, make_kwargs=kwargs)
+
+
+class GymParallelEnv(ParallelEnv):
+    """A gymnasium env as a PettingZoo ParallelEnv with the single agent ``agent_0``."""
+
+    metadata = {"name": "gym", "is_parallelizable": True, "render_modes": ["human", "rgb_array", "ansi"]}
+
+    def __init__(
+        self,
+        env: Any,
+        *,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        make_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        """Wrap a gymnasium id (made with `gymnasium.make`, given `make_kwargs`) or an existing gymnasium.Env.
+
+        `max_episode_steps` (a positive int) replaces the registered TimeLimit; None keeps it.
+        """
+        make_kwargs = dict(make_kwargs or {})
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps <= 0
+        ):
+            raise GameOptionError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
+        if isinstance(env, str):
+            try:
+                gym_env = gymnasium.make(
+                    env, max_episode_steps=max_episode_steps, render_mode=render_mode, **make_kwargs
+                )
+            except gymnasium.error.Error as error:
+                raise UnknownGameError(f"gymnasium cannot make {env!r}: {error}") from None
+            except TypeError as error:
+                raise GameOptionError(f"gymnasium env {env!r} rejected options {make_kwargs}: {error}") from None
+            name = env
+        elif isinstance(env, gymnasium.Env):
+            if make_kwargs or render_mode is not None:
+                raise GameOptionError("options and render_mode apply only when wrapping a gymnasium id")
+            gym_env = env if max_episode_steps is None else gymnasium.wrappers.TimeLimit(env, max_episode_steps)
+            name = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+        else:
+            raise GameOptionError(f"expected a gymnasium id or gymnasium.Env, got {type(env).__name__}")
+        self.env = gym_env
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, name=f"gym_{name}")
+        self.possible_agents = [AGENT]
+        self.agents: list[str] = []
+        self.observation_spaces = {AGENT: gym_env.observation_space}
+        self.action_spaces = {AGENT: gym_env.action_space}
+
+    def observation_space(self, agent: str) -> Any:
+        """gymnasium's observation space (the same object every call)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> Any:
+        """gymnasium's action space (the same object every call)."""
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Start an episode (gymnasium's reset, seeded by `seed`); returns (observations, infos)."""
+        observation, info = self.env.reset(seed=seed, options=options)
+        self.agents = [AGENT]
+        return {AGENT: observation}, {AGENT: dict(info)}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """Apply agent_0's action; termination and truncation are reported separately, as gymnasium has them."""
+        if not self.agents:
+            raise GameError("the episode is over; call reset() before step()")
+        if AGENT not in actions:
+            raise GameError(f"missing action for {AGENT}")
+        observation, reward, terminated, truncated, info = self.env.step(actions[AGENT])
+        if terminated or truncated:
+            self.agents = []
+        return (
+            {AGENT: observation},
+            {AGENT: float(reward)},
+            {AGENT: bool(terminated)},
+            {AGENT: bool(truncated)},
+            {AGENT: dict(info)},
+        )
+
+    def render(self) -> Any:
+        """gymnasium's render (per the render_mode given at construction)."""
+        return self.env.render()
+
+    def close(self) -> None:
+        """Close the gymnasium environment."""
+        self.env.close()
+
+    def state(self) -> Any:
+        """Not provided: a gymnasium env has no global state beyond its observation."""
+        raise NotImplementedError("a gymnasium environment exposes no state() beyond its observation")

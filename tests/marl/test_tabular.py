@@ -1,0 +1,200 @@
+"""marl.learners.tabular: exact TD updates (A13.124, A13.131, A13.134) and learning on CliffWalking."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import games
+from marl.collector import VectorCollector
+from marl.core import DiscretePolicy, Learner, Transitions
+from marl.errors import CheckpointError, ConfigError
+from marl.learners.tabular import SARSA, ExpectedSARSA, TabularConfig, TabularLearner, TabularQLearning, table_keys
+
+torch.set_num_threads(1)
+
+UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
+
+
+def batch(obs, actions, rewards, next_obs, terminated=None, truncated=None, next_mask=None, env=None, episode=None):
+    """Transitions over integer observations."""
+    n = len(actions)
+    info = {}
+    if env is not None:
+        info["env_index"] = np.asarray(env, dtype=np.int64)
+    if episode is not None:
+        info["episode_id"] = np.asarray(episode, dtype=np.int64)
+    return Transitions(
+        obs=np.asarray(obs, dtype=np.int64),
+        actions=np.asarray(actions, dtype=np.int64),
+        rewards=np.asarray(rewards, dtype=np.float32),
+        next_obs=np.asarray(next_obs, dtype=np.int64),
+        terminated=np.zeros(n, bool) if terminated is None else np.asarray(terminated, bool),
+        truncated=np.zeros(n, bool) if truncated is None else np.asarray(truncated, bool),
+        next_legal_mask=None if next_mask is None else np.asarray(next_mask, dtype=np.int8),
+        info=info,
+    )
+
+
+def seeded(learner: TabularLearner, state: int, q: list[float]) -> None:
+    """Put known Q-values into the table at `state`."""
+    row = learner._rows_for(np.array([state]))[0]
+    learner._q[row] = q
+
+
+def test_q_learning_update_bootstraps_from_max_at_truncation_but_not_at_termination() -> None:
+    learner = TabularQLearning(TabularConfig(num_actions=2, alpha=0.5, gamma=0.9))
+    seeded(learner, 7, [2.0, 4.0])
+    learner.observe(batch([1, 2, 3], [0, 1, 0], [1.0, 1.0, 1.0], [7, 7, 7], terminated=[0, 1, 0], truncated=[0, 0, 1]))
+    metrics = learner.update()
+    q = learner.q_values(np.array([1, 2, 3]))
+    assert q[0, 0] == pytest.approx(0.5 * (1 + 0.9 * 4.0))  # plain step: max_a' Q(7, a') = 4
+    assert q[1, 1] == pytest.approx(0.5 * 1.0)  # terminated: no bootstrap
+    assert q[2, 0] == pytest.approx(0.5 * (1 + 0.9 * 4.0))  # truncated: bootstraps like a plain step
+    assert metrics["charts/updates"] == 3 and metrics["losses/td_error"] == pytest.approx((4.6 + 1 + 4.6) / 3)
+    # The next legal mask restricts the max: with action 1 illegal at 7 the target uses Q(7, 0) = 2.
+    learner.observe(batch([4], [0], [0.0], [7], next_mask=[[1, 0]]))
+    learner.update()
+    assert learner.q_values(np.array([4]))[0, 0] == pytest.approx(0.5 * 0.9 * 2.0)
+
+
+def test_expected_sarsa_bootstraps_from_the_epsilon_greedy_expectation() -> None:
+    learner = ExpectedSARSA(TabularConfig(num_actions=3, alpha=1.0, gamma=1.0, epsilon=0.3))
+    seeded(learner, 5, [1.0, 4.0, 2.0])
+    learner.observe(batch([0], [2], [0.5], [5]))
+    learner.update()
+    # π(·|5) = 0.1 each + 0.7 on the greedy action 1: E Q = 0.1·1 + 0.8·4 + 0.1·2 = 3.5.
+    assert learner.q_values(np.array([0]))[0, 2] == pytest.approx(0.5 + 3.5)
+
+
+def test_sarsa_bootstraps_from_the_action_actually_taken_next() -> None:
+    learner = SARSA(TabularConfig(num_actions=2, alpha=1.0, gamma=1.0, epsilon=0.2))
+    seeded(learner, 5, [10.0, -10.0])
+    # Stream (env 0): 4 -a0-> 5 -a1-> 6 (terminal). The first update must use Q(5, a1) = -10, not the max.
+    learner.observe(batch([4], [0], [1.0], [5], env=[0], episode=[0]))
+    learner.update()
+    assert learner.q_values(np.array([4]))[0, 0] == 0.0  # waiting for a'
+    state = learner.state_dict()
+    learner.observe(batch([5], [1], [2.0], [6], terminated=[1], env=[0], episode=[0]))
+    learner.update()
+    assert learner.q_values(np.array([4]))[0, 0] == pytest.approx(1.0 - 10.0)
+    assert learner.q_values(np.array([5]))[0, 1] == pytest.approx(2.0)
+    # A restored learner still has the waiting transition and makes the same update.
+    restored = SARSA(TabularConfig(num_actions=2, alpha=1.0, gamma=1.0, epsilon=0.2))
+    restored.load_state_dict(state)
+    restored.observe(batch([5], [1], [2.0], [6], terminated=[1], env=[0], episode=[0]))
+    restored.update()
+    np.testing.assert_allclose(restored.q_values(np.array([4, 5])), learner.q_values(np.array([4, 5])))
+
+
+def test_sarsa_truncation_and_stream_cuts_use_the_expected_value() -> None:
+    learner = SARSA(TabularConfig(num_actions=2, alpha=1.0, gamma=1.0, epsilon=0.2))
+    seeded(learner, 5, [10.0, -10.0])
+    expected = 0.9 * 10.0 + 0.1 * -10.0  # ε-greedy: 0.1 each + 0.8 on the greedy action
+    learner.observe(batch([1], [0], [0.0], [5], truncated=[1], env=[0], episode=[0]))
+    # env 1 waits, then its episode changes with no flag: the wait ends with the expectation.
+    learner.observe(batch([2, 9], [1, 0], [0.0, 0.0], [5, 9], env=[1, 1], episode=[3, 4]))
+    learner.update()
+    np.testing.assert_allclose(learner.q_values(np.array([1, 2]))[[0, 1], [0, 1]], [expected, expected])
+
+
+def test_policies_are_epsilon_greedy_over_legal_actions_and_split_ties() -> None:
+    learner = TabularQLearning(TabularConfig(num_actions=4, epsilon=0.2))
+    seeded(learner, 0, [1.0, 5.0, 5.0, 3.0])
+    policy = learner.policy(explore=True)
+    assert isinstance(policy, DiscretePolicy) and isinstance(learner, Learner)
+    np.testing.assert_allclose(policy.action_probabilities(np.array([0])), [[0.05, 0.45, 0.45, 0.05]])
+    mask = np.array([[1, 0, 1, 1]])
+    np.testing.assert_allclose(policy.action_probabilities(np.array([0]), mask), [[0.2 / 3, 0, 0.8 + 0.2 / 3, 0.2 / 3]])
+    greedy = learner.policy(explore=False)
+    np.testing.assert_allclose(greedy.action_probabilities(np.array([0, 99])), [[0, 0.5, 0.5, 0], [0.25] * 4])
+    actions = policy.act(np.zeros(20_000, dtype=np.int64), np.repeat(mask, 20_000, axis=0), rng=np.random.default_rng(0))
+    assert not (actions == 1).any()
+    assert abs((actions == 2).mean() - (0.8 + 0.2 / 3)) < 0.01
+    # A policy is a snapshot: later learning does not change it.
+    learner.observe(batch([0], [1], [100.0], [0], terminated=[1]))
+    learner.update()
+    assert policy.action_probabilities(np.array([0]))[0, 1] == pytest.approx(0.45)
+
+
+def test_vector_observations_are_keyed_by_exact_value() -> None:
+    keys, _ = table_keys(np.array([[0.0, 1.0], [-0.0, 1.0], [1.0, 0.0]], dtype=np.float32))
+    assert keys[0] == keys[1] != keys[2]
+    learner = TabularQLearning(TabularConfig(num_actions=2, alpha=1.0))
+    one_hot = np.eye(3, dtype=np.float32)
+    learner.observe(Transitions(obs=one_hot[[0, 1]], actions=np.array([1, 0]), rewards=np.array([3.0, 4.0], np.float32),
+                                next_obs=one_hot[[2, 2]], terminated=np.ones(2, bool), truncated=np.zeros(2, bool)))
+    learner.update()
+    np.testing.assert_allclose(learner.q_values(one_hot), [[0, 3], [4, 0], [0, 0]])
+    assert learner.num_states == 3
+    with pytest.raises(ConfigError, match="NaN"):
+        table_keys(np.array([[np.nan]]))
+    with pytest.raises(ConfigError, match="size"):
+        learner.observe(Transitions(obs=np.zeros((1, 4)), actions=np.array([0]), rewards=np.zeros(1), next_obs=np.zeros((1, 4)),
+                                    terminated=np.ones(1, bool), truncated=np.zeros(1, bool)))
+        learner.update()
+
+
+def test_bad_config_and_actions_are_rejected() -> None:
+    with pytest.raises(ConfigError, match="alpha"):
+        TabularConfig(num_actions=2, alpha=0.0)
+    with pytest.raises(ConfigError, match="num_actions"):
+        TabularConfig(num_actions=0)
+    learner = TabularQLearning(TabularConfig(num_actions=2))
+    with pytest.raises(ConfigError, match="actions must lie"):
+        learner.observe(batch([0], [2], [0.0], [1]))
+
+
+def test_state_dict_round_trip_restores_the_table_exactly() -> None:
+    learner = TabularQLearning(TabularConfig(num_actions=3, alpha=0.3))
+    learner.observe(batch([0, 1, 2, 1], [0, 1, 2, 0], [1.0, -2.0, 0.5, 3.0], [1, 2, 0, 0]))
+    learner.update()
+    restored = TabularQLearning(TabularConfig(num_actions=3, alpha=0.3))
+    restored.load_state_dict(learner.state_dict())
+    obs = np.array([0, 1, 2, 5])
+    np.testing.assert_array_equal(restored.q_values(obs), learner.q_values(obs))
+    assert restored.num_updates == 4
+    with pytest.raises(CheckpointError, match="sarsa"):
+        SARSA(TabularConfig(num_actions=3)).load_state_dict(learner.state_dict())
+    with pytest.raises(CheckpointError, match="actions"):
+        TabularQLearning(TabularConfig(num_actions=2)).load_state_dict(learner.state_dict())
+
+
+def _train_on_cliff(learner: TabularLearner, steps: int, seed: int) -> None:
+    collector = VectorCollector(lambda: games.make("gym/CliffWalking-v1"), 4, seed=seed)
+    for _ in range(steps // 5):
+        learner.observe(collector.collect({"agent_0": learner.policy(explore=True)}, 5)["agent_0"])
+        learner.update()
+
+
+def _greedy_episode(learner: TabularLearner) -> tuple[float, list[int]]:
+    env = games.make("gym/CliffWalking-v1", max_episode_steps=100)
+    observations, _ = env.reset(seed=0)
+    policy, rng = learner.policy(explore=False), np.random.default_rng(0)
+    total, visited = 0.0, [int(observations["agent_0"])]
+    while env.agents:
+        action = int(policy.act(np.array([observations["agent_0"]]), rng=rng)[0])
+        observations, rewards, _, _, _ = env.step({"agent_0": action})
+        total += rewards["agent_0"]
+        visited.append(int(observations["agent_0"]))
+    return total, visited
+
+
+def test_q_learning_learns_the_optimal_cliff_path() -> None:
+    learner = TabularQLearning(TabularConfig(num_actions=4, alpha=0.5, gamma=1.0, epsilon=0.1))
+    _train_on_cliff(learner, 5000, seed=0)
+    total, visited = _greedy_episode(learner)
+    assert total == -13.0  # up, eleven steps right along the cliff edge, down: the optimal path
+    assert visited[:2] == [36, 24] and visited[-2:] == [35, 47]
+
+
+def test_sarsa_learns_the_safe_cliff_path() -> None:
+    learner = SARSA(TabularConfig(num_actions=4, alpha=0.1, gamma=1.0, epsilon=0.1))
+    _train_on_cliff(learner, 10_000, seed=0)
+    total, visited = _greedy_episode(learner)
+    # SARSA values the ε-greedy behaviour, which sometimes slips off the edge: it keeps a row or
+    # two away from the cliff (return -15 or -17) instead of walking the edge row (-13).
+    assert -17.0 <= total <= -15.0
+    edge_row = set(range(25, 35))  # row 2, columns 1..10: the cells beside the cliff
+    assert not edge_row & set(visited)
