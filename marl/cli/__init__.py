@@ -16,6 +16,7 @@ EPILOG = """examples:
   marl games play openspiel/kuhn_poker --episodes 100 --seed 0
   marl eval nash --game matrix/battle_of_sexes --all
   marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json
+  marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn
 """
 
 
@@ -29,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every subcommand registered."""
-    from marl.cli import eval_cmd, games_cmd
+    from marl.cli import eval_cmd, games_cmd, league_cmd
 
     parser = _Parser(
         prog="marl",
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     games_cmd.register(sub)
     eval_cmd.register(sub)
+    league_cmd.register(sub)
     return parser
 
 

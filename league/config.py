@@ -1,0 +1,243 @@
+"""League configuration: one dataclass per component holds the defaults; YAML holds overrides only.
+
+A config file looks like::
+
+    league:
+      game: openspiel/kuhn_poker      # a registered id; options as a query string (?players=3)
+      meta_solver: nash               # nash | uniform | alpharank | prd
+      generations: 20
+    prd:
+      iterations: 20000
+
+Every section and key is optional. Unknown keys and wrong types are rejected with the key's
+path in the message ("league.generations: expected int, got 'ten'"); YAML is read with
+``yaml.safe_load`` only. `config_to_dict` gives the fully resolved config that a league
+directory stores as ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from league.errors import LeagueConfigError
+
+META_SOLVERS = ("nash", "uniform", "alpharank", "prd")
+ORACLES = ("exact_br",)
+INITIAL_POLICIES = ("uniform", "first_action", "random")
+POPULATION_MODES = ("auto", "per_seat", "shared")
+# The exact (non-iterative) methods of games.nash.solve_nash; iterative ones would make the
+# meta-strategy approximate without saying so.
+NASH_METHODS = ("auto", "lp", "enumerate", "lemke-howson", "simplicial", "gnm", "logit")
+
+
+@dataclass
+class LeagueConfig:
+    """The league itself: which game, which meta-solver and oracle, how long, which seed, where."""
+
+    game: str = "openspiel/kuhn_poker"
+    meta_solver: str = field(default="nash", metadata={"choices": META_SOLVERS})
+    oracle: str = field(default="exact_br", metadata={"choices": ORACLES})
+    generations: int = field(default=20, metadata={"min": 0})
+    seed: int = field(default=0, metadata={"min": 0})
+    out: str | None = None
+    # Generation-0 members: uniform over legal actions, the first legal action, or a random pure policy.
+    initial_policy: str = field(default="uniform", metadata={"choices": INITIAL_POLICIES})
+    # auto: one population for symmetric normal-form games, one per seat otherwise.
+    populations: str = field(default="auto", metadata={"choices": POPULATION_MODES})
+    # An oracle answer equal to an existing member adds a copy (fictitious play's count), not a member.
+    deduplicate: bool = True
+    # Stop early once the meta-strategy's exploitability is at most this.
+    target_exploitability: float | None = field(default=None, metadata={"min": 0.0})
+
+
+@dataclass
+class NashConfig:
+    """The "nash" meta-solver: games.nash.solve_nash's method (constant-sum meta-games always use the LP)."""
+
+    method: str = field(default="auto", metadata={"choices": NASH_METHODS})
+
+
+@dataclass
+class PRDConfig:
+    """The "prd" meta-solver: projected replicator dynamics (Lanctot et al. 2017), time-averaged."""
+
+    iterations: int = field(default=5000, metadata={"min": 1})
+    step: float = field(default=0.1, metadata={"min": 0.0, "exclusive_min": True})
+    gamma: float = field(default=1e-6, metadata={"min": 0.0, "max": 1.0, "exclusive_max": True})
+
+
+@dataclass
+class AlphaRankConfig:
+    """The "alpharank" meta-solver: ranking-intensity alpha and the Moran population size m."""
+
+    alpha: float = field(default=100.0, metadata={"min": 0.0, "exclusive_min": True})
+    population_size: int = field(default=50, metadata={"min": 2})
+
+
+@dataclass
+class Config:
+    """Everything a league run needs."""
+
+    league: LeagueConfig = field(default_factory=LeagueConfig)
+    nash: NashConfig = field(default_factory=NashConfig)
+    prd: PRDConfig = field(default_factory=PRDConfig)
+    alpharank: AlphaRankConfig = field(default_factory=AlphaRankConfig)
+
+
+# --- validation --------------------------------------------------------------------------------
+
+
+def _type_name(kind: Any) -> str:
+    if kind is type(None):
+        return "null"
+    return getattr(kind, "__name__", str(kind))
+
+
+def _check_value(path: str, value: Any, kind: Any, meta: dict[str, Any]) -> Any:
+    origin = typing.get_origin(kind)
+    if origin in (typing.Union, types.UnionType):
+        options = typing.get_args(kind)
+        if value is None and type(None) in options:
+            return None
+        inner = [o for o in options if o is not type(None)]
+        if len(inner) == 1:
+            try:
+                return _check_value(path, value, inner[0], meta)
+            except LeagueConfigError:
+                raise LeagueConfigError(
+                    f"{path}: expected {_type_name(inner[0])} or null, got {value!r}"
+                ) from None
+        raise LeagueConfigError(f"{path}: unsupported type {kind}")  # pragma: no cover
+    if dataclasses.is_dataclass(kind):
+        return _build(kind, value, path)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise LeagueConfigError(f"{path}: expected bool, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise LeagueConfigError(f"{path}: expected int, got {value!r}")
+    elif kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise LeagueConfigError(f"{path}: expected float, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise LeagueConfigError(f"{path}: expected a finite float, got {value!r}")
+    elif kind is str:
+        if not isinstance(value, str):
+            raise LeagueConfigError(f"{path}: expected str, got {value!r}")
+    else:  # pragma: no cover - every field type is listed above
+        raise LeagueConfigError(f"{path}: unsupported type {kind}")
+    choices = meta.get("choices")
+    if choices is not None and value not in choices:
+        raise LeagueConfigError(f"{path}: unknown value {value!r} (choose from {', '.join(choices)})")
+    low, high = meta.get("min"), meta.get("max")
+    if low is not None and (value < low or (meta.get("exclusive_min") and value == low)):
+        bound = f"> {low}" if meta.get("exclusive_min") else f">= {low}"
+        raise LeagueConfigError(f"{path}: expected a value {bound}, got {value!r}")
+    if high is not None and (value > high or (meta.get("exclusive_max") and value == high)):
+        bound = f"< {high}" if meta.get("exclusive_max") else f"<= {high}"
+        raise LeagueConfigError(f"{path}: expected a value {bound}, got {value!r}")
+    return value
+
+
+def _build(cls: Any, data: Any, path: str) -> Any:
+    """Instantiate dataclass `cls` from the overrides in `data` (a mapping or None)."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        where = path or "the config"
+        raise LeagueConfigError(f"{where}: expected a mapping of keys to values, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values: dict[str, Any] = {}
+    for key, value in data.items():
+        key_path = f"{path}.{key}" if path else str(key)
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise LeagueConfigError(f"{key_path}: unknown key (valid keys: {', '.join(fields)}){hint}")
+        values[key] = _check_value(key_path, value, hints[key], dict(fields[key].metadata))
+    return cls(**values)
+
+
+def _check_game(config: Config) -> None:
+    import games
+    from games.errors import GameError
+
+    try:
+        bare, options = games.parse_id(config.league.game)
+        spec = games.spec(bare)
+        spec.resolve_options(options)
+    except GameError as error:
+        raise LeagueConfigError(f"league.game: {error}") from None
+    if config.league.oracle == "exact_br" and spec.exact_model not in ("normal-form", "openspiel"):
+        raise LeagueConfigError(
+            f"league.game: {bare!r} has exact model {spec.exact_model!r}; the exact_br oracle needs a "
+            "normal-form or OpenSpiel game"
+        )
+
+
+def config_from_dict(data: Any) -> Config:
+    """A validated Config from a (possibly partial) nested mapping of overrides."""
+    config = _build(Config, data, "")
+    _check_game(config)
+    return config
+
+
+def config_to_dict(config: Config) -> dict[str, Any]:
+    """The fully resolved config as a nested dict (what `config.yaml` of a league directory holds)."""
+    return dataclasses.asdict(config)
+
+
+def load_config_text(text: str, source: str) -> Config:
+    """Parse YAML overrides (safe_load) and validate them; errors name `source` or the key path."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise LeagueConfigError(f"{source}: not valid YAML{where}: {problem}") from None
+    return config_from_dict(data)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a YAML config file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise LeagueConfigError(f"{path}: no such config file") from None
+    except IsADirectoryError:
+        raise LeagueConfigError(f"{path}: is a directory, not a config file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise LeagueConfigError(f"{path}: cannot read the config file ({error})") from None
+    return load_config_text(text, str(path))
+
+
+def with_overrides(config: Config, overrides: dict[str, Any]) -> Config:
+    """A copy of `config` with dotted-path overrides (``{"league.generations": 5}``), validated."""
+    data = config_to_dict(config)
+    for dotted, value in overrides.items():
+        section, _, key = dotted.partition(".")
+        if section not in data or not key:
+            raise LeagueConfigError(f"{dotted}: unknown key")
+        data[section][key] = value
+    return config_from_dict(data)
+
+
+def dump_config(config: Config) -> str:
+    """The resolved config as YAML text."""
+    import yaml
+
+    return yaml.safe_dump(config_to_dict(config), sort_keys=False)

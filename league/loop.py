@@ -1,0 +1,401 @@
+"""The resumable league loop: PSRO generations over exact models, saved after every generation.
+
+One generation (Lanctot et al. 2017; seed A13.262 for the self-play view):
+
+1. every population's oracle answers the meta-strategy mixture of the other seats
+   (`league.psro.Oracle`, run through the executor);
+2. the answers join their populations (an exact duplicate adds a copy instead of a member);
+3. the payoff table grows and its new entries are evaluated (executor jobs);
+4. the meta-solver turns the table into the next meta-strategy;
+5. the exploitability of that meta-strategy (its reach-weighted mixture) is measured exactly;
+6. the state is written atomically (`league.state`).
+
+Generation 0 is the initial population. Randomness comes only from one `np.random.Generator`
+seeded by the config, whose state is saved with the league, so a league killed at any point and
+resumed ends bit-for-bit where an uninterrupted run ends (wall times aside).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from league.config import Config, config_from_dict, dump_config, load_config_text, with_overrides
+from league.errors import LeagueError, LeagueStateError
+from league.payoffs import PayoffTable, new_blocks, payoff_block_job
+from league.population import Member, Population, check_distribution
+from league.psro import (
+    ExactGame,
+    ResponseRequest,
+    exploitability_job,
+    make_oracle,
+    solve_meta_game,
+)
+from league.state import LeagueDirectory, LeagueState
+
+Callback = Callable[["League", dict[str, Any]], None]
+
+
+class League:
+    """A PSRO league over an exact model: populations, payoff table, meta-strategy and history."""
+
+    def __init__(self, config: Config, directory: LeagueDirectory | None = None, executor: Any = None) -> None:
+        from marl.core import LocalExecutor
+
+        self.config = config
+        self.directory = directory
+        self.executor = executor if executor is not None else LocalExecutor()
+        self.game = ExactGame(config.league.game)
+        self.oracle = make_oracle(config.league.oracle)
+        self.rng = np.random.default_rng(config.league.seed)
+        self.seat_population: list[int] = []
+        self.populations: list[Population] = []
+        self.payoffs = PayoffTable(self.game.num_players)
+        self.payoffs_version = 0
+        self.meta_strategy: list[np.ndarray] = []
+        self.history: list[dict[str, Any]] = []
+        self.generation = -1
+        self.status = "running"
+        self.stop_reason: str | None = None
+        self.counters: dict[str, Any] = {"oracle_jobs": 0, "payoff_jobs": 0, "elapsed_seconds": 0.0}
+        self._session_start = time.perf_counter()
+        self._elapsed_before = 0.0
+        self._mixtures: list[Any] | None = None
+        self.path: Path | None = directory.path if directory is not None else None
+
+    # --- construction ---------------------------------------------------------------------------
+
+    @classmethod
+    def create(cls, config: Config, out: str | os.PathLike | None = None, executor: Any = None) -> "League":
+        """A new league at generation 0; with `out` its directory is created and the state saved."""
+        directory = LeagueDirectory(out) if out is not None else None
+        league = cls(config, directory, executor)
+        shared = league._shared_population()  # every check runs before the directory is touched
+        if directory is not None:
+            directory.create(dump_config(config))
+        league._initialize(shared)
+        return league
+
+    @classmethod
+    def resume(cls, out: str | os.PathLike, executor: Any = None, generations: int | None = None) -> "League":
+        """Continue the league saved in `out`; `generations` raises its total. Checks everything before writing."""
+        directory = LeagueDirectory(out)
+        config, state = _read(directory)
+        if generations is not None:
+            if generations < state.generation:
+                raise LeagueError(
+                    f"the league is already at generation {state.generation}; --generations {generations} would shrink it"
+                )
+            config = with_overrides(config, {"league.generations": generations})
+        league = cls(config, directory, executor)
+        league._restore(state)
+        # Everything is checked; from here on the directory may be written.
+        directory.drop_unrecorded_history()
+        if generations is not None:
+            directory.write_config(dump_config(config))
+            if league.status == "finished" and league.stop_reason == "generations" and generations > league.generation:
+                league.status, league.stop_reason = "running", None
+                league._save()
+        return league
+
+    def _restore(self, state: LeagueState) -> None:
+        """Adopt a loaded state (checked against this config's game)."""
+        sizes_ok = len(state.seat_population) == self.game.num_players
+        if not sizes_ok:
+            raise LeagueStateError(
+                f"the saved league has {len(state.seat_population)} seats but {self.config.league.game} has "
+                f"{self.game.num_players} players"
+            )
+        expected_seats = [p.index for p in state.populations for _ in p.seats]
+        if sorted(state.seat_population) != sorted(expected_seats):
+            raise LeagueStateError("the saved seats and populations do not agree")
+        for population in state.populations:
+            for member in population:
+                try:
+                    self.game.check_policy(population.seats[0], member.policy, f"saved member {member.id}")
+                except LeagueError as error:
+                    raise LeagueStateError(f"{error} of {self.config.league.game}") from None
+        self.seat_population = list(state.seat_population)
+        self.populations = state.populations
+        self.payoffs = state.payoffs
+        self.payoffs_version = state.payoffs_version
+        for weights, population in zip(state.meta_strategy, self.populations):
+            check_distribution(weights, len(population), f"saved meta-strategy of population {population.index}")
+        # The saved lists, not renormalised copies, are what the interrupted run had in memory.
+        self.meta_strategy = [np.asarray(m, dtype=np.float64) for m in state.meta_strategy]
+        try:
+            self.rng.bit_generator.state = state.rng_state
+        except (TypeError, ValueError, KeyError) as error:
+            raise LeagueStateError(f"the saved RNG state does not fit this league's generator ({error})") from None
+        self.history = state.history
+        self.generation = state.generation
+        self.status = state.status
+        self.stop_reason = state.stop_reason
+        self.counters = dict(state.counters)
+        self._elapsed_before = float(self.counters.get("elapsed_seconds", 0.0))
+        self._session_start = time.perf_counter()
+        self._mixtures = None
+
+    # --- the loop --------------------------------------------------------------------------------
+
+    @property
+    def finished(self) -> bool:
+        """True once the league has run its generations or reached its target exploitability."""
+        return self.status == "finished"
+
+    def run(self, callback: Callback | None = None, max_generations: int | None = None) -> "League":
+        """Step until finished (or `max_generations` more steps); `callback(league, entry)` after each."""
+        steps = 0
+        while not self.finished and (max_generations is None or steps < max_generations):
+            entry = self.step()
+            steps += 1
+            if callback is not None:
+                callback(self, entry)
+        return self
+
+    def step(self) -> dict[str, Any]:
+        """Run one generation and save the state; returns its history entry."""
+        if self.finished:
+            raise LeagueError(f"the league is finished ({self.stop_reason}); resume with more generations to go on")
+        generation = self.generation + 1
+        mixtures = self._current_mixtures()
+        # One seed per population per generation, drawn even by exact oracles, so that the
+        # generator's stream does not depend on which oracle ran.
+        seeds = [int(s) for s in self.rng.integers(0, 2**31 - 1, size=len(self.populations))]
+        requests = []
+        for population, seed in zip(self.populations, seeds):
+            seat = population.seats[0]
+            opponents = [None if s == seat else mixtures[self.seat_population[s]] for s in range(self.game.num_players)]
+            requests.append(ResponseRequest(population.index, seat, opponents, seed))
+        responses = self.oracle.respond(self.game, requests, self.executor)
+        self.counters["oracle_jobs"] += len(requests)
+        added = []
+        for population, request, response in zip(self.populations, requests, responses):
+            position = population.find(response.policy) if self.config.league.deduplicate else None
+            if position is not None:
+                population.members[position].copies += 1
+                continue
+            member = Member(
+                id=population.next_id(),
+                population=population.index,
+                role="best_response",
+                generation=generation,
+                policy=response.policy,
+                created_at=time.time(),
+                parent=None,  # an exact best response is computed from nothing, not trained from a member
+                info={**response.info, "seed": request.seed},
+            )
+            population.add(member)
+            added.append(member.id)
+        best_response_values = [r.value for r in responses]
+        return self._finish_generation(generation, added, best_response_values)
+
+    def _shared_population(self) -> bool:
+        """Whether all seats share one population (league.populations, checked against the game)."""
+        if self.config.league.meta_solver == "nash" and self.game.num_players > 2:
+            # Gambit's N-player solvers (gnm, logit) can run for minutes on the degenerate
+            # meta-games PSRO builds (near-duplicate members); the other meta-solvers handle N.
+            raise LeagueError(
+                f"league.meta_solver: 'nash' needs a two-player game; {self.config.league.game} has "
+                f"{self.game.num_players} players (use prd, alpharank or uniform)"
+            )
+        symmetric = self.game.symmetric()
+        mode = self.config.league.populations
+        if mode == "shared" and not symmetric:
+            raise LeagueError(
+                f"league.populations: 'shared' needs a symmetric two-player normal-form game; "
+                f"{self.config.league.game} is not (use per_seat or auto)"
+            )
+        return mode == "shared" or (mode == "auto" and symmetric)
+
+    def _initialize(self, shared: bool) -> None:
+        """Generation 0: one initial member per population, its payoffs, meta-strategy and exploitability."""
+        if shared:
+            self.seat_population = [0] * self.game.num_players
+            self.populations = [Population(0, tuple(range(self.game.num_players)))]
+        else:
+            self.seat_population = list(range(self.game.num_players))
+            self.populations = [Population(p, (p,)) for p in range(self.game.num_players)]
+        added = []
+        for population in self.populations:
+            policy = self.game.initial_policy(population.seats[0], self.config.league.initial_policy, self.rng)
+            member = Member(
+                id=population.next_id(),
+                population=population.index,
+                role="initial",
+                generation=0,
+                policy=policy,
+                created_at=time.time(),
+                info={"initial_policy": self.config.league.initial_policy},
+            )
+            population.add(member)
+            added.append(member.id)
+        self._finish_generation(0, added, None)
+
+    def _finish_generation(self, generation: int, added: list[str], best_response_values: list[float] | None) -> dict[str, Any]:
+        self._evaluate_new_entries()
+        shared = len(self.populations) == 1 and self.game.num_players > 1
+        self.meta_strategy = solve_meta_game(
+            self.config.league.meta_solver,
+            self.payoffs.values(),
+            [p.copies() for p in self.populations],
+            shared,
+            self.config,
+        )
+        self._mixtures = None
+        mixtures = self._current_mixtures()
+        result = self.executor.map(
+            exploitability_job,
+            [self.game.exploitability_job([mixtures[self.seat_population[s]] for s in range(self.game.num_players)])],
+        )[0]
+        elapsed = self._elapsed_before + (time.perf_counter() - self._session_start)
+        self.counters["elapsed_seconds"] = elapsed
+        entry = {
+            "generation": generation,
+            "wall_time": elapsed,
+            "exploitability": float(result["exploitability"]),
+            "nash_conv": float(result["nash_conv"]),
+            "values": [float(v) for v in result["values"]],
+            "best_response_values": [float(v) for v in result["best_response_values"]],
+            "oracle_values": best_response_values,
+            "population_sizes": [len(p) for p in self.populations],
+            "new_members": added,
+            "meta_strategy": [[float(w) for w in m] for m in self.meta_strategy],
+        }
+        self.history.append(entry)
+        self.generation = generation
+        target = self.config.league.target_exploitability
+        if target is not None and entry["exploitability"] <= target:
+            self.status, self.stop_reason = "finished", "target_exploitability"
+        elif generation >= self.config.league.generations:
+            self.status, self.stop_reason = "finished", "generations"
+        self._save()
+        return entry
+
+    def _evaluate_new_entries(self) -> None:
+        old = self.payoffs.sizes
+        new = tuple(len(self.populations[p]) for p in self.seat_population)
+        if new == old:
+            return
+        self.payoffs.grow(new)
+        blocks = new_blocks(old, new)
+        jobs = []
+        for block in blocks:
+            policies = [
+                [self.populations[self.seat_population[s]][i].policy for i in block[s]] for s in range(len(block))
+            ]
+            jobs.append(self.game.payoff_job(policies))
+        results = self.executor.map(payoff_block_job, jobs)
+        for block, values in zip(blocks, results):
+            self.payoffs.set_exact(block, values)
+        self.counters["payoff_jobs"] += len(jobs)
+        self.payoffs_version += 1
+
+    def _current_mixtures(self) -> list[Any]:
+        """Per population, the meta-strategy mixture as one policy (cached until the meta-strategy changes)."""
+        if self._mixtures is None:
+            self._mixtures = []
+            for population, weights in zip(self.populations, self.meta_strategy):
+                keep = np.flatnonzero(np.asarray(weights) > 0.0)
+                members = [population[i] for i in keep]
+                self._mixtures.append(self.game.mixture(population.seats[0], members, np.asarray(weights)[keep]))
+        return self._mixtures
+
+    def mixture(self, population: int) -> Any:
+        """The current meta-strategy of `population` as one policy (a table or a strategy vector)."""
+        return self._current_mixtures()[population]
+
+    # --- saving ----------------------------------------------------------------------------------
+
+    def state(self) -> LeagueState:
+        """The current state as saved on disk."""
+        return LeagueState(
+            generation=self.generation,
+            seat_population=list(self.seat_population),
+            populations=self.populations,
+            payoffs=self.payoffs,
+            meta_strategy=[[float(w) for w in m] for m in self.meta_strategy],
+            rng_state=self.rng.bit_generator.state,
+            history=self.history,
+            counters=dict(self.counters),
+            status=self.status,
+            stop_reason=self.stop_reason,
+            payoffs_version=self.payoffs_version,
+        )
+
+    def _save(self) -> None:
+        if self.directory is not None:
+            self.directory.save(self.state())
+
+    # --- reporting -------------------------------------------------------------------------------
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-ready summary: game, progress, last exploitability, populations, payoff table."""
+        last = self.history[-1] if self.history else {}
+        return {
+            "game": self.config.league.game,
+            "meta_solver": self.config.league.meta_solver,
+            "oracle": self.config.league.oracle,
+            "seed": self.config.league.seed,
+            "generation": self.generation,
+            "generations": self.config.league.generations,
+            "status": self.status,
+            "stop_reason": self.stop_reason,
+            "exploitability": last.get("exploitability", math.nan),
+            "nash_conv": last.get("nash_conv", math.nan),
+            "wall_time": last.get("wall_time", math.nan),
+            "population_sizes": [len(p) for p in self.populations],
+            "meta_strategy": [[float(w) for w in m] for m in self.meta_strategy],
+            "members": [[m.id for m in p] for p in self.populations],
+            "payoffs": self.payoffs.summary(),
+            "out": str(self.path) if self.path is not None else None,
+        }
+
+
+def run_league(
+    config: Config | dict[str, Any],
+    out: str | os.PathLike | None = None,
+    executor: Any = None,
+    callback: Callback | None = None,
+) -> League:
+    """Create a league from `config` (a Config or overrides) and run it to the end."""
+    if not isinstance(config, Config):
+        config = config_from_dict(config)
+    if out is None and config.league.out is not None:
+        out = config.league.out
+    return League.create(config, out, executor).run(callback)
+
+
+def resume(
+    out: str | os.PathLike, executor: Any = None, callback: Callback | None = None, generations: int | None = None
+) -> League:
+    """Continue the league in `out` to its end (nothing lost: identical to an uninterrupted run)."""
+    return League.resume(out, executor, generations).run(callback)
+
+
+def _read(directory: LeagueDirectory) -> tuple[Config, LeagueState]:
+    """The checked config and state of a league directory (LeagueStateError otherwise); writes nothing."""
+    if not directory.path.is_dir() or not directory.is_league():
+        raise LeagueStateError(f"{directory.path} is not a league directory (no state.json)")
+    text = directory.read_config_text()
+    try:
+        config = load_config_text(text, str(directory.config_file))
+    except LeagueError as error:
+        raise LeagueStateError(f"the league's config is invalid: {error}") from None
+    return config, directory.load()
+
+
+def load(out: str | os.PathLike) -> League:
+    """The league saved in `out`, checked and loaded, without running or writing anything."""
+    directory = LeagueDirectory(Path(out))
+    config, state = _read(directory)
+    league = League(config, None)
+    league._restore(state)
+    # No directory: a loaded league is for reading; stepping it would not save (use resume).
+    league.path = directory.path
+    return league

@@ -1,0 +1,434 @@
+"""The payoff table of a league and the exact evaluation of matchups.
+
+`PayoffTable` holds, for every matchup (one member per seat) and every seat, the mean return,
+how it was measured (exactly, or from a number of sampled episodes) and a 95% confidence
+half-width (0 for exact entries). Axis s of its arrays indexes the members that can sit in
+seat s, so a two-population game has a ``[N, n_0, n_1]`` table and a symmetric one-population
+game an ``[N, n, n]`` table. It grows as members join; only the new entries are evaluated.
+
+Exact models are evaluated exactly:
+
+- normal-form games: the payoff tensor contracted with the members' strategy vectors;
+- OpenSpiel games: the *sequence form* of the game tree (realisation plans). Each member's
+  policy is turned into its realisation plan x[seq] = product of its own action probabilities
+  along the sequence, and the value of a matchup is Σ_z c(z) u(z) Π_p x_p[seq_p(z)] over
+  terminal histories z (chance reach c). This is exactly what ``pyspiel.expected_returns``
+  computes history by history (the tests check them against each other), but one tree walk
+  serves every matchup, so a whole row of the table is a single matrix product.
+
+Evaluation jobs are top-level functions of plain data (`payoff_block_job`), so that any
+`marl.core.Executor` (a local loop today, Ray tasks later) can run them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Sequence
+
+import numpy as np
+
+from league.errors import LeagueError, LeagueStateError
+
+# z of a two-sided 95% normal confidence interval, for entries estimated from samples.
+_Z95 = 1.959963984540054
+_TREE_CACHE_SIZE = 8
+
+
+# --- game resolution (shared by every job; cached per process) ---------------------------------
+
+
+@lru_cache(maxsize=32)
+def exact_model(game_id: str) -> Any:
+    """The exact model behind a registered game id (NormalFormGame or pyspiel.Game), cached per process."""
+    import games
+
+    spec = games.spec(game_id)
+    if spec.exact_model not in ("normal-form", "openspiel"):
+        raise LeagueError(
+            f"game {game_id!r} has exact model {spec.exact_model!r}; the exact league needs a normal-form "
+            "or OpenSpiel game (RL oracles for other games come later)"
+        )
+    return games.model(game_id)
+
+
+def model_kind(model: Any) -> str:
+    """'normal-form' for a NormalFormGame, 'openspiel' for a pyspiel.Game."""
+    from games.normal_form import NormalFormGame
+
+    return "normal-form" if isinstance(model, NormalFormGame) else "openspiel"
+
+
+# --- the sequence form of an OpenSpiel game ------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SequenceForm:
+    """One player-indexed description of a turn-based OpenSpiel game tree, built by one walk.
+
+    Per player p: `keys[p]` its information states (parents before children), `parent[p][i]` the
+    sequence that leads to information state i (0 is the empty sequence), `sequence[p][i, a]` the
+    sequence "i then a" (-1 where a is illegal), `levels[p]` the information states grouped by
+    how many own decisions precede them. Per terminal outcome: each player's last sequence and
+    the chance-weighted returns, summed over terminal histories that share all sequences.
+    """
+
+    num_players: int
+    num_actions: int
+    keys: tuple[tuple[str, ...], ...]
+    index: tuple[dict[str, int], ...]
+    parent: tuple[np.ndarray, ...]
+    sequence: tuple[np.ndarray, ...]
+    legal: tuple[np.ndarray, ...]
+    legal_actions: tuple[tuple[tuple[int, ...], ...], ...]
+    levels: tuple[tuple[np.ndarray, ...], ...]
+    num_sequences: tuple[int, ...]
+    terminal_sequences: np.ndarray  # [T, N] int
+    terminal_values: np.ndarray  # [T, N] float: Σ chance reach * returns
+
+    def probabilities(self, player: int, tables: Sequence[Any]) -> np.ndarray:
+        """Stack the tables' rows at `player`'s information states -> [K, I, A] (LeagueError on a gap)."""
+        keys = self.keys[player]
+        rows = np.empty((len(tables), len(keys), self.num_actions), dtype=np.float64)
+        for k, table in enumerate(tables):
+            if not isinstance(table, dict):
+                raise LeagueError(f"a policy of player {player} is a {type(table).__name__}, not a table")
+            try:
+                rows[k] = [table[key] for key in keys]
+            except KeyError as error:
+                raise LeagueError(f"a policy of player {player} lacks information state {error.args[0]!r}") from None
+            except ValueError:
+                raise LeagueError(
+                    f"a policy of player {player} has rows that are not {self.num_actions} probabilities"
+                ) from None
+        return rows
+
+    def realization_plans(self, player: int, tables: Sequence[Any]) -> np.ndarray:
+        """Realisation plans [K, S_p] of `player` for each table: x[seq] = own reach of the sequence."""
+        probs = self.probabilities(player, tables)
+        plans = np.zeros((len(tables), self.num_sequences[player]), dtype=np.float64)
+        plans[:, 0] = 1.0
+        parent, sequence = self.parent[player], self.sequence[player]
+        for level in self.levels[player]:
+            sub = sequence[level]
+            rows, actions = np.nonzero(sub >= 0)
+            infostates = level[rows]
+            plans[:, sub[rows, actions]] = plans[:, parent[infostates]] * probs[:, infostates, actions]
+        return plans
+
+    def values(self, plans: Sequence[np.ndarray]) -> np.ndarray:
+        """Expected returns [N, K_0, ..., K_{N-1}] of every matchup of the given realisation plans."""
+        # Each player's plan read at the terminal outcomes' sequences: [K_p, T].
+        reached = [plan[:, self.terminal_sequences[:, p]] for p, plan in enumerate(plans)]
+        if self.num_players == 2:
+            return np.stack(
+                [(reached[0] * self.terminal_values[:, p]) @ reached[1].T for p in range(2)]
+            )
+        letters = "abcdefghijklmnopqrs"[: self.num_players]
+        spec = ",".join(f"{letter}t" for letter in letters) + ",tp->p" + letters
+        return np.einsum(spec, *reached, self.terminal_values, optimize=True)
+
+
+_SEQUENCE_FORMS: "OrderedDict[str, SequenceForm]" = OrderedDict()
+
+
+def sequence_form(game: Any) -> SequenceForm:
+    """The (cached) sequence form of a turn-based, perfect-recall OpenSpiel game."""
+    cache_key = str(game)
+    cached = _SEQUENCE_FORMS.get(cache_key)
+    if cached is not None:
+        _SEQUENCE_FORMS.move_to_end(cache_key)
+        return cached
+    built = _build_sequence_form(game)
+    _SEQUENCE_FORMS[cache_key] = built
+    while len(_SEQUENCE_FORMS) > _TREE_CACHE_SIZE:
+        _SEQUENCE_FORMS.popitem(last=False)
+    return built
+
+
+def _build_sequence_form(game: Any) -> SequenceForm:
+    import pyspiel
+
+    from games.openspiel_env import info_state_key
+
+    game_type = game.get_type()
+    if game_type.dynamics != pyspiel.GameType.Dynamics.SEQUENTIAL:
+        raise LeagueError(f"game {game} has simultaneous moves; the exact league needs a turn-based game")
+    if game_type.chance_mode == pyspiel.GameType.ChanceMode.SAMPLED_STOCHASTIC:
+        raise LeagueError(f"game {game} has sampled chance; its tree cannot be walked exactly")
+    num_players = game.num_players()
+    num_actions = game.num_distinct_actions()
+    index: list[dict[str, int]] = [{} for _ in range(num_players)]
+    parents: list[list[int]] = [[] for _ in range(num_players)]
+    depths: list[list[int]] = [[] for _ in range(num_players)]
+    sequences: list[list[np.ndarray]] = [[] for _ in range(num_players)]
+    legals: list[list[np.ndarray]] = [[] for _ in range(num_players)]
+    next_sequence = [1] * num_players
+    outcomes: dict[tuple[int, ...], np.ndarray] = {}
+
+    def walk(state: Any, chance: float, seqs: tuple[int, ...], depth: tuple[int, ...]) -> None:
+        if state.is_terminal():
+            # returns() sums every reward of the history, so intermediate rewards are counted too.
+            value = chance * np.asarray(state.returns(), dtype=np.float64)
+            if seqs in outcomes:
+                outcomes[seqs] += value
+            else:
+                outcomes[seqs] = value
+            return
+        if state.is_chance_node():
+            for action, probability in state.chance_outcomes():
+                if probability > 0.0:
+                    walk(state.child(action), chance * probability, seqs, depth)
+            return
+        player = state.current_player()
+        key = info_state_key(state, player)
+        position = index[player].get(key)
+        legal_actions = state.legal_actions()
+        if position is None:
+            position = len(parents[player])
+            index[player][key] = position
+            parents[player].append(seqs[player])
+            depths[player].append(depth[player])
+            row = np.full(num_actions, -1, dtype=np.int64)
+            for action in legal_actions:
+                row[action] = next_sequence[player]
+                next_sequence[player] += 1
+            sequences[player].append(row)
+            mask = np.zeros(num_actions, dtype=bool)
+            mask[legal_actions] = True
+            legals[player].append(mask)
+        elif parents[player][position] != seqs[player]:
+            # Own reach per information state is only defined under perfect recall.
+            raise LeagueError(f"game {game} does not have perfect recall (information state {key!r})")
+        row = sequences[player][position]
+        deeper = depth[:player] + (depth[player] + 1,) + depth[player + 1 :]
+        for action in legal_actions:
+            walk(state.child(action), chance, seqs[:player] + (int(row[action]),) + seqs[player + 1 :], deeper)
+
+    walk(game.new_initial_state(), 1.0, (0,) * num_players, (0,) * num_players)
+
+    def frozen(array: np.ndarray) -> np.ndarray:
+        array.flags.writeable = False
+        return array
+
+    levels = []
+    for player in range(num_players):
+        depth_array = np.asarray(depths[player], dtype=np.int64)
+        levels.append(
+            tuple(frozen(np.flatnonzero(depth_array == d)) for d in range(int(depth_array.max(initial=-1)) + 1))
+        )
+    terminal_sequences = np.array(list(outcomes), dtype=np.int64).reshape(-1, num_players)
+    terminal_values = np.array(list(outcomes.values()), dtype=np.float64).reshape(-1, num_players)
+    return SequenceForm(
+        num_players=num_players,
+        num_actions=num_actions,
+        keys=tuple(tuple(index[p]) for p in range(num_players)),
+        index=tuple(index),
+        parent=tuple(frozen(np.asarray(parents[p], dtype=np.int64)) for p in range(num_players)),
+        sequence=tuple(
+            frozen(np.stack(sequences[p]) if sequences[p] else np.zeros((0, num_actions), dtype=np.int64))
+            for p in range(num_players)
+        ),
+        legal=tuple(
+            frozen(np.stack(legals[p]) if legals[p] else np.zeros((0, num_actions), dtype=bool))
+            for p in range(num_players)
+        ),
+        legal_actions=tuple(
+            tuple(tuple(int(a) for a in np.flatnonzero(mask)) for mask in legals[p]) for p in range(num_players)
+        ),
+        levels=tuple(levels),
+        num_sequences=tuple(next_sequence),
+        terminal_sequences=frozen(terminal_sequences),
+        terminal_values=frozen(terminal_values),
+    )
+
+
+# --- evaluation jobs ------------------------------------------------------------------------------
+
+
+def payoff_block_job(job: dict[str, Any]) -> np.ndarray:
+    """Exact expected returns [N, k_0, ..., k_{N-1}] of every matchup of the job's members.
+
+    ``job = {"game": game id, "policies": [[policy of each member in the block] for each seat]}``.
+    """
+    model = exact_model(job["game"])
+    policies = job["policies"]
+    if model_kind(model) == "normal-form":
+        values = np.asarray(model.payoffs, dtype=np.float64)
+        # Contract the last seat first so that the remaining axis numbers stay valid; each
+        # contraction replaces an action axis by a member axis at the end, hence the moveaxis.
+        for seat in reversed(range(model.num_players)):
+            strategies = np.asarray(policies[seat], dtype=np.float64).reshape(len(policies[seat]), -1)
+            values = np.tensordot(values, strategies, axes=([seat + 1], [1]))
+            values = np.moveaxis(values, -1, seat + 1)
+        return values
+    form = sequence_form(model)
+    plans = [form.realization_plans(seat, policies[seat]) for seat in range(form.num_players)]
+    return form.values(plans)
+
+
+def new_blocks(old_sizes: Sequence[int], new_sizes: Sequence[int]) -> list[list[range]]:
+    """Disjoint blocks of member indices (one range per seat) that cover the entries a table gained.
+
+    Block s holds the old members in seats before s, the new members in seat s and all members in
+    seats after s, so every new matchup is in exactly one block.
+    """
+    blocks = []
+    for seat, (old, new) in enumerate(zip(old_sizes, new_sizes)):
+        if new == old:
+            continue
+        block = [range(0, o) for o in old_sizes[:seat]] + [range(old, new)] + [range(0, n) for n in new_sizes[seat + 1 :]]
+        if all(len(r) for r in block):
+            blocks.append(block)
+    return blocks
+
+
+# --- the table ---------------------------------------------------------------------------------------
+
+
+class PayoffTable:
+    """Per matchup (one member per seat) and per seat: mean return, sample count, 95% half-width, exactness."""
+
+    ARRAYS = ("mean", "count", "half_width", "exact", "m2")
+
+    def __init__(self, num_players: int, sizes: Sequence[int] | None = None) -> None:
+        if num_players < 2:
+            raise LeagueError(f"a payoff table needs at least 2 seats, got {num_players}")
+        self.num_players = int(num_players)
+        shape = tuple(int(s) for s in (sizes if sizes is not None else [0] * num_players))
+        if len(shape) != self.num_players:
+            raise LeagueError(f"a {num_players}-seat payoff table needs {num_players} sizes, got {len(shape)}")
+        self.mean = np.full((self.num_players, *shape), np.nan)
+        self.half_width = np.full((self.num_players, *shape), np.nan)
+        # Sum of squared deviations per seat: what merging later sampled batches needs (Chan et al.).
+        self.m2 = np.zeros((self.num_players, *shape))
+        self.count = np.zeros(shape, dtype=np.int64)
+        self.exact = np.zeros(shape, dtype=bool)
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        """Number of members per seat."""
+        return tuple(int(s) for s in self.count.shape)
+
+    def grow(self, sizes: Sequence[int]) -> None:
+        """Make room for new members (sizes never shrink); new entries are empty."""
+        sizes = tuple(int(s) for s in sizes)
+        if len(sizes) != self.num_players or any(n < o for n, o in zip(sizes, self.sizes)):
+            raise LeagueError(f"payoff table cannot go from sizes {self.sizes} to {sizes}")
+        if sizes == self.sizes:
+            return
+        region = tuple(slice(0, s) for s in self.sizes)
+        for name, fill in (("mean", np.nan), ("half_width", np.nan), ("m2", 0.0)):
+            grown = np.full((self.num_players, *sizes), fill)
+            grown[(slice(None), *region)] = getattr(self, name)
+            setattr(self, name, grown)
+        count = np.zeros(sizes, dtype=np.int64)
+        count[region] = self.count
+        exact = np.zeros(sizes, dtype=bool)
+        exact[region] = self.exact
+        self.count, self.exact = count, exact
+
+    def filled(self) -> np.ndarray:
+        """Boolean array [n_0, ..., n_{N-1}]: entries that have been evaluated."""
+        return self.exact | (self.count > 0)
+
+    def is_complete(self) -> bool:
+        """True when every matchup has been evaluated."""
+        return bool(self.filled().all())
+
+    def set_exact(self, block: Sequence[Sequence[int]], values: Any) -> None:
+        """Record exact values [N, k_0, ...] for the block of member indices (one sequence per seat)."""
+        values = np.asarray(values, dtype=np.float64)
+        index = np.ix_(*[np.asarray(list(b), dtype=np.int64) for b in block])
+        expected = (self.num_players, *(len(b) for b in block))
+        if values.shape != expected:
+            raise LeagueError(f"exact payoffs have shape {values.shape}, expected {expected}")
+        if not np.all(np.isfinite(values)):
+            raise LeagueError("exact payoffs contain a non-finite value")
+        for seat in range(self.num_players):
+            self.mean[seat][index] = values[seat]
+            self.half_width[seat][index] = 0.0
+            self.m2[seat][index] = 0.0
+        self.exact[index] = True
+        self.count[index] = 0
+
+    def add_samples(self, entry: Sequence[int], returns: Any) -> None:
+        """Merge sampled episode returns [n, N] of one matchup into its mean and confidence half-width."""
+        entry = tuple(int(i) for i in entry)
+        returns = np.asarray(returns, dtype=np.float64)
+        if returns.ndim != 2 or returns.shape[1] != self.num_players or len(returns) == 0:
+            raise LeagueError(f"sampled returns must have shape [episodes, {self.num_players}], got {returns.shape}")
+        if not np.all(np.isfinite(returns)):
+            raise LeagueError("sampled returns contain a non-finite value")
+        if self.exact[entry]:
+            raise LeagueError(f"matchup {entry} is known exactly; samples would only add noise")
+        n_a, n_b = int(self.count[entry]), len(returns)
+        mean_b = returns.mean(axis=0)
+        m2_b = ((returns - mean_b) ** 2).sum(axis=0)
+        cell = (slice(None), *entry)
+        if n_a == 0:
+            mean, m2 = mean_b, m2_b
+        else:
+            # Chan, Golub & LeVeque's pairwise update: exact for any split of the samples.
+            mean_a, m2_a = self.mean[cell], self.m2[cell]
+            delta = mean_b - mean_a
+            total = n_a + n_b
+            mean = mean_a + delta * n_b / total
+            m2 = m2_a + m2_b + delta**2 * n_a * n_b / total
+        n = n_a + n_b
+        self.mean[cell] = mean
+        self.m2[cell] = m2
+        self.count[entry] = n
+        variance = m2 / (n - 1) if n > 1 else np.full(self.num_players, np.inf)
+        self.half_width[cell] = _Z95 * np.sqrt(variance / n)
+
+    def values(self) -> np.ndarray:
+        """The mean returns [N, n_0, ...] of a complete table (the meta-game's payoffs)."""
+        if not self.is_complete():
+            raise LeagueError(f"the payoff table has {int((~self.filled()).sum())} unevaluated matchups")
+        return self.mean.copy()
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays to save (an .npz without pickled objects)."""
+        return {name: getattr(self, name) for name in self.ARRAYS}
+
+    @staticmethod
+    def from_arrays(arrays: dict[str, np.ndarray], where: str) -> "PayoffTable":
+        """Rebuild a table from `to_arrays()`, checking shapes and dtypes (LeagueStateError naming `where`)."""
+        missing = [name for name in PayoffTable.ARRAYS if name not in arrays]
+        if missing:
+            raise LeagueStateError(f"{where}: payoff arrays {missing} are missing")
+        count = np.asarray(arrays["count"])
+        exact = np.asarray(arrays["exact"])
+        if count.dtype.kind != "i" or exact.dtype != np.bool_ or count.shape != exact.shape or count.ndim < 2:
+            raise LeagueStateError(f"{where}: the payoff count/exact arrays are malformed")
+        table = PayoffTable(count.ndim, count.shape)
+        for name in ("mean", "half_width", "m2"):
+            array = np.asarray(arrays[name])
+            if array.shape != (count.ndim, *count.shape) or array.dtype.kind != "f":
+                raise LeagueStateError(f"{where}: payoff array {name!r} has shape {array.shape}, expected "
+                                       f"{(count.ndim, *count.shape)}")
+            setattr(table, name, array.astype(np.float64))
+        table.count = count.astype(np.int64)
+        table.exact = exact.astype(bool)
+        return table
+
+    def equals(self, other: "PayoffTable") -> bool:
+        """Bit-for-bit equality of every array (NaN equal to NaN)."""
+        return self.sizes == other.sizes and all(
+            np.array_equal(getattr(self, name), getattr(other, name), equal_nan=getattr(self, name).dtype.kind == "f")
+            for name in self.ARRAYS
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """Sizes and how many entries are exact, sampled or missing."""
+        filled = self.filled()
+        return {
+            "sizes": list(self.sizes),
+            "exact": int(self.exact.sum()),
+            "sampled": int((self.count > 0).sum()),
+            "missing": int((~filled).sum()),
+            "max_half_width": float(np.nanmax(self.half_width)) if filled.any() else math.nan,
+        }

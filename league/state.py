@@ -1,0 +1,436 @@
+"""The on-disk state of a league: written atomically after every generation, loaded with full checks.
+
+A league directory holds::
+
+    config.yaml            the resolved config (every key, defaults included)
+    state.json             populations (metadata), counters, RNG state, meta-strategy, file checksums
+    members/<id>.json      one frozen policy per member, written once when the member joins
+    payoffs/<version>.npz  the payoff table's arrays (numpy, loaded without pickle)
+    history.jsonl          one line per generation (exploitability, wall time, meta-strategy, ...)
+
+Every file is written to a temporary file in the same directory, fsync'ed and renamed over its
+target (`os.replace` is atomic), so a reader sees the old file or the new one, never a mix.
+Members and payoff arrays get new names when they change, and `state.json`, which names them
+with their SHA-256, is replaced last: until it is, the previous state stays complete. The history
+is an append-only log (rewriting it every generation would cost O(generations^2)); `state.json`
+records how many of its lines belong to the state, and lines after those (a run killed between
+the two writes) are dropped on resume. Loading checks every file and checksum before anything is
+written, so a corrupt directory raises `LeagueStateError` and is left untouched.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from league.errors import LeagueStateError
+from league.payoffs import PayoffTable
+from league.population import Member, Population
+
+STATE_FORMAT = "marl.league_state/1"
+MEMBER_FORMAT = "marl.league_member/1"
+STATE_FILE = "state.json"
+CONFIG_FILE = "config.yaml"
+HISTORY_FILE = "history.jsonl"
+MEMBERS_DIR = "members"
+PAYOFFS_DIR = "payoffs"
+STATUSES = ("running", "finished")
+
+
+# --- atomic file primitives ---------------------------------------------------------------------
+
+
+def _fsync_directory(directory: Path) -> None:
+    # The rename itself must reach the disk too, or a crash can bring back the old name.
+    try:
+        handle = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(handle)
+    except OSError:
+        pass
+    finally:
+        os.close(handle)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write `data` to `path` via a temporary file in the same directory, fsync and os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        if os.path.exists(temp):
+            os.unlink(temp)
+        raise
+    _fsync_directory(path.parent)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """`atomic_write_bytes` for UTF-8 text."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _dumps(document: Any) -> str:
+    # allow_nan=False: a NaN in the state is a bug to surface, not a non-JSON token to write.
+    return json.dumps(document, allow_nan=False, separators=(",", ":"))
+
+
+# --- the state ------------------------------------------------------------------------------------
+
+
+@dataclass
+class LeagueState:
+    """Everything a league needs to continue: populations, payoffs, meta-strategy, RNG, counters, history."""
+
+    generation: int
+    seat_population: list[int]
+    populations: list[Population]
+    payoffs: PayoffTable
+    meta_strategy: list[list[float]]
+    rng_state: dict[str, Any]
+    history: list[dict[str, Any]]
+    counters: dict[str, Any] = field(default_factory=dict)
+    status: str = "running"
+    stop_reason: str | None = None
+    payoffs_version: int = 0
+
+
+class LeagueDirectory:
+    """A league's output directory: creates it, saves states into it, loads and checks them."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self._member_files: dict[str, tuple[str, str]] = {}  # member id -> (file name, sha256)
+        self._payoff_file: tuple[int, str, str] | None = None  # (version, file name, sha256)
+        self._history_lines = 0
+        # Running SHA-256 of the recorded history lines, so that an edited line is caught on load.
+        self._history_hash = hashlib.sha256()
+
+    @property
+    def state_file(self) -> Path:
+        """Path of state.json."""
+        return self.path / STATE_FILE
+
+    @property
+    def config_file(self) -> Path:
+        """Path of config.yaml."""
+        return self.path / CONFIG_FILE
+
+    def is_league(self) -> bool:
+        """True when the directory holds a league state file."""
+        return self.state_file.is_file()
+
+    # --- creating ---------------------------------------------------------------------------
+
+    def create(self, config_yaml: str) -> None:
+        """Claim a new or empty directory for a league and write its resolved config."""
+        if self.path.exists():
+            if not self.path.is_dir():
+                raise LeagueStateError(f"{self.path} exists and is not a directory")
+            if self.is_league():
+                raise LeagueStateError(
+                    f"{self.path} already holds a league; continue it with `marl league resume {self.path}`"
+                )
+            # A start that died before its first state left only config.yaml: that may be reclaimed.
+            if any(entry.name != CONFIG_FILE for entry in self.path.iterdir()):
+                raise LeagueStateError(f"{self.path} is not empty; a new league needs a new or empty directory")
+        self.path.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.config_file, config_yaml)
+
+    def write_config(self, config_yaml: str) -> None:
+        """Replace the resolved config (when a resume extends the number of generations)."""
+        atomic_write_text(self.config_file, config_yaml)
+
+    def read_config_text(self) -> str:
+        """The text of config.yaml (LeagueStateError if absent or unreadable)."""
+        try:
+            return self.config_file.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise LeagueStateError(f"{self.path} is not a league directory (no {CONFIG_FILE})") from None
+        except (OSError, UnicodeDecodeError) as error:
+            raise LeagueStateError(f"cannot read {self.config_file}: {error}") from None
+
+    # --- saving -------------------------------------------------------------------------------
+
+    def save(self, state: LeagueState) -> None:
+        """Write the state: new member files, new payoff arrays, new history lines, then state.json."""
+        members_dir = self.path / MEMBERS_DIR
+        for population in state.populations:
+            for member in population:
+                if member.id in self._member_files:
+                    continue
+                document = {"format": MEMBER_FORMAT, "id": member.id, "population": member.population,
+                            "policy": member.policy}
+                data = _dumps(document).encode("utf-8")
+                name = f"{member.id}.json"
+                atomic_write_bytes(members_dir / name, data)
+                self._member_files[member.id] = (name, _sha256(data))
+
+        if self._payoff_file is None or self._payoff_file[0] != state.payoffs_version:
+            buffer = io.BytesIO()
+            np.savez(buffer, **state.payoffs.to_arrays())
+            data = buffer.getvalue()
+            name = f"payoffs-{state.payoffs_version:06d}.npz"
+            atomic_write_bytes(self.path / PAYOFFS_DIR / name, data)
+            previous = self._payoff_file
+            self._payoff_file = (state.payoffs_version, name, _sha256(data))
+        else:
+            previous = None
+
+        if len(state.history) > self._history_lines:
+            lines = "".join(_dumps(entry) + "\n" for entry in state.history[self._history_lines :])
+            with open(self.path / HISTORY_FILE, "a", encoding="utf-8") as stream:
+                stream.write(lines)
+                stream.flush()
+                os.fsync(stream.fileno())
+            self._history_hash.update(lines.encode("utf-8"))
+            self._history_lines = len(state.history)
+
+        assert self._payoff_file is not None
+        document = {
+            "format": STATE_FORMAT,
+            "generation": state.generation,
+            "status": state.status,
+            "stop_reason": state.stop_reason,
+            "seat_population": list(state.seat_population),
+            "populations": [
+                {
+                    **population.metadata(),
+                    "files": {m.id: {"file": self._member_files[m.id][0], "sha256": self._member_files[m.id][1]}
+                              for m in population},
+                }
+                for population in state.populations
+            ],
+            "payoffs": {"version": state.payoffs_version, "file": self._payoff_file[1], "sha256": self._payoff_file[2]},
+            "meta_strategy": state.meta_strategy,
+            "rng_state": state.rng_state,
+            "counters": state.counters,
+            "history_length": len(state.history),
+            "history_sha256": self._history_hash.hexdigest(),
+        }
+        atomic_write_text(self.state_file, _dumps(document))
+        # Only now is the previous payoff file unreferenced.
+        if previous is not None and previous[1] != self._payoff_file[1]:
+            try:
+                (self.path / PAYOFFS_DIR / previous[1]).unlink()
+            except FileNotFoundError:
+                pass
+
+    # --- loading ------------------------------------------------------------------------------
+
+    def load(self) -> LeagueState:
+        """Read and check the whole state (members, payoffs, history); writes nothing."""
+        if not self.path.exists():
+            raise LeagueStateError(f"{self.path} does not exist")
+        if not self.path.is_dir():
+            raise LeagueStateError(f"{self.path} is not a directory")
+        if not self.is_league():
+            raise LeagueStateError(f"{self.path} is not a league directory (no {STATE_FILE})")
+        where = str(self.state_file)
+        try:
+            raw = self.state_file.read_bytes()
+            document = json.loads(raw.decode("utf-8"))
+        except (OSError, UnicodeDecodeError) as error:
+            raise LeagueStateError(f"cannot read league state {where}: {error}") from None
+        except json.JSONDecodeError as error:
+            raise LeagueStateError(
+                f"league state {where} is truncated or corrupt (invalid JSON at line {error.lineno}, "
+                f"column {error.colno}: {error.msg})"
+            ) from None
+        if not isinstance(document, dict) or document.get("format") != STATE_FORMAT:
+            found = document.get("format") if isinstance(document, dict) else type(document).__name__
+            raise LeagueStateError(f"{where} is not a {STATE_FORMAT} file (format: {found!r})")
+        expected = {
+            "generation": int,
+            "status": str,
+            "seat_population": list,
+            "populations": list,
+            "payoffs": dict,
+            "meta_strategy": list,
+            "rng_state": dict,
+            "counters": dict,
+            "history_length": int,
+        }
+        for key, kind in expected.items():
+            if not isinstance(document.get(key), kind) or isinstance(document.get(key), bool):
+                raise LeagueStateError(f"{where}: field {key!r} is missing or not a {kind.__name__}")
+        if document["status"] not in STATUSES:
+            raise LeagueStateError(f"{where}: unknown status {document['status']!r}")
+
+        member_files: dict[str, tuple[str, str]] = {}
+        populations = []
+        for position, data in enumerate(document["populations"]):
+            if not isinstance(data, dict) or not isinstance(data.get("members"), list) or not isinstance(
+                data.get("files"), dict
+            ) or not isinstance(data.get("seats"), list) or data.get("index") != position:
+                raise LeagueStateError(f"{where}: population {position} is malformed")
+            members = []
+            for meta in data["members"]:
+                member_id = meta.get("id") if isinstance(meta, dict) else None
+                entry = data["files"].get(member_id) if isinstance(member_id, str) else None
+                if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
+                    raise LeagueStateError(f"{where}: no policy file recorded for member {member_id!r}")
+                policy = self._read_member(entry["file"], entry.get("sha256"), member_id, position)
+                members.append(Member.from_metadata(meta, policy, where))
+                member_files[member_id] = (entry["file"], entry["sha256"])
+            population = Population(position, tuple(data["seats"]))
+            for member in members:
+                try:
+                    population.add(member)
+                except Exception as error:
+                    raise LeagueStateError(f"{where}: {error}") from None
+            populations.append(population)
+
+        seat_population = document["seat_population"]
+        if not seat_population or any(
+            not isinstance(p, int) or isinstance(p, bool) or not 0 <= p < len(populations) for p in seat_population
+        ):
+            raise LeagueStateError(f"{where}: seat_population {seat_population!r} does not name the populations")
+
+        payoff_entry = document["payoffs"]
+        if not isinstance(payoff_entry.get("file"), str) or not isinstance(payoff_entry.get("version"), int):
+            raise LeagueStateError(f"{where}: the payoff table entry is malformed")
+        payoffs = self._read_payoffs(payoff_entry["file"], payoff_entry.get("sha256"))
+        sizes = tuple(len(populations[p]) for p in seat_population)
+        if payoffs.sizes != sizes:
+            raise LeagueStateError(
+                f"{where}: the payoff table has sizes {payoffs.sizes} but the populations have {sizes}"
+            )
+
+        history, history_hash = self._read_history(document["history_length"])
+        if history_hash.hexdigest() != document.get("history_sha256"):
+            raise LeagueStateError(f"history file {self.path / HISTORY_FILE} does not match the state (checksum mismatch)")
+        try:
+            generator = np.random.default_rng()
+            generator.bit_generator.state = document["rng_state"]
+        except (TypeError, ValueError, KeyError) as error:
+            raise LeagueStateError(f"{where}: the RNG state is malformed ({error})") from None
+
+        meta = document["meta_strategy"]
+        if len(meta) != len(populations) or any(
+            not isinstance(m, list) or len(m) != len(populations[i]) for i, m in enumerate(meta)
+        ):
+            raise LeagueStateError(f"{where}: the meta-strategy does not match the populations")
+
+        self._member_files = member_files
+        self._payoff_file = (payoff_entry["version"], payoff_entry["file"], payoff_entry["sha256"])
+        self._history_lines = len(history)
+        self._history_hash = history_hash
+        return LeagueState(
+            generation=document["generation"],
+            seat_population=list(seat_population),
+            populations=populations,
+            payoffs=payoffs,
+            meta_strategy=meta,
+            rng_state=document["rng_state"],
+            history=history,
+            counters=document["counters"],
+            status=document["status"],
+            stop_reason=document.get("stop_reason"),
+            payoffs_version=payoff_entry["version"],
+        )
+
+    def _read_checked(self, relative: Path, sha256: Any, what: str) -> bytes:
+        path = self.path / relative
+        if relative.is_absolute() or ".." in relative.parts:
+            raise LeagueStateError(f"{self.state_file}: {what} file name {str(relative)!r} leaves the league directory")
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise LeagueStateError(f"{what} file {path} is missing") from None
+        except OSError as error:
+            raise LeagueStateError(f"cannot read {what} file {path}: {error}") from None
+        if not isinstance(sha256, str) or _sha256(data) != sha256:
+            raise LeagueStateError(f"{what} file {path} is truncated or corrupt (checksum mismatch)")
+        return data
+
+    def _read_member(self, name: str, sha256: Any, member_id: Any, population: int) -> Any:
+        data = self._read_checked(Path(MEMBERS_DIR) / name, sha256, "member")
+        try:
+            document = json.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise LeagueStateError(f"member file {self.path / MEMBERS_DIR / name} is corrupt ({error})") from None
+        if (
+            not isinstance(document, dict)
+            or document.get("format") != MEMBER_FORMAT
+            or document.get("id") != member_id
+            or document.get("population") != population
+            or "policy" not in document
+        ):
+            raise LeagueStateError(f"member file {self.path / MEMBERS_DIR / name} does not hold member {member_id!r}")
+        return document["policy"]
+
+    def _read_payoffs(self, name: str, sha256: Any) -> PayoffTable:
+        data = self._read_checked(Path(PAYOFFS_DIR) / name, sha256, "payoff")
+        where = str(self.path / PAYOFFS_DIR / name)
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as archive:
+                arrays = {key: archive[key] for key in archive.files}
+        except (ValueError, OSError, EOFError) as error:
+            raise LeagueStateError(f"payoff file {where} is corrupt ({error})") from None
+        return PayoffTable.from_arrays(arrays, where)
+
+    def _read_history(self, length: int) -> tuple[list[dict[str, Any]], Any]:
+        path = self.path / HISTORY_FILE
+        digest = hashlib.sha256()
+        if length == 0:
+            return [], digest
+        try:
+            with open(path, "rb") as stream:
+                lines = []
+                for _ in range(length):
+                    line = stream.readline()
+                    if not line.endswith(b"\n"):
+                        break
+                    lines.append(line)
+        except FileNotFoundError:
+            raise LeagueStateError(f"history file {path} is missing") from None
+        except OSError as error:
+            raise LeagueStateError(f"cannot read history file {path}: {error}") from None
+        if len(lines) < length:
+            raise LeagueStateError(f"history file {path} has {len(lines)} complete lines, the state records {length}")
+        history = []
+        for number, line in enumerate(lines):
+            digest.update(line)
+            try:
+                entry = json.loads(line.decode("utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError):
+                raise LeagueStateError(f"history file {path} is corrupt at line {number + 1}") from None
+            if not isinstance(entry, dict) or entry.get("generation") != number:
+                raise LeagueStateError(f"history file {path}: line {number + 1} is not generation {number}")
+            history.append(entry)
+        return history, digest
+
+    def drop_unrecorded_history(self) -> None:
+        """Cut history.jsonl back to the lines the loaded state records (after a kill between writes)."""
+        path = self.path / HISTORY_FILE
+        if not path.exists():
+            return
+        with open(path, "rb") as stream:
+            size = 0
+            for _ in range(self._history_lines):
+                size += len(stream.readline())
+        if path.stat().st_size != size:
+            with open(path, "r+b") as stream:
+                stream.truncate(size)
+                stream.flush()
+                os.fsync(stream.fileno())

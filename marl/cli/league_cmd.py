@@ -1,0 +1,347 @@
+"""`marl league`: run a PSRO / fictitious self-play league, resume a killed one, show its status, report it.
+
+    marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn
+    marl league resume runs/kuhn
+    marl league status runs/kuhn --json
+    marl league report runs/kuhn
+
+A run prints the meta-strategy's exploitability after every generation (and shows it on a
+progress bar on stderr); the state is saved atomically after every generation, so a run that
+is killed loses at most the generation in progress and `resume` finishes it exactly as an
+uninterrupted run would have. Bad input (a config key, a directory that is not a league, a
+corrupt state file) is one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from marl.cli.output import emit, table
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+    return value
+
+
+def register(sub: Any) -> None:
+    """Add `marl league run|resume|status|report`."""
+    league_parser = sub.add_parser(
+        "league",
+        help="run, resume and inspect PSRO / fictitious self-play leagues",
+        description="Population-based training with exact meta-game payoffs. "
+        "Example: marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn",
+    )
+    league_sub = league_parser.add_subparsers(
+        dest="league_command", metavar="SUBCOMMAND", parser_class=type(league_parser)
+    )
+    league_sub.required = True
+
+    p = league_sub.add_parser(
+        "run",
+        help="start a league from a YAML config",
+        description="Start a league and run it to the end, saving its state after every generation. "
+        "Example: marl league run configs/league/rps_fsp.yaml --out runs/rps --seed 1",
+    )
+    p.add_argument("config", metavar="CONFIG", help="YAML file of overrides (see league.config)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: league.out of the config)")
+    p.add_argument("--generations", type=_non_negative, metavar="N", help="number of generations (overrides the config)")
+    p.add_argument("--seed", type=_non_negative, metavar="S", help="random seed (overrides the config)")
+    p.add_argument("--every", type=_positive, default=1, metavar="K", help="print every K-th generation (default 1)")
+    p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
+    p.set_defaults(handler=_run)
+
+    p = league_sub.add_parser(
+        "resume",
+        help="continue a league that was stopped or killed",
+        description="Continue the league in DIR from its last saved generation; with a fixed seed the "
+        "result is identical to an uninterrupted run. Example: marl league resume runs/kuhn --generations 40",
+    )
+    p.add_argument("directory", metavar="DIR")
+    p.add_argument("--generations", type=_non_negative, metavar="N", help="raise the total number of generations")
+    p.add_argument("--every", type=_positive, default=1, metavar="K", help="print every K-th generation (default 1)")
+    p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
+    p.set_defaults(handler=_resume)
+
+    p = league_sub.add_parser(
+        "status",
+        help="show where a league stands",
+        description="Generation, exploitability, populations and payoff table of the league in DIR "
+        "(reads and checks the state; writes nothing). Example: marl league status runs/kuhn --json",
+    )
+    p.add_argument("directory", metavar="DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(handler=_status)
+
+    p = league_sub.add_parser(
+        "report",
+        help="plot a league's exploitability and write a markdown page",
+        description="Write exploitability-vs-generation and exploitability-vs-time PNGs and report.md "
+        "into DIR/report (or --out). Example: marl league report runs/kuhn",
+    )
+    p.add_argument("directory", metavar="DIR")
+    p.add_argument("--out", metavar="REPORT_DIR", help="where to write the report (default DIR/report)")
+    p.add_argument("--json", action="store_true", help="print the written files as JSON")
+    p.set_defaults(handler=_report)
+
+
+# --- printing ---------------------------------------------------------------------------------------
+
+
+def _line(entry: dict[str, Any], generations: int) -> str:
+    sizes = ",".join(str(s) for s in entry["population_sizes"])
+    return (
+        f"generation {entry['generation']:>{len(str(generations))}}/{generations}  "
+        f"exploitability {entry['exploitability']:.6e}  NashConv {entry['nash_conv']:.6e}  "
+        f"members {sizes}  {entry['wall_time']:.3f} s"
+    )
+
+
+def _drive(league: Any, args: argparse.Namespace) -> int:
+    """Run `league` to the end with per-generation lines and a progress bar; print the summary."""
+    from tqdm import tqdm
+
+    total = league.config.league.generations
+    quiet = args.json
+    every = getattr(args, "every", 1)
+    if not quiet and league.history and not league.finished:
+        sys.stdout.write(_line(league.history[-1], total) + "\n")
+    # disable=None: the bar is drawn on a terminal only, so logs and pipes get the lines alone.
+    bar = tqdm(total=total, initial=min(league.generation, total), file=sys.stderr, unit="gen",
+               desc="league", dynamic_ncols=True, leave=False, disable=None)
+    if league.history:
+        bar.set_postfix_str(f"exploitability={league.history[-1]['exploitability']:.3e}")
+
+    def progress(_: Any, entry: dict[str, Any]) -> None:
+        bar.update(1)
+        bar.set_postfix_str(f"exploitability={entry['exploitability']:.3e}")
+        if not quiet and (entry["generation"] % every == 0 or league.finished):
+            bar.write(_line(entry, total), file=sys.stdout)
+
+    try:
+        league.run(progress)
+    except KeyboardInterrupt:
+        bar.close()
+        where = f"; continue with `marl league resume {league.path}`" if league.path is not None else ""
+        sys.stderr.write(f"marl: league stopped at generation {league.generation}{where}\n")
+        raise
+    bar.close()
+    summary = league.summary()
+    document = {**summary, "history": [_brief(e) for e in league.history]}
+    emit(document, _summary_text(summary), args.json)
+    return 0
+
+
+def _brief(entry: dict[str, Any]) -> dict[str, Any]:
+    keys = ("generation", "wall_time", "exploitability", "nash_conv", "population_sizes")
+    return {k: entry[k] for k in keys}
+
+
+def _summary_text(summary: dict[str, Any]) -> str:
+    sizes = ", ".join(str(s) for s in summary["population_sizes"])
+    reason = {"generations": "ran all generations", "target_exploitability": "reached the target exploitability",
+              None: "not finished"}.get(summary["stop_reason"], summary["stop_reason"])
+    lines = [
+        f"{summary['game']}: {summary['meta_solver']} meta-solver, {summary['oracle']} oracle, seed {summary['seed']}",
+        f"status: {summary['status']} ({reason}) at generation {summary['generation']}/{summary['generations']}",
+        f"exploitability {summary['exploitability']:.6e} (NashConv {summary['nash_conv']:.6e}) "
+        f"after {summary['wall_time']:.3f} s",
+        f"members per population: {sizes}",
+    ]
+    if summary["out"]:
+        lines.append(f"league directory: {summary['out']}")
+    return "\n".join(lines)
+
+
+# --- handlers ------------------------------------------------------------------------------------------
+
+
+def _run(args: argparse.Namespace) -> int:
+    from league.config import load_config, with_overrides
+    from league.errors import LeagueError
+    from league.loop import League
+
+    config = load_config(args.config)
+    overrides: dict[str, Any] = {}
+    if args.generations is not None:
+        overrides["league.generations"] = args.generations
+    if args.seed is not None:
+        overrides["league.seed"] = args.seed
+    if args.out is not None:
+        overrides["league.out"] = args.out
+    if overrides:
+        config = with_overrides(config, overrides)
+    if config.league.out is None:
+        raise LeagueError(f"{args.config}: no output directory; give --out DIR or set league.out")
+    league = League.create(config, config.league.out)
+    return _drive(league, args)
+
+
+def _resume(args: argparse.Namespace) -> int:
+    from league.loop import League
+
+    league = League.resume(args.directory, generations=args.generations)
+    if not args.json:
+        if league.finished:
+            sys.stdout.write(f"{args.directory}: the league is already finished\n")
+        else:
+            sys.stdout.write(
+                f"resuming {args.directory} after generation {league.generation}/{league.config.league.generations}\n"
+            )
+    return _drive(league, args)
+
+
+def _status(args: argparse.Namespace) -> int:
+    from league.loop import load
+
+    league = load(args.directory)
+    summary = league.summary()
+    document = {**summary, "history_length": len(league.history), "history": [_brief(e) for e in league.history]}
+    rows = [
+        (e["generation"], e["exploitability"], e["nash_conv"], ",".join(map(str, e["population_sizes"])), e["wall_time"])
+        for e in league.history[-10:]
+    ]
+    text = _summary_text(summary) + "\n\nlast generations:\n" + table(
+        ["generation", "exploitability", "NashConv", "members", "wall time (s)"], rows
+    )
+    emit(document, text, args.json)
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from league.loop import load
+
+    league = load(args.directory)
+    out = Path(args.out) if args.out else Path(args.directory) / "report"
+    written = write_report(league, out)
+    emit({"directory": str(args.directory), "files": [str(p) for p in written]},
+         "\n".join(f"wrote {p}" for p in written), args.json)
+    return 0
+
+
+def write_report(league: Any, out: Any) -> list[Any]:
+    """Write exploitability plots (PNG, matplotlib Agg) and report.md for a loaded league; returns the paths."""
+    import io
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from league.state import atomic_write_bytes, atomic_write_text
+
+    out = Path(out)
+    history = league.history
+    generations = np.array([e["generation"] for e in history], dtype=float)
+    times = np.array([e["wall_time"] for e in history], dtype=float)
+    exploitability = np.array([e["exploitability"] for e in history], dtype=float)
+    # Exact equilibria come out at +-1e-17; a log axis needs a floor, which the caption states.
+    floor = 1e-12
+    shown = np.maximum(exploitability, floor)
+    summary = league.summary()
+    title = f"{summary['game']} - {summary['meta_solver']} meta-solver, {summary['oracle']} oracle"
+    written = []
+    for name, x, label in (
+        ("exploitability_generation.png", generations, "generation"),
+        ("exploitability_time.png", times, "wall time (s)"),
+    ):
+        figure, axis = plt.subplots(figsize=(6.4, 4.0))
+        axis.plot(x, shown, marker="." if len(x) < 200 else None, linewidth=1.2)
+        axis.set_yscale("log")
+        axis.set_xlabel(label)
+        axis.set_ylabel(f"exploitability (NashConv / N), floor {floor:g}")
+        axis.set_title(title, fontsize=9)
+        axis.grid(True, which="both", alpha=0.3)
+        buffer = io.BytesIO()
+        figure.tight_layout()
+        figure.savefig(buffer, format="png", dpi=110)
+        plt.close(figure)
+        atomic_write_bytes(out / name, buffer.getvalue())
+        written.append(out / name)
+
+    step = max(1, len(history) // 25)
+    rows = [history[i] for i in range(0, len(history), step)]
+    if rows and rows[-1] is not history[-1]:
+        rows.append(history[-1])
+    lines = [
+        f"# League report: {summary['game']}",
+        "",
+        f"- meta-solver: `{summary['meta_solver']}`, oracle: `{summary['oracle']}`, seed {summary['seed']}",
+        f"- status: {summary['status']} ({summary['stop_reason']}), generation {summary['generation']}"
+        f"/{summary['generations']}",
+        f"- final exploitability: {summary['exploitability']:.6e} (NashConv {summary['nash_conv']:.6e}) "
+        f"after {summary['wall_time']:.3f} s",
+        f"- members per population: {', '.join(map(str, summary['population_sizes']))}",
+        f"- payoff table: {summary['payoffs']['exact']} exact entries, {summary['payoffs']['sampled']} sampled",
+        "",
+        "Exploitability is exact (the meta-strategy mixed by reach probability, best responses by "
+        f"OpenSpiel's C++ or the payoff tensor); values below {floor:g} are drawn at {floor:g}.",
+        "",
+        "![exploitability vs generation](exploitability_generation.png)",
+        "",
+        "![exploitability vs wall time](exploitability_time.png)",
+        "",
+        "| generation | exploitability | NashConv | members | wall time (s) |",
+        "|---:|---:|---:|---|---:|",
+    ]
+    for e in rows:
+        lines.append(
+            f"| {e['generation']} | {e['exploitability']:.4e} | {e['nash_conv']:.4e} | "
+            f"{', '.join(map(str, e['population_sizes']))} | {e['wall_time']:.3f} |"
+        )
+    lines += ["", "Final meta-strategy (weight per member):", ""]
+    for index, (members, weights) in enumerate(zip(summary["members"], summary["meta_strategy"])):
+        support = [f"{m} {w:.4f}" for m, w in zip(members, weights) if w > 1e-9]
+        lines.append(f"- population {index}: " + ", ".join(support))
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    written.append(out / "report.md")
+    return written
+
+
+# --- standalone entry point ------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m marl.cli.league_cmd ...`: the `league` subcommand alone, with marl's error handling."""
+    from marl.cli import _Parser
+
+    parser = _Parser(prog="marl", description="marl league subcommands")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    register(sub)
+    args = parser.parse_args(["league", *(sys.argv[1:] if argv is None else argv)])
+    from games.errors import GameError
+
+    try:
+        return int(args.handler(args) or 0)
+    except GameError as error:
+        sys.stderr.write(f"marl: error: {error}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("marl: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

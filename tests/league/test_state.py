@@ -1,0 +1,264 @@
+"""League state: atomic saves, exact resume after a kill, corrupt directories left untouched, configs."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from league.config import (
+    Config,
+    config_from_dict,
+    config_to_dict,
+    dump_config,
+    load_config,
+    load_config_text,
+    with_overrides,
+)
+from league.errors import LeagueConfigError, LeagueError, LeagueStateError
+from league.loop import League, load, resume
+from league.state import LeagueDirectory
+
+ROOT = Path(__file__).resolve().parents[2]
+PRESETS = ROOT / "configs" / "league"
+
+
+def _config(game: str, generations: int, **league) -> Config:
+    return config_from_dict({"league": {"game": game, "generations": generations, **league}})
+
+
+def _snapshot(league: League) -> dict:
+    """Everything that must survive a kill, minus wall-clock times."""
+    populations = []
+    for population in league.populations:
+        members = []
+        for member in population:
+            meta = member.metadata()
+            meta.pop("created_at")
+            members.append({**meta, "policy": member.policy})
+        populations.append({"seats": population.seats, "members": members})
+    history = [{k: v for k, v in entry.items() if k != "wall_time"} for entry in league.history]
+    counters = {k: v for k, v in league.counters.items() if k != "elapsed_seconds"}
+    return {
+        "generation": league.generation,
+        "status": (league.status, league.stop_reason),
+        "populations": populations,
+        "payoffs": {k: v.tolist() for k, v in league.payoffs.to_arrays().items()},
+        "meta_strategy": [m.tolist() for m in league.meta_strategy],
+        "rng": league.rng.bit_generator.state,
+        "history": history,
+        "counters": counters,
+    }
+
+
+def _files(directory: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+# --- resume equals an uninterrupted run ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "game, generations, kill_points",
+    [("openspiel/kuhn_poker", 9, (0, 1, 4, 8)), ("matrix/biased_rps", 40, (0, 7, 39))],
+)
+def test_resume_after_k_generations_ends_identical(tmp_path, game, generations, kill_points):
+    options = {"meta_solver": "uniform", "initial_policy": "first_action"} if game.startswith("matrix") else {}
+    config = _config(game, generations, **options)
+    reference = League.create(config, tmp_path / "uninterrupted").run()
+    assert reference.generation == generations
+    expected = _snapshot(reference)
+    for k in kill_points:
+        out = tmp_path / f"killed-{k}"
+        League.create(config, out).run(max_generations=k)  # the process "dies" here
+        resumed = resume(out)
+        assert _snapshot(resumed) == expected, f"resumed after {k} generations"
+        # What is on disk reloads to the same league as well.
+        assert _snapshot(load(out)) == expected
+
+
+def test_resume_drops_a_history_line_the_state_does_not_record(tmp_path):
+    config = _config("openspiel/kuhn_poker", 5)
+    expected = _snapshot(League.create(config).run())
+    out = tmp_path / "league"
+    League.create(config, out).run(max_generations=2)
+    # A kill between the history append and the state write leaves one unrecorded line.
+    with open(out / "history.jsonl", "a", encoding="utf-8") as stream:
+        stream.write('{"generation": 3, "exploitability": 0.5}\n{"generation": 4, "expl')
+    assert _snapshot(resume(out)) == expected
+    lines = (out / "history.jsonl").read_text().splitlines()
+    assert [json.loads(line)["generation"] for line in lines] == list(range(6))
+
+
+def test_resume_with_more_generations_extends_a_finished_league(tmp_path):
+    out = tmp_path / "league"
+    League.create(_config("matrix/rps", 10, meta_solver="uniform", initial_policy="first_action"), out).run()
+    extended = resume(out, generations=25)
+    reference = League.create(_config("matrix/rps", 25, meta_solver="uniform", initial_policy="first_action")).run()
+    assert extended.generation == 25
+    assert _snapshot(extended)["history"] == _snapshot(reference)["history"]
+    assert load_config(out / "config.yaml").league.generations == 25
+    with pytest.raises(LeagueError, match="shrink"):
+        League.resume(out, generations=3)
+
+
+def test_sigkill_during_a_run_then_resume(tmp_path):
+    out = tmp_path / "killed"
+    config_file = tmp_path / "fsp.yaml"
+    config_file.write_text(
+        "league:\n  game: matrix/rps\n  meta_solver: uniform\n  initial_policy: first_action\n  generations: 1000\n"
+    )
+    environment = {**os.environ, "PYTHONPATH": str(ROOT), "TQDM_DISABLE": "1"}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "marl.cli.league_cmd", "run", str(config_file), "--out", str(out)],
+        cwd=ROOT, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )
+    state = out / "state.json"
+    deadline = time.monotonic() + 60
+    try:
+        # Kill once a state exists and at least one generation after it has started.
+        while time.monotonic() < deadline and process.poll() is None:
+            if state.exists() and (out / "history.jsonl").exists() and (out / "history.jsonl").stat().st_size > 2000:
+                break
+            time.sleep(0.005)
+        assert process.poll() is None, f"the run ended before it could be killed: {process.stderr.read()!r}"
+        os.kill(process.pid, signal.SIGKILL)
+    finally:
+        process.wait(timeout=30)
+    assert process.returncode == -signal.SIGKILL
+    saved = load(out)
+    assert 0 < saved.generation < 1000
+    resumed = resume(out)
+    reference = League.create(load_config(config_file)).run()
+    assert _snapshot(resumed) == _snapshot(reference)
+
+
+# --- corrupt or foreign directories -------------------------------------------------------------------
+
+
+@pytest.fixture()
+def saved_league(tmp_path):
+    out = tmp_path / "league"
+    League.create(_config("openspiel/kuhn_poker", 3), out).run()
+    return out
+
+
+def test_truncated_state_file_is_reported_and_left_unchanged(saved_league):
+    state = saved_league / "state.json"
+    data = state.read_bytes()
+    state.write_bytes(data[: len(data) // 2])
+    before = _files(saved_league)
+    for attempt in (lambda: League.resume(saved_league), lambda: load(saved_league)):
+        with pytest.raises(LeagueStateError, match="truncated or corrupt"):
+            attempt()
+    assert _files(saved_league) == before
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda d: (d / "members" / "p1-0002.json").write_text('{"format": "marl.league_member/1"}'), "checksum"),
+        (lambda d: (d / "members" / "p0-0001.json").unlink(), "missing"),
+        (lambda d: next((d / "payoffs").glob("*.npz")).write_bytes(b"PK\x03\x04"), "checksum"),
+        (lambda d: (d / "history.jsonl").write_text((d / "history.jsonl").read_text()[:-40]), "history"),
+        (lambda d: (d / "history.jsonl").write_text((d / "history.jsonl").read_text().replace('"generation":1', '"generation":7')), "history"),
+        (lambda d: (d / "state.json").write_text('{"format": "something/else"}'), "not a marl.league_state/1"),
+        (lambda d: (d / "config.yaml").write_text("league:\n  meta_solver: nsh\n"), "league.meta_solver"),
+        (lambda d: (d / "config.yaml").write_text("league:\n  game: openspiel/leduc_poker\n"), "saved member p0-0000"),
+    ],
+)
+def test_damaged_league_raises_and_nothing_is_written(saved_league, damage, message):
+    damage(saved_league)
+    before = _files(saved_league)
+    with pytest.raises(LeagueStateError, match=message):
+        League.resume(saved_league)
+    assert _files(saved_league) == before
+
+
+def test_a_directory_that_is_not_a_league(tmp_path):
+    (tmp_path / "notes.txt").write_text("hello")
+    with pytest.raises(LeagueStateError, match="not a league directory"):
+        League.resume(tmp_path)
+    with pytest.raises(LeagueStateError, match="does not exist"):
+        LeagueDirectory(tmp_path / "absent").load()
+    assert _files(tmp_path) == {"notes.txt": b"hello"}
+    # A new league will not write into someone else's directory, nor over an existing league.
+    with pytest.raises(LeagueStateError, match="not empty"):
+        League.create(_config("matrix/rps", 1), tmp_path)
+    league_dir = tmp_path / "league"
+    League.create(_config("matrix/rps", 1), league_dir).run()
+    with pytest.raises(LeagueStateError, match="already holds a league"):
+        League.create(_config("matrix/rps", 1), league_dir)
+    # A start that died before its first state (only config.yaml written) can be started again.
+    died = tmp_path / "died"
+    died.mkdir()
+    (died / "config.yaml").write_text(dump_config(_config("matrix/rps", 1)))
+    assert League.create(_config("matrix/rps", 1), died).run().generation == 1
+
+
+def test_state_files_are_json_and_npz_only(saved_league):
+    names = {p.suffix for p in saved_league.rglob("*") if p.is_file()}
+    assert names == {".json", ".jsonl", ".npz", ".yaml"}
+    assert not list(saved_league.rglob("*.tmp"))  # no temporary file survives a save
+    state = json.loads((saved_league / "state.json").read_text())
+    assert state["format"] == "marl.league_state/1" and state["history_length"] == 4
+    with np.load(saved_league / "payoffs" / state["payoffs"]["file"], allow_pickle=False) as arrays:
+        sizes = tuple(len(p["members"]) for p in state["populations"])
+        assert arrays["count"].shape == sizes and arrays["mean"].shape == (2, *sizes)
+        assert arrays["exact"].all()
+    assert load_config(saved_league / "config.yaml") == _config("openspiel/kuhn_poker", 3)
+
+
+# --- configs -----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("league:\n  meta_solver: nsh\n", "league.meta_solver: unknown value 'nsh' (choose from nash, uniform, alpharank, prd)"),
+        ("league:\n  generations: ten\n", "league.generations: expected int, got 'ten'"),
+        ("league:\n  generations: -1\n", "league.generations: expected a value >= 0, got -1"),
+        ("league:\n  generation: 3\n", "league.generation: unknown key (valid keys: "),
+        ("leage:\n  generations: 3\n", "leage: unknown key"),
+        ("league:\n  deduplicate: 1\n", "league.deduplicate: expected bool, got 1"),
+        ("league:\n  target_exploitability: small\n", "league.target_exploitability: expected float or null, got 'small'"),
+        ("prd:\n  step: 0\n", "prd.step: expected a value > 0.0, got 0.0"),
+        ("league: [1, 2]\n", "league: expected a mapping"),
+        ("league:\n  game: matrix/rsp\n", "league.game: unknown game 'matrix/rsp'; did you mean matrix/rps"),
+        ("league:\n  game: [\n", "not valid YAML (line"),
+    ],
+)
+def test_config_errors_name_the_key_path(text, message):
+    with pytest.raises(LeagueConfigError) as error:
+        load_config_text(text, "test.yaml")
+    assert message in str(error.value)
+    assert "\n" not in str(error.value)
+
+
+def test_config_defaults_overrides_and_round_trip(tmp_path):
+    assert load_config_text("", "empty.yaml") == Config()
+    config = load_config_text("league:\n  generations: 3\n  target_exploitability: 1\nprd:\n  iterations: 7\n", "x")
+    assert config.league.generations == 3 and config.league.target_exploitability == 1.0
+    assert config.prd.iterations == 7 and config.league.meta_solver == "nash"
+    assert load_config_text(dump_config(config), "round trip") == config
+    assert with_overrides(config, {"league.seed": 9}).league.seed == 9
+    with pytest.raises(LeagueConfigError, match="league.seed: expected int"):
+        with_overrides(config, {"league.seed": "nine"})
+    assert set(config_to_dict(config)) == {"league", "nash", "prd", "alpharank"}
+    with pytest.raises(LeagueConfigError, match="no such config file"):
+        load_config(tmp_path / "absent.yaml")
+
+
+@pytest.mark.parametrize("preset", sorted(p.name for p in PRESETS.glob("*.yaml")))
+def test_every_preset_loads_and_runs_two_generations(preset, tmp_path):
+    config = with_overrides(load_config(PRESETS / preset), {"league.generations": 2})
+    league = League.create(config, tmp_path / "run").run()
+    assert league.generation <= 2 and league.finished
+    assert load(tmp_path / "run").generation == league.generation
