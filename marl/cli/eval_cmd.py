@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from marl.cli.args import positive_int
 from marl.cli.output import emit, table
 
 # Kept in step with games.nash.METHODS (a test checks it); spelled out here so that building
@@ -36,18 +37,9 @@ CFR_METHODS = ("cfr", "cfr+", "mccfr")
 # --- argument types ----------------------------------------------------------------------------------
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
 
 def _population_size(text: str) -> int:
-    value = _positive_int(text)
+    value = positive_int(text)
     if value < 2:
         raise argparse.ArgumentTypeError(f"the population size must be at least 2, got {value}")
     return value
@@ -103,7 +95,7 @@ def register(sub: Any) -> None:
     _game_source(p)
     p.add_argument("--method", choices=NASH_METHODS, default="auto", help="solver (default auto)")
     p.add_argument("--all", action="store_true", help="list every equilibrium the method can find")
-    p.add_argument("--iterations", type=_positive_int, default=None, help="iterations of the learning dynamics")
+    p.add_argument("--iterations", type=positive_int, default=None, help="iterations of the learning dynamics")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(handler=_nash)
 
@@ -171,7 +163,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--game", required=True, metavar="ID", help="an OpenSpiel game id (openspiel/...)")
     p.add_argument("--method", choices=CFR_METHODS, default="cfr+", help="solver (default cfr+)")
-    p.add_argument("--iterations", type=_positive_int, default=100, help="iterations (default 100)")
+    p.add_argument("--iterations", type=positive_int, default=100, help="iterations (default 100)")
     p.add_argument("--out", required=True, metavar="FILE", help="where to write the average policy")
     p.add_argument("--seed", type=int, default=0, help="random seed (MCCFR; default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON document")

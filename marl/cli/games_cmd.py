@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from marl.cli.args import positive_int
 from marl.cli.output import emit, table
 
 
@@ -20,15 +21,6 @@ def parse_options(pairs: list[str] | None) -> dict[str, str]:
         options[key.strip()] = value.strip()
     return options
 
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def register(sub: Any) -> None:
@@ -66,7 +58,7 @@ def register(sub: Any) -> None:
         "agent and the mean episode length. Example: marl games play matrix/rps --episodes 1000 --seed 1",
     )
     p.add_argument("game", metavar="ID")
-    p.add_argument("--episodes", type=_positive, default=10, help="number of episodes (default 10)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default 10)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="a game option (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON document")

@@ -18,27 +18,10 @@ import argparse
 import sys
 from typing import Any
 
+from marl.cli.args import non_negative_int, positive_int
 from marl.cli.output import emit, table
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
-    return value
 
 
 def register(sub: Any) -> None:
@@ -62,9 +45,9 @@ def register(sub: Any) -> None:
     )
     p.add_argument("config", metavar="CONFIG", help="YAML file of overrides (see league.config)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: league.out of the config)")
-    p.add_argument("--generations", type=_non_negative, metavar="N", help="number of generations (overrides the config)")
-    p.add_argument("--seed", type=_non_negative, metavar="S", help="random seed (overrides the config)")
-    p.add_argument("--every", type=_positive, default=1, metavar="K", help="print every K-th generation (default 1)")
+    p.add_argument("--generations", type=non_negative_int, metavar="N", help="number of generations (overrides the config)")
+    p.add_argument("--seed", type=non_negative_int, metavar="S", help="random seed (overrides the config)")
+    p.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th generation (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
     p.set_defaults(handler=_run)
 
@@ -75,8 +58,8 @@ def register(sub: Any) -> None:
         "result is identical to an uninterrupted run. Example: marl league resume runs/kuhn --generations 40",
     )
     p.add_argument("directory", metavar="DIR")
-    p.add_argument("--generations", type=_non_negative, metavar="N", help="raise the total number of generations")
-    p.add_argument("--every", type=_positive, default=1, metavar="K", help="print every K-th generation (default 1)")
+    p.add_argument("--generations", type=non_negative_int, metavar="N", help="raise the total number of generations")
+    p.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th generation (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
     p.set_defaults(handler=_resume)
 
@@ -317,31 +300,3 @@ def write_report(league: Any, out: Any) -> list[Any]:
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     written.append(out / "report.md")
     return written
-
-
-# --- standalone entry point ------------------------------------------------------------------------------
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m marl.cli.league_cmd ...`: the `league` subcommand alone, with marl's error handling."""
-    from marl.cli import _Parser
-
-    parser = _Parser(prog="marl", description="marl league subcommands")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-    register(sub)
-    args = parser.parse_args(["league", *(sys.argv[1:] if argv is None else argv)])
-    from games.errors import GameError
-
-    try:
-        return int(args.handler(args) or 0)
-    except GameError as error:
-        sys.stderr.write(f"marl: error: {error}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("marl: interrupted\n")
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

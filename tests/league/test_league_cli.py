@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from marl.cli import league_cmd
+from marl.cli import league_cmd, main
 
 ROOT = Path(__file__).resolve().parents[2]
 KUHN = ROOT / "configs" / "league" / "kuhn_psro_exact.yaml"
@@ -16,7 +16,7 @@ KUHN = ROOT / "configs" / "league" / "kuhn_psro_exact.yaml"
 
 def cli(capsys, *argv: str) -> tuple[int, str, str]:
     """Run `marl league ...` in-process; (exit code, stdout, stderr)."""
-    code = league_cmd.main(list(argv))
+    code = main(["league", *argv])
     captured = capsys.readouterr()
     return code, captured.out, captured.err
 
@@ -125,7 +125,7 @@ def test_run_refuses_an_existing_league(capsys, tmp_path):
 
 def test_usage_errors_exit_2(capsys):
     with pytest.raises(SystemExit) as exit_info:
-        league_cmd.main(["run", "x.yaml", "--generations", "ten"])
+        main(["league", "run", "x.yaml", "--generations", "ten"])
     assert exit_info.value.code == 2
     assert "expected a non-negative integer" in capsys.readouterr().err
 

@@ -117,7 +117,7 @@ def test_sigkill_during_a_run_then_resume(tmp_path):
     )
     environment = {**os.environ, "PYTHONPATH": str(ROOT), "TQDM_DISABLE": "1"}
     process = subprocess.Popen(
-        [sys.executable, "-m", "marl.cli.league_cmd", "run", str(config_file), "--out", str(out)],
+        [sys.executable, "-m", "marl.cli", "league", "run", str(config_file), "--out", str(out)],
         cwd=ROOT, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )
     state = out / "state.json"
