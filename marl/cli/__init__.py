@@ -17,6 +17,7 @@ EPILOG = """examples:
   marl eval nash --game matrix/battle_of_sexes --all
   marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json
   marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn
+  marl train configs/train/ppo_cartpole.yaml --out runs/ppo_cartpole
 """
 
 
@@ -30,7 +31,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every subcommand registered."""
-    from marl.cli import eval_cmd, games_cmd, league_cmd
+    from marl.cli import eval_cmd, games_cmd, league_cmd, train_cmd
 
     parser = _Parser(
         prog="marl",
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     games_cmd.register(sub)
     eval_cmd.register(sub)
     league_cmd.register(sub)
+    train_cmd.register(sub)
     return parser
 
 

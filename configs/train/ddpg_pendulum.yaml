@@ -1,0 +1,15 @@
+# DDPG (A13.184) on Pendulum-v1 with Gaussian exploration noise (0.1 of the action half-range),
+# a 100k replay and learning rates of 1e-3 (after CleanRL's ddpg_continuous_action).
+train:
+  game: gym/Pendulum-v1
+  learner: ddpg
+  learner_config:
+    buffer_size: 100000
+    learning_starts: 1000
+    actor_learning_rate: 1.0e-3
+    critic_learning_rate: 1.0e-3
+  num_env_steps: 20000
+  eval_every: 2000
+  eval_episodes: 5
+  checkpoint_every: 5000
+  out: runs/train/ddpg_pendulum

@@ -1,0 +1,198 @@
+"""Learners by name: ``"ppo"`` -> (module, learner class, config class), imported only when asked for.
+
+`build_learner` turns a name and a mapping of config overrides (from YAML) into a Learner:
+it builds the learner's config dataclass with strict validation (`marl.config.from_dict`:
+unknown keys and wrong types are rejected with the key's path) and calls the uniform
+constructor ``Learner(config, observation_space, action_space, seed)``.
+
+Tabular learners are the exception: their constructor takes only a `TabularConfig`, whose
+``num_actions`` comes from the game's (Discrete) action space — a config may not set it. They
+draw no random numbers of their own (the collector's generator picks the ε-greedy actions), so
+they need no seed.
+
+Key paths. `key_path` names the config section that holds both keys, ``learner`` and
+``learner_config``: with ``key_path="train"`` an unknown name is reported as
+``"train.learner: unknown learner 'dqnn' (choose from ...)"`` and a bad value as
+``"train.learner_config.lr: expected float, got 'fast'"``.
+
+A learner whose module is not part of this installation (yet) is listed but raises
+``ConfigError("... learner 'x' is not available ...")`` when used; `available_learners()` says
+which can be built. `register_learner` adds a learner class under a new name (plugins, tests).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import importlib
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from marl.errors import ConfigError
+
+__all__ = [
+    "LearnerEntry",
+    "available_learners",
+    "build_learner",
+    "learner_config",
+    "learner_names",
+    "register_learner",
+    "resolve",
+    "unregister_learner",
+]
+
+
+@dataclass(frozen=True)
+class LearnerEntry:
+    """Where a learner lives: its module and class names (imported lazily), or the classes themselves."""
+
+    module: str
+    learner_class: str
+    config_class: str
+    tabular: bool = False  # constructor takes TabularConfig(num_actions=...) only
+    classes: tuple[type, type] | None = None  # set by register_learner: no import needed
+
+
+_LEARNERS: dict[str, LearnerEntry] = {
+    "tabular_q": LearnerEntry("marl.learners.tabular", "TabularQLearning", "TabularConfig", tabular=True),
+    "sarsa": LearnerEntry("marl.learners.tabular", "SARSA", "TabularConfig", tabular=True),
+    "expected_sarsa": LearnerEntry("marl.learners.tabular", "ExpectedSARSA", "TabularConfig", tabular=True),
+    "dqn": LearnerEntry("marl.learners.dqn", "DQN", "DQNConfig"),
+    "reinforce": LearnerEntry("marl.learners.pg", "Reinforce", "ReinforceConfig"),
+    "a2c": LearnerEntry("marl.learners.pg", "A2C", "A2CConfig"),
+    "ppo": LearnerEntry("marl.learners.ppo", "PPO", "PPOConfig"),
+    "ddpg": LearnerEntry("marl.learners.ddpg", "DDPG", "DDPGConfig"),
+    "td3": LearnerEntry("marl.learners.td3", "TD3", "TD3Config"),
+    "sac": LearnerEntry("marl.learners.sac", "SAC", "SACConfig"),
+}
+
+# Config fields a tabular config takes from the game rather than from the user.
+_TABULAR_DERIVED = ("num_actions",)
+
+
+def learner_names() -> list[str]:
+    """Every registered learner name, available or not."""
+    return list(_LEARNERS)
+
+
+def register_learner(name: str, learner_class: type, config_class: type, *, tabular: bool = False) -> None:
+    """Register `learner_class` (built from a `config_class` dataclass) under `name`; replaces an existing entry."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"a learner name must be a non-empty string, got {name!r}")
+    if not dataclasses.is_dataclass(config_class):
+        raise ConfigError(f"learner {name!r}: config class {config_class!r} is not a dataclass")
+    _LEARNERS[name] = LearnerEntry(
+        learner_class.__module__, learner_class.__name__, config_class.__name__, tabular, (learner_class, config_class)
+    )
+
+
+def unregister_learner(name: str) -> None:
+    """Remove `name` from the registry (the inverse of `register_learner`)."""
+    _LEARNERS.pop(name, None)
+
+
+def _entry(name: Any, key_path: str) -> LearnerEntry:
+    where = f"{key_path}.learner" if key_path else "learner"
+    if not isinstance(name, str):
+        raise ConfigError(f"{where}: expected str, got {name!r}")
+    entry = _LEARNERS.get(name)
+    if entry is None:
+        close = difflib.get_close_matches(name, list(_LEARNERS), n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"{where}: unknown learner {name!r} (choose from {', '.join(_LEARNERS)}){hint}")
+    return entry
+
+
+def resolve(name: str, key_path: str = "") -> tuple[type, type, LearnerEntry]:
+    """``(learner class, config class, entry)`` of learner `name`, importing its module now."""
+    entry = _entry(name, key_path)
+    if entry.classes is not None:
+        return entry.classes[0], entry.classes[1], entry
+    where = f"{key_path}.learner" if key_path else "learner"
+    try:
+        module = importlib.import_module(entry.module)
+    except ModuleNotFoundError as error:
+        # Only the learner's own module missing means "not available"; a missing dependency
+        # inside it is a broken installation and should surface as itself.
+        if error.name is not None and entry.module.startswith(error.name):
+            raise ConfigError(
+                f"{where}: learner {name!r} is not available ({entry.module} is not part of this installation)"
+            ) from None
+        raise
+    try:
+        learner_class = getattr(module, entry.learner_class)
+        config_class = getattr(module, entry.config_class)
+    except AttributeError as error:
+        raise ConfigError(f"{where}: learner {name!r} is not available ({error})") from None
+    return learner_class, config_class, entry
+
+
+def available_learners() -> list[str]:
+    """The registered learners that can be built in this installation."""
+    out = []
+    for name in _LEARNERS:
+        try:
+            resolve(name)
+        except ConfigError:
+            continue
+        out.append(name)
+    return out
+
+
+def _mapping(overrides: Any, where: str) -> dict[str, Any]:
+    if overrides is None:
+        return {}
+    if not isinstance(overrides, Mapping):
+        raise ConfigError(f"{where}: expected a mapping of keys to values, got {overrides!r}")
+    return dict(overrides)
+
+
+def learner_config(
+    name: str, config_overrides: Mapping[str, Any] | None, key_path: str = "", *, num_actions: int | None = None
+) -> Any:
+    """The config dataclass of learner `name` with `config_overrides` applied and validated.
+
+    For tabular learners `num_actions` fills ``TabularConfig.num_actions`` (None while only
+    validating a config file: a placeholder is used, since the game decides it later).
+    """
+    from marl.config import from_dict
+
+    _, config_class, entry = resolve(name, key_path)
+    where = f"{key_path}.learner_config" if key_path else "learner_config"
+    overrides = _mapping(config_overrides, where)
+    if entry.tabular:
+        for derived in _TABULAR_DERIVED:
+            if derived in overrides:
+                raise ConfigError(f"{where}.{derived}: set from the game's action space; leave it out of the config")
+        overrides["num_actions"] = 1 if num_actions is None else int(num_actions)
+    return from_dict(config_class, overrides, where)
+
+
+def build_learner(
+    name: str,
+    config_overrides: Mapping[str, Any] | None,
+    observation_space: Any,
+    action_space: Any,
+    seed: int,
+    key_path: str = "",
+) -> Any:
+    """A new Learner `name` for the given spaces, its config built from `config_overrides` (errors name `key_path`)."""
+    from gymnasium import spaces
+
+    learner_class, _, entry = resolve(name, key_path)
+    where = f"{key_path}.learner" if key_path else "learner"
+    if entry.tabular:
+        if not isinstance(action_space, spaces.Discrete):
+            raise ConfigError(f"{where}: {name} needs a Discrete action space, this game has {action_space}")
+        if int(action_space.start) != 0:
+            raise ConfigError(f"{where}: {name} needs actions numbered from 0, this game's start at {action_space.start}")
+        config = learner_config(name, config_overrides, key_path, num_actions=int(action_space.n))
+        return learner_class(config)
+    config = learner_config(name, config_overrides, key_path)
+    try:
+        return learner_class(config, observation_space, action_space, int(seed))
+    except ConfigError as error:
+        raise ConfigError(
+            f"{where}: {name} cannot be built for observation space {observation_space} and action space "
+            f"{action_space}: {error}"
+        ) from None

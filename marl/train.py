@@ -1,0 +1,738 @@
+"""The training loop: collect -> observe -> update, with evaluation, metrics, checkpoints and exact resume.
+
+`train(config)` runs a `marl.config.TrainConfig` from scratch; `resume(directory)` continues a
+run that stopped or was killed (SIGKILL included) from its last checkpoint. Both return the
+run's summary (also written to ``summary.json``).
+
+The loop. ``num_envs`` copies of the game are stepped in lockstep by a
+`marl.collector.VectorCollector`; every iteration collects ``steps_per_update`` lockstep steps
+with the exploring policies, hands the transitions to the run's JointLearner (independent
+learners, one shared learner for a parameter-sharing group, and fixed opponents whose data is
+dropped) and calls ``update()`` once. Learners decide themselves when there is enough data to
+learn (``update()`` returns ``{}`` otherwise). Environment steps count every copy's steps (in
+turn-based games: moves), and the run stops once ``num_env_steps`` are done.
+
+The run directory (``train.out``) holds:
+
+- ``config.yaml``    the resolved config (written atomically at the start);
+- ``metrics.jsonl``  one JSON object per row: ``env_steps``, ``wall_time`` (seconds, summed over
+  resumed sessions), ``losses/<agent>/...`` and ``charts/<agent>/...`` (learner metrics averaged
+  over the update calls since the previous row; a shared group reports as ``shared``),
+  ``charts/<agent>/episode_return``, ``charts/episode_length``, ``charts/episodes``,
+  ``charts/env_steps_per_second``, and after an evaluation ``eval/...`` (see `Trainer.evaluate`);
+- ``tensorboard/``   the same scalars, when ``torch.utils.tensorboard`` imports (it needs the
+  tensorboard package; without it this is skipped silently);
+- ``checkpoint.pt``  the last checkpoint (`marl.checkpoint`: atomic, loaded with
+  ``weights_only=True``): every learner's ``state_dict()`` (weights, optimiser, buffers and
+  their RNGs, counters), torch's and numpy's global RNG states, the step counter, the schedule
+  of evaluations / checkpoints / rows, the partial metrics window and the config;
+- ``summary.json``   written at the end: status, steps, wall time, last evaluation.
+
+Checkpoints are episode boundaries. At every checkpoint the trainer closes its collector and
+starts a fresh one (new episodes, seeded from ``(seed, segment number)``), whether or not the
+run is ever resumed; the episodes in progress at that moment are abandoned (the learners see
+them end without a flag, which `marl.buffers` treats as a cut stream: episode ids of segment k
+start at ``k << 32``, so a new episode is never taken for the continuation of an abandoned
+one). The cost is one cut episode per env copy per checkpoint. Because the collector
+restarts there anyway, a run resumed from a checkpoint continues exactly as the uninterrupted
+run did: with deterministic learners (tabular) the final tables are bit-identical, and
+``metrics.jsonl`` is cut back to the rows written before the checkpoint, so it holds each row
+once.
+
+Divergence. A non-finite ``losses/*`` value from ``update()`` stops the run with a
+`marl.errors.MarlError` naming the metric and the step; no checkpoint is written after it, so
+``checkpoint.pt`` keeps the last good weights, and ``summary.json`` records status
+``"diverged"``.
+
+Evaluation uses the greedy policies (``policy(explore=False)``) in a separate collector whose
+seed does not change during the run, so every evaluation plays the same episodes and training
+data never depends on when evaluations happen. See `marl.config` for ``eval_opponent``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from marl.buffers import EPISODE_ID
+from marl.config import TrainConfig, apply_overrides, dump_train_config, load_yaml_text, parse_overrides
+from marl.config import train_config_from_dict, train_config_to_dict
+from marl.core import AgentID, Policy, Transitions, UniformRandomPolicy
+from marl.errors import CheckpointError, ConfigError, MarlError
+
+__all__ = ["RESUME_KEYS", "RunLearners", "Trainer", "resume", "train"]
+
+CONFIG_FILE = "config.yaml"
+METRICS_FILE = "metrics.jsonl"
+CHECKPOINT_FILE = "checkpoint.pt"
+SUMMARY_FILE = "summary.json"
+TENSORBOARD_DIR = "tensorboard"
+_CHECKPOINT_KIND = "marl-train"  # meta["kind"] of the checkpoints written here
+
+# Keys `resume` may change: how long the run is and how it reports. Everything else fixes what
+# the checkpoint holds (learners, spaces, seeds) and must stay as it was.
+RESUME_KEYS = ("num_env_steps", "eval_every", "eval_episodes", "checkpoint_every", "log_every")
+
+# Episode ids of segment k start at k << 32: learners that cut streams at episode boundaries
+# (SARSA, n-step returns, GAE) must never see an episode of a new segment continue an old one.
+_SEGMENT_ID_BITS = 32
+
+# Distinct streams of SeedSequence([seed, stream, ...]) for the run's random parts.
+_LEARNER_STREAM, _COLLECTOR_STREAM, _EVAL_STREAM = 1, 2, 3
+
+
+def _seed_int(*entropy: int) -> int:
+    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
+
+
+def _clean(value: Any) -> Any:
+    """JSON-safe: numpy scalars to Python, non-finite floats to None."""
+    if isinstance(value, Mapping):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write `text` to `path` through a synced temporary file and `os.replace`: never half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as file:
+            file.write(text)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        if os.path.exists(temp):
+            os.unlink(temp)
+        raise
+
+
+# --- the run's joint learner ---------------------------------------------------------------------
+
+
+class RunLearners:
+    """The JointLearner of a run: a parameter-sharing group and/or independent learners, plus fixed opponents."""
+
+    def __init__(self, shared: Any | None, independent: Any | None, fixed: Mapping[AgentID, Policy]) -> None:
+        """`shared` a SharedLearners, `independent` an IndependentLearners (either may be None), `fixed` opponents."""
+        self.shared = shared
+        self.independent = independent
+        self.fixed = dict(fixed)
+        self.shared_agents = list(shared.group) if shared is not None else []
+        self.independent_agents = list(independent.learners) if independent is not None else []
+        self.trained_agents = self.shared_agents + self.independent_agents
+
+    def policies(self, explore: bool = True) -> dict[AgentID, Policy]:
+        """Every agent's policy: the learners' (exploring or greedy) and the fixed opponents'."""
+        table: dict[AgentID, Policy] = dict(self.fixed)
+        if self.shared is not None:
+            table.update(self.shared.policies(explore))
+        if self.independent is not None:
+            table.update(self.independent.policies(explore))
+        return table
+
+    def observe(self, transitions: Mapping[AgentID, Transitions]) -> None:
+        """Route each agent's transitions to its learner; the fixed opponents' are dropped."""
+        if self.shared is not None:
+            self.shared.observe({a: transitions[a] for a in self.shared_agents if a in transitions})
+        if self.independent is not None:
+            self.independent.observe({a: transitions[a] for a in self.independent_agents if a in transitions})
+
+    def update(self) -> dict[str, float]:
+        """One update of every learner; keys ``"<agent or group>/<metric>"``."""
+        metrics: dict[str, float] = {}
+        if self.shared is not None:
+            metrics.update(self.shared.update())
+        if self.independent is not None:
+            metrics.update(self.independent.update())
+        return metrics
+
+    def state_dict(self) -> dict[str, Any]:
+        """The shared group's and the independent learners' states."""
+        return {
+            "shared": None if self.shared is None else self.shared.state_dict(),
+            "independent": None if self.independent is None else self.independent.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore both parts (the checkpoint must have been written for the same agents and learners)."""
+        try:
+            shared, independent = state["shared"], state["independent"]
+        except (KeyError, TypeError):
+            raise CheckpointError("the checkpoint's learner state needs 'shared' and 'independent' entries") from None
+        if (shared is None) != (self.shared is None) or (independent is None) != (self.independent is None):
+            raise CheckpointError("the checkpoint was written for a different split into shared and independent learners")
+        if self.shared is not None:
+            self.shared.load_state_dict(shared)
+        if self.independent is not None:
+            self.independent.load_state_dict(independent)
+
+
+def _learner_key(key: str) -> str:
+    """``"agent_0/losses/td_error"`` -> ``"losses/agent_0/td_error"`` (TensorBoard groups by the first part)."""
+    owner, _, rest = key.partition("/")
+    category, _, name = rest.partition("/")
+    if category in ("losses", "charts") and name:
+        return f"{category}/{owner}/{name}"
+    return f"charts/{owner}/{rest or owner}"
+
+
+def _flat_obs_space(space: Any, extra: int) -> Any:
+    """The Box an id-appended observation lives in: the flattened observation plus `extra` one-hot entries."""
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Dict) and "observation" in space.spaces:
+        space = space.spaces["observation"]
+    if isinstance(space, spaces.Discrete):
+        size = 1  # flattened, a Discrete observation is its index
+    elif space.shape is not None:
+        size = int(np.prod(space.shape))
+    else:
+        raise ConfigError(f"train.parameter_sharing: cannot append agent ids to observations from {space}")
+    return spaces.Box(low=-np.inf, high=np.inf, shape=(size + extra,), dtype=np.float32)
+
+
+# --- the trainer -----------------------------------------------------------------------------------
+
+
+class Trainer:
+    """One training run in one directory: build with `create` or `resume_from`, then `run`."""
+
+    def __init__(self, config: TrainConfig, out: Path) -> None:
+        """Build the game, the learners and the (empty) schedule for `config`, writing into `out`."""
+        import games
+        from games.errors import GameError
+        from marl.independent import IndependentLearners, SharedLearners
+        from marl.learners.registry import build_learner
+
+        self.config = config
+        self.out = Path(out)
+        bare, query = games.parse_id(config.game)
+        self.game_id = bare
+        self.game_options: dict[str, Any] = {**query, **config.game_options}
+        try:
+            self.spec = games.spec(bare)
+            probe = games.make(bare, **self.game_options)
+        except GameError as error:
+            raise ConfigError(f"train.game: {error}") from None
+        self.agents: list[AgentID] = list(probe.possible_agents)
+        observation_spaces = {a: probe.observation_space(a) for a in self.agents}
+        self.action_spaces = {a: probe.action_space(a) for a in self.agents}
+        probe.close()
+
+        for key, table in (("agents", config.agents), ("opponents", config.opponents)):
+            for agent in table:
+                if agent not in self.agents:
+                    raise ConfigError(
+                        f"train.{key}.{agent}: unknown agent {agent!r} (the game's agents: {', '.join(self.agents)})"
+                    )
+        trained = [a for a in self.agents if a not in config.opponents]
+        if not trained:
+            raise ConfigError("train.opponents: every agent is a fixed opponent; nothing would be trained")
+        fixed = {a: UniformRandomPolicy(self.action_spaces[a]) for a in config.opponents}
+
+        index = {a: i for i, a in enumerate(self.agents)}
+        shared_group = [a for a in trained if a not in config.agents] if config.parameter_sharing else []
+        self.learner_names: dict[str, str] = {}
+        shared = None
+        if shared_group:
+            first = shared_group[0]
+            for agent in shared_group[1:]:
+                for what, table in (("observation", observation_spaces), ("action", self.action_spaces)):
+                    if table[agent] != table[first]:
+                        raise ConfigError(
+                            f"train.parameter_sharing: {agent} and {first} have different {what} spaces "
+                            f"({table[agent]} vs {table[first]}); give one of them its own learner under train.agents"
+                        )
+            obs_space = observation_spaces[first]
+            if config.append_agent_id:
+                obs_space = _flat_obs_space(obs_space, len(shared_group))
+            name, overrides, path = config.agent_learner(first)
+            learner = build_learner(
+                name, overrides, obs_space, self.action_spaces[first], _seed_int(config.seed, _LEARNER_STREAM, index[first]), path
+            )
+            shared = SharedLearners(shared_group, learner, append_agent_id=config.append_agent_id, name="shared")
+            self.learner_names["shared"] = name
+        own = [a for a in trained if a not in shared_group]
+        independent = None
+        if own:
+            learners = {}
+            for agent in own:
+                name, overrides, path = config.agent_learner(agent)
+                learners[agent] = build_learner(
+                    name, overrides, observation_spaces[agent], self.action_spaces[agent],
+                    _seed_int(config.seed, _LEARNER_STREAM, index[agent]), path,
+                )
+                self.learner_names[agent] = name
+            independent = IndependentLearners(learners)
+        self.learners = RunLearners(shared, independent, fixed)
+
+        mode = config.eval_opponent
+        if mode == "auto":
+            mode = "uniform" if self.spec.kind == "zero-sum" and len(self.agents) > 1 else "learned"
+        self.eval_mode = mode
+        self.report_win_rate = self.spec.kind == "zero-sum" and len(self.agents) == 2
+
+        # The schedule and counters; `resume_from` overwrites them from a checkpoint.
+        self.env_steps = 0
+        self.segment = 0  # collectors started so far (one per checkpoint interval)
+        self.next_eval = config.eval_every if config.eval_every > 0 else None
+        self.next_checkpoint = config.checkpoint_every if config.checkpoint_every > 0 else None
+        self.next_log = config.log_every
+        self.wall_time_before = 0.0  # seconds spent in earlier sessions of this run
+        self.last_eval: dict[str, float] = {}
+        self.last_eval_step: int | None = None
+        self.checkpoint_step: int | None = None
+        self.metrics_bytes = 0  # length of metrics.jsonl at the last checkpoint
+        self._window = _Window()
+        self._collector: Any = None
+        self._session_start = time.perf_counter()
+
+    # --- construction ----------------------------------------------------------------------------
+
+    def make_env(self) -> Any:
+        """A fresh copy of the game."""
+        import games
+
+        return games.make(self.game_id, **self.game_options)
+
+    @classmethod
+    def create(cls, config: TrainConfig, out: str | os.PathLike[str] | None = None) -> "Trainer":
+        """A new run writing into `out` (default ``config.out``), which must not hold a run already."""
+        directory = out if out is not None else config.out
+        config = dataclasses.replace(config, out=None if directory is None else str(directory))
+        # Building first checks the config against the game (agent ids, spaces) before any directory is touched.
+        trainer = cls(config, Path(directory if directory is not None else "."))
+        if directory is None:
+            raise ConfigError("train.out: no output directory; set train.out or give --out DIR")
+        directory = Path(directory)
+        if directory.exists() and not directory.is_dir():
+            raise ConfigError(f"train.out: {directory} exists and is not a directory")
+        for name in (CHECKPOINT_FILE, METRICS_FILE, SUMMARY_FILE):
+            if (directory / name).exists():
+                raise ConfigError(
+                    f"train.out: {directory} already holds a training run; continue it with "
+                    f"`marl train --resume {directory}` or choose another output directory"
+                )
+        atomic_write_text(directory / CONFIG_FILE, dump_train_config(config))
+        return trainer
+
+    @classmethod
+    def resume_from(cls, directory: str | os.PathLike[str], overrides: list[str] | None = None) -> "Trainer":
+        """The run in `directory`, restored from its checkpoint (or restarted from its config if none was written)."""
+        from marl.checkpoint import load_checkpoint
+
+        directory = Path(directory)
+        checkpoint = directory / CHECKPOINT_FILE
+        if checkpoint.exists():
+            tensors, meta = load_checkpoint(checkpoint)
+            text = meta.get("config_yaml")
+            if meta.get("kind") != _CHECKPOINT_KIND or not isinstance(text, str):
+                raise CheckpointError(f"{checkpoint}: not a checkpoint of `marl train` (no training config in it)")
+            data = load_yaml_text(text, f"{checkpoint} (config)")
+        elif (directory / CONFIG_FILE).exists():
+            tensors, meta = None, None  # killed before its first checkpoint: start over from the config
+            data = load_yaml_text((directory / CONFIG_FILE).read_text(encoding="utf-8"), str(directory / CONFIG_FILE))
+        else:
+            raise ConfigError(f"{directory}: not a training run directory (no {CHECKPOINT_FILE} or {CONFIG_FILE})")
+        pairs = parse_overrides(overrides)
+        for dotted, _ in pairs:
+            key = dotted.split(".", 1)[1] if "." in dotted else dotted
+            if key not in RESUME_KEYS:
+                raise ConfigError(
+                    f"{dotted}: cannot change when resuming (the checkpoint fixes it); changeable: "
+                    + ", ".join(f"train.{k}" for k in RESUME_KEYS)
+                )
+        config = train_config_from_dict(apply_overrides(data, pairs))
+        config.out = str(directory)
+        trainer = cls(config, directory)
+        if tensors is not None:
+            trainer._restore(tensors, meta or {})
+        else:
+            (directory / METRICS_FILE).unlink(missing_ok=True)
+        atomic_write_text(directory / CONFIG_FILE, dump_train_config(config))
+        return trainer
+
+    def _restore(self, tensors: dict[str, Any], meta: dict[str, Any]) -> None:
+        import torch
+
+        try:
+            self.learners.load_state_dict(tensors["learners"])
+            rng = tensors["rng"]
+            torch.set_rng_state(torch.as_tensor(rng["torch"], dtype=torch.uint8))
+            np.random.set_state(("MT19937", np.asarray(rng["numpy_keys"], dtype=np.uint32), int(rng["numpy_pos"]),
+                                 int(rng["numpy_has_gauss"]), float(rng["numpy_cached_gaussian"])))
+            self._window = _Window.from_state(tensors["window"])
+            self.env_steps = int(meta["env_steps"])
+            self.segment = int(meta["segment"])
+            self.wall_time_before = float(meta["wall_time"])
+            self.metrics_bytes = int(meta["metrics_bytes"])
+            self.last_eval = {k: (math.nan if v is None else float(v)) for k, v in dict(meta["last_eval"]).items()}
+            self.last_eval_step = None if meta["last_eval_step"] is None else int(meta["last_eval_step"])
+        except (KeyError, TypeError, ValueError) as error:
+            raise CheckpointError(f"{self.out / CHECKPOINT_FILE}: not a training checkpoint ({error})") from None
+        self.checkpoint_step = self.env_steps
+        config = self.config
+        # Every threshold is reset to the first multiple of its interval past the step it was
+        # last acted on, and nothing was due between that step and the checkpoint: so the first
+        # multiple past the checkpoint's step is exactly where the uninterrupted run stood.
+        self.next_eval = self._after(self.env_steps, config.eval_every)
+        self.next_checkpoint = self._after(self.env_steps, config.checkpoint_every)
+        self.next_log = self._after(self.env_steps, config.log_every)
+        metrics = self.out / METRICS_FILE
+        # Rows written after the checkpoint will be written again by the resumed run: cut them.
+        if metrics.exists() and metrics.stat().st_size > self.metrics_bytes:
+            with open(metrics, "r+b") as file:
+                file.truncate(self.metrics_bytes)
+
+    @staticmethod
+    def _after(step: int, every: int) -> int | None:
+        return None if every <= 0 else (step // every + 1) * every
+
+    # --- running ---------------------------------------------------------------------------------
+
+    @property
+    def wall_time(self) -> float:
+        """Seconds this run has trained, over all its sessions."""
+        return self.wall_time_before + (time.perf_counter() - self._session_start)
+
+    def _new_collector(self) -> Any:
+        from marl.collector import VectorCollector
+
+        return VectorCollector(self.make_env, self.config.num_envs, _seed_int(self.config.seed, _COLLECTOR_STREAM, self.segment))
+
+    def run(self, *, progress: bool = True, on_eval: Callable[[int, dict[str, float]], None] | None = None) -> dict[str, Any]:
+        """Train to ``num_env_steps`` (progress bar on stderr when `progress` and stderr is a terminal); the summary."""
+        from tqdm import tqdm
+
+        config = self.config
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._session_start = time.perf_counter()
+        metrics_file = open(self.out / METRICS_FILE, "ab")
+        writer = self._tensorboard()
+        bar = tqdm(total=config.num_env_steps, initial=min(self.env_steps, config.num_env_steps), unit="step",
+                   desc="train", file=sys.stderr, dynamic_ncols=True, leave=False, disable=None if progress else True)
+        self._postfix(bar, None)
+        try:
+            while self.env_steps < config.num_env_steps:
+                evaluated = self._iteration(bar)
+                row_due = self.env_steps >= self.next_log
+                if row_due or evaluated:
+                    self._write_row(metrics_file, writer, evaluated)
+                    if row_due:
+                        self.next_log = self._after(self.env_steps, config.log_every)
+                    self._postfix(bar, self._window.last_sps)
+                    if evaluated and on_eval is not None:
+                        on_eval(self.env_steps, dict(self.last_eval))
+                if self.next_checkpoint is not None and self.env_steps >= self.next_checkpoint:
+                    self._checkpoint(metrics_file)
+                    self.next_checkpoint = self._after(self.env_steps, config.checkpoint_every)
+            final_eval = config.eval_episodes > 0 and self.last_eval_step != self.env_steps
+            if final_eval:
+                self.evaluate()
+            if final_eval or self._window.has_data():
+                self._write_row(metrics_file, writer, final_eval)
+                if final_eval and on_eval is not None:
+                    on_eval(self.env_steps, dict(self.last_eval))
+            if self.checkpoint_step != self.env_steps:
+                self._checkpoint(metrics_file)
+        except _Diverged as diverged:
+            summary = self._summary("diverged", str(diverged))
+            atomic_write_text(self.out / SUMMARY_FILE, json.dumps(_clean(summary), indent=2) + "\n")
+            raise MarlError(str(diverged)) from None
+        finally:
+            bar.close()
+            metrics_file.close()
+            if writer is not None:
+                writer.close()
+            if self._collector is not None:
+                self._collector.close()
+                self._collector = None
+        summary = self._summary("finished", None)
+        atomic_write_text(self.out / SUMMARY_FILE, json.dumps(_clean(summary), indent=2) + "\n")
+        return summary
+
+    def _iteration(self, bar: Any) -> bool:
+        """One collect -> observe -> update (-> evaluate when due); True if it evaluated."""
+        config = self.config
+        if self._collector is None:
+            self._collector = self._new_collector()
+        collector = self._collector
+        remaining = config.num_env_steps - self.env_steps
+        steps = min(config.steps_per_update, -(-remaining // config.num_envs))
+        before = collector.num_env_steps
+        batch = collector.collect(self.learners.policies(explore=True), steps)
+        done = collector.num_env_steps - before
+        self.env_steps += done
+        bar.update(min(done, max(0, config.num_env_steps - bar.n)))
+        self.learners.observe(self._renumber(batch))
+        metrics = {_learner_key(k): float(v) for k, v in self.learners.update().items()}
+        for key, value in metrics.items():
+            if key.startswith("losses/") and not math.isfinite(value):
+                raise _Diverged(self._divergence_message(key, value))
+        self._window.add_metrics(metrics)
+        self._window.add_episodes(collector.episode_stats(), self.learners.trained_agents)
+        self._window.steps += done
+        if self.next_eval is not None and self.env_steps >= self.next_eval and config.eval_episodes > 0:
+            self.evaluate()
+            self.next_eval = self._after(self.env_steps, config.eval_every)
+            return True
+        return False
+
+    def _renumber(self, batch: Mapping[AgentID, Transitions]) -> dict[AgentID, Transitions]:
+        """Episode ids made unique across segments: each collector numbers its episodes from 0 again."""
+        offset = self.segment << _SEGMENT_ID_BITS
+        if not offset:
+            return dict(batch)
+        out = {}
+        for agent, transitions in batch.items():
+            info = dict(transitions.info)
+            if EPISODE_ID in info:
+                info[EPISODE_ID] = np.asarray(info[EPISODE_ID], dtype=np.int64) + offset
+            out[agent] = dataclasses.replace(transitions, info=info)
+        return out
+
+    def _divergence_message(self, key: str, value: float) -> str:
+        where = self.out / CHECKPOINT_FILE
+        kept = (
+            f"the last good checkpoint {where} (env step {self.checkpoint_step}) is kept"
+            if self.checkpoint_step is not None
+            else "no checkpoint had been written yet"
+        )
+        return f"training diverged at env step {self.env_steps}: {key} is {value}; stopped, {kept}"
+
+    # --- evaluation ------------------------------------------------------------------------------
+
+    def evaluate(self) -> dict[str, float]:
+        """Greedy policies over ``eval_episodes`` episodes: ``eval/<agent>/mean_return`` (and ``win_rate``), means.
+
+        ``learned``: all trained agents play together (fixed opponents as configured).
+        ``uniform``: each trained agent plays against uniform-random others. The win rate (two-
+        player zero-sum games) is the fraction of episodes the agent's return beat its opponent's.
+        """
+        from marl.collector import VectorCollector
+
+        config = self.config
+        greedy = self.learners.policies(explore=False)
+        uniform = {a: UniformRandomPolicy(self.action_spaces[a]) for a in self.agents}
+        trained = self.learners.trained_agents
+        if self.eval_mode == "learned":
+            passes = [(trained, greedy)]
+        else:
+            passes = [([agent], {**uniform, agent: greedy[agent]}) for agent in trained]
+        result: dict[str, float] = {}
+        lengths: list[float] = []
+        means: list[float] = []
+        num_envs = max(1, min(config.num_envs, config.eval_episodes))
+        for scored, table in passes:
+            collector = VectorCollector(self.make_env, num_envs, _seed_int(config.seed, _EVAL_STREAM))
+            try:
+                collector.collect_episodes(table, config.eval_episodes)
+                stats = collector.episode_stats()
+            finally:
+                collector.close()
+            lengths.extend(stats.lengths)
+            for agent in scored:
+                returns = np.asarray(stats.returns[agent], dtype=np.float64)
+                result[f"eval/{agent}/mean_return"] = float(returns.mean())
+                means.append(float(returns.mean()))
+                if self.report_win_rate:
+                    (other,) = [a for a in self.agents if a != agent]
+                    theirs = np.asarray(stats.returns[other], dtype=np.float64)
+                    result[f"eval/{agent}/win_rate"] = float(np.mean(returns > theirs))
+        result["eval/mean_return"] = float(np.mean(means))
+        result["eval/mean_length"] = float(np.mean(lengths))
+        self.last_eval = result
+        self.last_eval_step = self.env_steps
+        return result
+
+    # --- output ----------------------------------------------------------------------------------
+
+    def _tensorboard(self) -> Any:
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:  # the tensorboard package is optional
+            return None
+        # purge_step drops events a killed session logged after the checkpoint we resume from.
+        return SummaryWriter(str(self.out / TENSORBOARD_DIR), purge_step=self.env_steps or None)
+
+    def _write_row(self, file: Any, writer: Any, evaluated: bool) -> None:
+        row: dict[str, Any] = {"env_steps": self.env_steps, "wall_time": self.wall_time}
+        row.update(self._window.flush(time.perf_counter()))
+        if evaluated:
+            row.update(self.last_eval)
+        # One write per row: a kill leaves at most a partial last line, which resume cuts away.
+        file.write((json.dumps(_clean(row)) + "\n").encode("utf-8"))
+        file.flush()
+        if writer is not None:
+            for key, value in row.items():
+                if key not in ("env_steps", "wall_time") and isinstance(value, (int, float)) and math.isfinite(value):
+                    writer.add_scalar(key, value, self.env_steps)
+
+    def _postfix(self, bar: Any, sps: float | None) -> None:
+        parts = []
+        if sps is not None:
+            parts.append(f"{sps:.0f} steps/s")
+        if "eval/mean_return" in self.last_eval:
+            parts.append(f"eval return {self.last_eval['eval/mean_return']:.4g}")
+        bar.set_postfix_str(", ".join(parts), refresh=False)
+
+    def _checkpoint(self, metrics_file: Any) -> None:
+        import torch
+
+        from marl.checkpoint import save_checkpoint
+
+        metrics_file.flush()
+        self.metrics_bytes = metrics_file.tell()
+        keys, pos, has_gauss, cached = np.random.get_state()[1:]
+        tensors = {
+            "learners": self.learners.state_dict(),
+            "rng": {
+                "torch": torch.get_rng_state(),
+                "numpy_keys": np.asarray(keys, dtype=np.uint32),
+                "numpy_pos": int(pos),
+                "numpy_has_gauss": int(has_gauss),
+                "numpy_cached_gaussian": float(cached),
+            },
+            "window": self._window.state(),
+        }
+        meta = {
+            "kind": _CHECKPOINT_KIND,
+            "env_steps": self.env_steps,
+            "segment": self.segment + 1,
+            "wall_time": self.wall_time,
+            "metrics_bytes": self.metrics_bytes,
+            "last_eval": _clean(self.last_eval),
+            "last_eval_step": self.last_eval_step,
+            "learners": dict(self.learner_names),
+            "config_yaml": dump_train_config(self.config),
+        }
+        save_checkpoint(self.out / CHECKPOINT_FILE, tensors, meta)
+        self.checkpoint_step = self.env_steps
+        # A checkpoint is an episode boundary (module docstring): the next steps use a fresh collector.
+        self.segment += 1
+        if self._collector is not None:
+            self._collector.close()
+            self._collector = None
+
+    def _summary(self, status: str, message: str | None) -> dict[str, Any]:
+        wall = self.wall_time
+        return {
+            "status": status,
+            "message": message,
+            "game": self.config.game,
+            "learners": dict(self.learner_names),
+            "opponents": dict(self.config.opponents),
+            "eval_opponent": self.eval_mode,
+            "seed": self.config.seed,
+            "env_steps": self.env_steps,
+            "num_env_steps": self.config.num_env_steps,
+            "wall_time": wall,
+            "env_steps_per_second": self.env_steps / wall if wall > 0 else None,
+            "eval": dict(self.last_eval),
+            "eval_env_steps": self.last_eval_step,
+            "checkpoint": str(self.out / CHECKPOINT_FILE) if self.checkpoint_step is not None else None,
+            "checkpoint_env_steps": self.checkpoint_step,
+            "out": str(self.out),
+            "config": train_config_to_dict(self.config)["train"],
+        }
+
+
+class _Diverged(Exception):
+    """Raised inside the loop on a non-finite loss, so `run` can record it before reporting a MarlError."""
+
+
+class _Window:
+    """Metrics gathered since the last row of metrics.jsonl: learner metric sums, episode stats, steps."""
+
+    def __init__(self) -> None:
+        self.last_sps: float | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Start an empty window now."""
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self.returns: dict[str, list[float]] = {}
+        self.lengths: list[float] = []
+        self.steps = 0
+        self.started = time.perf_counter()
+
+    def has_data(self) -> bool:
+        """Whether anything arrived since the last row."""
+        return bool(self.steps or self.sums or self.lengths)
+
+    def add_metrics(self, metrics: Mapping[str, float]) -> None:
+        """Add one update's metrics."""
+        for key, value in metrics.items():
+            self.sums[key] = self.sums.get(key, 0.0) + value
+            self.counts[key] = self.counts.get(key, 0) + 1
+
+    def add_episodes(self, stats: Any, agents: list[AgentID]) -> None:
+        """Add the training episodes that finished."""
+        for agent in agents:
+            self.returns.setdefault(agent, []).extend(float(r) for r in stats.returns.get(agent, []))
+        self.lengths.extend(float(n) for n in stats.lengths)
+
+    def flush(self, now: float) -> dict[str, float]:
+        """The window's means as a row's entries; starts a new window."""
+        row = {key: self.sums[key] / self.counts[key] for key in sorted(self.sums)}
+        if self.lengths:
+            row["charts/episodes"] = float(len(self.lengths))
+            row["charts/episode_length"] = float(np.mean(self.lengths))
+            for agent, values in self.returns.items():
+                if values:
+                    row[f"charts/{agent}/episode_return"] = float(np.mean(values))
+        elapsed = now - self.started
+        if self.steps and elapsed > 0:
+            self.last_sps = self.steps / elapsed
+            row["charts/env_steps_per_second"] = self.last_sps
+        self.reset()
+        return row
+
+    def state(self) -> dict[str, Any]:
+        """What a checkpoint keeps, so the row after a resume averages the same updates."""
+        return {"sums": dict(self.sums), "counts": dict(self.counts), "returns": {a: list(v) for a, v in self.returns.items()},
+                "lengths": list(self.lengths), "steps": self.steps}
+
+    @classmethod
+    def from_state(cls, state: Mapping[str, Any]) -> "_Window":
+        """A window restored from `state()` (its clock starts now)."""
+        window = cls()
+        window.sums = {str(k): float(v) for k, v in dict(state["sums"]).items()}
+        window.counts = {str(k): int(v) for k, v in dict(state["counts"]).items()}
+        window.returns = {str(a): [float(x) for x in v] for a, v in dict(state["returns"]).items()}
+        window.lengths = [float(x) for x in state["lengths"]]
+        window.steps = int(state["steps"])
+        return window
+
+
+# --- entry points ----------------------------------------------------------------------------------
+
+
+def train(config: TrainConfig, out: str | os.PathLike[str] | None = None, *, progress: bool = True,
+          on_eval: Callable[[int, dict[str, float]], None] | None = None) -> dict[str, Any]:
+    """Run `config` from scratch in `out` (default ``config.out``); returns the summary."""
+    return Trainer.create(config, out).run(progress=progress, on_eval=on_eval)
+
+
+def resume(directory: str | os.PathLike[str], overrides: list[str] | None = None, *, progress: bool = True,
+           on_eval: Callable[[int, dict[str, float]], None] | None = None) -> dict[str, Any]:
+    """Continue the run in `directory` from its last checkpoint (``--set`` `overrides` of `RESUME_KEYS` allowed)."""
+    return Trainer.resume_from(directory, overrides).run(progress=progress, on_eval=on_eval)

@@ -1,0 +1,180 @@
+"""`marl train`: every preset runs (and resumes) a few steps; bad input is one line on stderr and exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+import marl.cli as cli
+from marl.cli import train_cmd
+
+torch.set_num_threads(1)
+
+PRESETS = sorted((Path(__file__).resolve().parents[2] / "configs" / "train").glob("*.yaml"))
+
+
+@pytest.fixture(autouse=True)
+def train_command(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`marl train` in the parser, whether or not marl.cli wires it in already."""
+    build = cli.build_parser
+
+    def build_parser() -> argparse.ArgumentParser:
+        parser = build()
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction) and "train" not in action.choices:
+                train_cmd.register(action)
+        return parser
+
+    monkeypatch.setattr(cli, "build_parser", build_parser)
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    try:
+        code = cli.main(list(argv))
+    except SystemExit as exit_:
+        code = int(exit_.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def fails(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    """The one stderr line of a command that must fail with exit code 2."""
+    code, out, err = run(capsys, *argv)
+    assert code == 2, (out, err)
+    assert err.endswith("\n") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err.strip()
+
+
+def write(tmp_path: Path, text: str, name: str = "config.yaml") -> str:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+CLIFF = "train:\n  game: gym/CliffWalking-v1\n  learner: tabular_q\n  num_envs: 4\n  num_env_steps: 400\n" \
+        "  eval_every: 200\n  eval_episodes: 1\n  checkpoint_every: 200\n  log_every: 100\n"
+
+
+# --- every preset --------------------------------------------------------------------------------
+
+
+def _quick_overrides(learner: str) -> list[str]:
+    """--set pairs that make the preset's learner update within a few hundred steps."""
+    from marl.learners.registry import resolve
+
+    _, config_class, _ = resolve(learner)
+    fields = {f.name for f in dataclasses.fields(config_class)}
+    small = {"learning_starts": 50, "batch_size": 32, "rollout_steps": 64, "minibatch_size": 32, "num_episodes": 1}
+    return [f"learner_config.{key}={value}" for key, value in small.items() if key in fields]
+
+
+@pytest.mark.parametrize("preset", PRESETS, ids=lambda p: p.stem)
+def test_every_preset_runs_and_resumes_a_few_steps(preset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import yaml
+
+    from marl.learners.registry import LearnerEntry, _LEARNERS
+
+    data = yaml.safe_load(preset.read_text(encoding="utf-8"))
+    learner = data["train"]["learner"]
+    entry: LearnerEntry = _LEARNERS[learner]
+    pytest.importorskip(entry.module)  # a learner still being written skips only while its module is absent
+    out = tmp_path / "run"
+    common = ["--set", "eval_episodes=1", "--set", "eval_every=100", "--set", "checkpoint_every=100", "--set", "log_every=50"]
+    quick = [arg for pair in _quick_overrides(learner) for arg in ("--set", pair)]
+    code, stdout, err = run(capsys, "train", str(preset), "--out", str(out), "--set", "num_env_steps=200", *common, *quick, "--json")
+    assert code == 0, err
+    summary = json.loads(stdout)
+    assert summary["status"] == "finished" and summary["env_steps"] >= 200
+    assert summary["config"]["learner"] == learner
+    entries = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert any(key.startswith("losses/") for row in entries for key in row), f"{preset.stem}: no update happened"
+    assert any(key.startswith("eval/") for row in entries for key in row)
+
+    code, stdout, err = run(capsys, "train", "--resume", str(out), "--set", "num_env_steps=300", "--json")
+    assert code == 0, err
+    assert json.loads(stdout)["env_steps"] >= 300
+
+
+# --- the command -----------------------------------------------------------------------------------
+
+
+def test_train_prints_evaluations_and_a_summary_then_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = write(tmp_path, CLIFF)
+    out = tmp_path / "run"
+    code, stdout, err = run(capsys, "train", config, "--out", str(out), "--set", "learner_config.alpha=0.5")
+    assert code == 0, err
+    assert "env step 200: eval mean return" in stdout and "env step 400: eval mean return" in stdout
+    assert "status: finished at env step 400/400" in stdout and f"run directory: {out}" in stdout
+    assert "agent_0" in stdout and "mean_return" in stdout
+
+    code, stdout, err = run(capsys, "train", "--resume", str(out), "--set", "num_env_steps=600", "--json")
+    assert code == 0, err
+    document = json.loads(stdout)
+    assert document["env_steps"] == 600 and document["config"]["learner_config"] == {"alpha": 0.5}
+    assert document["checkpoint_env_steps"] == 600
+
+
+def test_config_out_is_used_without_out(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    config = write(tmp_path, CLIFF + "  out: runs/cliff\n")
+    code, stdout, err = run(capsys, "train", config, "--json")
+    assert code == 0, err
+    assert (tmp_path / "runs" / "cliff" / "summary.json").exists()
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--set", "learner=dqnn"], "marl: error: train.learner: unknown learner 'dqnn' (choose from tabular_q, sarsa"),
+        (["--set", "learner_config.alpha=fast"], "marl: error: train.learner_config.alpha: expected float, got 'fast'"),
+        (["--set", "bogus=1"], "marl: error: train.bogus: unknown key"),
+        (["--set", "num_envs=0"], "marl: error: train.num_envs: expected a value >= 1, got 0"),
+        (["--set", "game=gym/NoSuchGame-v0"], "marl: error: train.game: unknown game 'gym/NoSuchGame-v0'"),
+        (["--set", "agents.nobody={}"], "marl: error: train.agents.nobody: unknown agent 'nobody'"),
+        (["--set", "num_envs"], "marl: error: --set 'num_envs' is not of the form key.path=value"),
+        (["--set", "num_envs=[1"], "marl: error: --set train.num_envs: not valid YAML"),
+        ([], "marl: error: train.out: no output directory; set train.out or give --out DIR"),
+        (["--set", "opponents.agent_0=uniform"], "marl: error: train.opponents: every agent is a fixed opponent"),
+    ],
+)
+def test_bad_config_input_is_one_line_and_exit_2(
+    extra: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert fails(capsys, "train", write(tmp_path, CLIFF), *extra).startswith(message)
+    assert not (tmp_path / "run").exists()
+
+
+def test_bad_files_and_arguments_are_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert fails(capsys, "train", str(tmp_path / "missing.yaml")).endswith("missing.yaml: no such config file")
+    bad = write(tmp_path, "train:\n  game: [unclosed\n", "bad.yaml")
+    assert fails(capsys, "train", bad).startswith(f"marl: error: {bad}: not valid YAML (line")
+    assert fails(capsys, "train").startswith("marl: error: marl train: give either CONFIG or --resume DIR")
+    config = write(tmp_path, CLIFF)
+    assert fails(capsys, "train", config, "--resume", str(tmp_path)).startswith("marl: error: marl train: give either")
+    assert "not a training run directory" in fails(capsys, "train", "--resume", str(tmp_path / "nowhere"))
+
+    out = tmp_path / "run"
+    assert run(capsys, "train", config, "--out", str(out), "--json")[0] == 0
+    assert "already holds a training run" in fails(capsys, "train", config, "--out", str(out))
+    assert fails(capsys, "train", "--resume", str(out), "--out", str(tmp_path / "x")).startswith(
+        "marl: error: marl train: --out does not apply to --resume"
+    )
+    assert fails(capsys, "train", "--resume", str(out), "--set", "learner=sarsa").startswith(
+        "marl: error: train.learner: cannot change when resuming"
+    )
+    checkpoint = out / "checkpoint.pt"
+    checkpoint.write_bytes(checkpoint.read_bytes()[:-7])
+    assert "truncated" in fails(capsys, "train", "--resume", str(out))
+    checkpoint.write_bytes(b"not a checkpoint at all")
+    assert "is not a marl checkpoint" in fails(capsys, "train", "--resume", str(out))
+
+
+def test_usage_errors_are_argparse_one_liners(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, "train", "--no-such-flag")
+    assert code == 2 and err.count("\n") == 1 and "unrecognized arguments" in err
