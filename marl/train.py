@@ -736,3 +736,35 @@ def resume(directory: str | os.PathLike[str], overrides: list[str] | None = None
            on_eval: Callable[[int, dict[str, float]], None] | None = None) -> dict[str, Any]:
     """Continue the run in `directory` from its last checkpoint (``--set`` `overrides` of `RESUME_KEYS` allowed)."""
     return Trainer.resume_from(directory, overrides).run(progress=progress, on_eval=on_eval)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainedRun:
+    """The greedy policies of a training run's last checkpoint, with the game they were trained on."""
+
+    game_id: str
+    game_options: dict[str, Any]
+    policies: dict[AgentID, Policy]
+    env_steps: int
+
+
+def load_policies(path: str | os.PathLike[str]) -> TrainedRun:
+    """Greedy policies from a run directory or its ``checkpoint.pt``, read-only (nothing is written)."""
+    from marl.checkpoint import load_checkpoint
+
+    path = Path(path)
+    checkpoint = path / CHECKPOINT_FILE if path.is_dir() else path
+    if not checkpoint.exists():
+        raise CheckpointError(f"{path}: no training checkpoint ({checkpoint} does not exist)")
+    tensors, meta = load_checkpoint(checkpoint)
+    text = meta.get("config_yaml")
+    if meta.get("kind") != _CHECKPOINT_KIND or not isinstance(text, str):
+        raise CheckpointError(f"{checkpoint}: not a checkpoint of `marl train` (no training config in it)")
+    config = train_config_from_dict(load_yaml_text(text, f"{checkpoint} (config)"))
+    trainer = Trainer(config, checkpoint.parent)  # builds learners only; writes nothing
+    try:
+        trainer.learners.load_state_dict(tensors["learners"])
+        env_steps = int(meta["env_steps"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise CheckpointError(f"{checkpoint}: not a training checkpoint ({error})") from None
+    return TrainedRun(trainer.game_id, dict(trainer.game_options), trainer.learners.policies(explore=False), env_steps)

@@ -300,6 +300,26 @@ def _nash(args: argparse.Namespace) -> int:
     return 0
 
 
+def _is_checkpoint(path: str) -> bool:
+    """A `marl train` run directory or checkpoint file (as opposed to a tabular policy JSON)."""
+    candidate = Path(path)
+    return candidate.is_dir() or candidate.suffix == ".pt"
+
+
+def _checkpoint_exploitability(game: Any, path: str) -> Any:
+    """Exact exploitability of the greedy policies of a `marl train` checkpoint on an OpenSpiel game."""
+    import games
+    from games.errors import PolicyError
+    from games.extensive import exploitability
+    from marl.train import load_policies
+
+    run = load_policies(path)
+    trained_on = games.model(run.game_id, **run.game_options) if games.spec(run.game_id).exact_model == "openspiel" else None
+    if trained_on is None or str(trained_on) != str(game):
+        raise PolicyError(f"checkpoint {path} was trained on {run.game_id}, not on {game}")
+    return exploitability(game, run.policies)
+
+
 def _exploitability(args: argparse.Namespace) -> int:
     import games
     from games.errors import PolicyError, SolverError
@@ -309,14 +329,32 @@ def _exploitability(args: argparse.Namespace) -> int:
         spec = games.spec(args.game)
         model_kind = spec.exact_model
         if model_kind == "openspiel":
-            from games.extensive import exploitability_from_file
+            game = games.model(args.game)
+            if args.policy != "uniform" and _is_checkpoint(args.policy):
+                result = _checkpoint_exploitability(game, args.policy)
+            else:
+                from games.extensive import exploitability_from_file
 
-            path = None if args.policy == "uniform" else args.policy
-            result = exploitability_from_file(games.model(args.game), path)
+                result = exploitability_from_file(game, None if args.policy == "uniform" else args.policy)
             _print_exploitability(args, spec.id, result, None)
             return 0
         if model_kind == "markov":
-            raise SolverError("exploitability of Markov games: use `marl eval markov`")
+            from games.markov_solvers import markov_nash_conv, uniform_profile
+
+            markov = games.model(args.game)
+            if args.policy == "uniform":
+                markov_profile: Any = uniform_profile(markov)
+            else:
+                document = _read_json(args.policy, PolicyError, "policy file")
+                if not isinstance(document, dict) or "profile" not in document:
+                    raise PolicyError(
+                        f"policy file {args.policy}: expected {{\"profile\": [...]}} with one [states x actions] "
+                        f"array per player ({markov.num_states} states, {list(markov.num_actions)} actions)"
+                    )
+                markov_profile = document["profile"]
+            result = markov_nash_conv(markov, markov_profile)
+            _print_exploitability(args, spec.id, result, list(markov.players))
+            return 0
         if model_kind != "normal-form":
             raise SolverError(f"game {spec.id} has no exact model, so its exploitability cannot be computed exactly")
     from games.nash import nash_conv
