@@ -220,7 +220,7 @@ def _bad_cases(tmp_path: Path) -> list[list[str]]:
         ["eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", no_profile],
         ["eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", invalid],
         ["eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", missing],
-        ["eval", "exploitability", "--game", "markov/soccer", "--policy", "uniform"],
+        ["eval", "exploitability", "--game", "markov/soccer", "--policy", three_players],  # not [S, A] per player
         ["eval", "exploitability", "--game", "mpe/simple_spread", "--policy", "uniform"],
         ["eval", "alpharank", "--game", "matrix/battle_of_sexes", "--symmetric"],
         ["eval", "alpharank", "--game", "matrix/rps", "--alpha", "-1"],
