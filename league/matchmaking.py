@@ -1,0 +1,734 @@
+"""Matchmaking of a self-play league: who each learner plays next, and when it is snapshotted.
+
+Self-play (seed A13.262, "Self-play in Antagonistic Games"): the policy pi_k is trained against
+itself or against a mixture of its past versions pi_1..pi_{k-1}. This module implements the
+opponent choices built on that idea and the league roles of AlphaStar (Vinyals et al. 2019,
+"Grandmaster level in StarCraft II using multi-agent reinforcement learning", Methods: "League
+composition" and "Prioritized fictitious self-play", and its pseudocode ``multiagent.py``):
+
+- `LatestSelfPlay`: the opponent is the latest snapshot of the learner itself.
+- `FictitiousSelfPlay`: uniform over all past snapshots (of the learner, or of the whole league).
+- `PrioritizedFictitiousSelfPlay` (PFSP): candidate B is drawn with probability
+  f(P[A beats B]) / sum_C f(P[A beats C]), with f_hard(x) = (1 - x)^p (AlphaStar's default,
+  p = 2: "squared") and f_var(x) = x(1 - x) (opponents of the learner's own level).
+- `MainAgent`: 35% self-play against the main agents' latest snapshots, 50% PFSP (f_hard)
+  against all past players, 15% PFSP against forgotten main players and past main exploiters it
+  still loses to; when there are none, that 15% goes to self-play, as in the paper.
+- `MainExploiter`: plays a main agent (chosen uniformly); when its win rate against the current
+  main agent is below 0.1 it plays PFSP (f_var) over that main agent's snapshots instead, a
+  curriculum; it is reset to its initial parameters on every snapshot.
+- `LeagueExploiter`: PFSP (f_hard) against the whole league; reset with probability 0.25 on
+  snapshot.
+
+Two places where the brief of this module and the paper's pseudocode differ are configurable and
+default to the brief: the main agent's 15% branch uses f_var (the pseudocode uses "squared"), and
+the league exploiter uses f_hard (the pseudocode uses "linear_capped", min(0.5, 1 - x)). The
+pseudocode's "remove monotonic suffix" filter on forgotten players and its self-play curriculum
+(fall back to PFSP when the win rate against a main agent is below 0.3) are left out.
+
+Win rates. Everything is decided from `WinRates`: P[row beats column] for league ids. It is
+built from a `PayoffTable` by mapping each mean return linearly from ``return_range`` (default
+[-1, 1], i.e. ``(1 + mean) / 2`` for +-1 zero-sum games) to [0, 1], averaging the two seat
+orders where both were evaluated, or given explicitly as a matrix. A pair that has never been
+played has win rate 0.5 (`UNPLAYED_WIN_RATE`: no evidence either way). A learner that is not a row
+of the win rates is represented by its latest snapshot (its frozen past self); a learner with no
+snapshot yet wins 0.5 against everyone. A loop that measures the live learner's results can add
+its row with `WinRates.with_row`.
+
+Members and learners. Opponents are `Member`s of the given population(s). A snapshot of learner L
+is a member whose ``info["learner"] == L`` (`snapshot_info` gives the info to store); other
+members (the initial policy) belong to no learner but count as past players. Matches name the
+learner and the opponent member; when a branch means "the current main agent", the opponent is
+that agent's latest snapshot and `Match.opponent_learner` names the agent, so a loop can use the
+live parameters instead.
+
+Everything is pure and seeded: randomness comes only from the `np.random.Generator` passed in
+(`Matchmaker` owns one), and `Matchmaker.state_dict()` is plain JSON data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from league.errors import LeagueConfigError, LeagueError, LeagueStateError
+from league.payoffs import PayoffTable
+from league.population import Member, Population
+
+UNPLAYED_WIN_RATE = 0.5
+MATCHMAKER_FORMAT = "marl.matchmaker/1"
+
+MAIN_AGENT = "main_agent"
+MAIN_EXPLOITER = "main_exploiter"
+LEAGUE_EXPLOITER = "league_exploiter"
+LATEST_SELF_PLAY = "self_play"
+FICTITIOUS_SELF_PLAY = "fictitious_self_play"
+PRIORITIZED_FICTITIOUS_SELF_PLAY = "prioritized_fictitious_self_play"
+ROLES = (MAIN_AGENT, MAIN_EXPLOITER, LEAGUE_EXPLOITER, LATEST_SELF_PLAY, FICTITIOUS_SELF_PLAY,
+         PRIORITIZED_FICTITIOUS_SELF_PLAY)
+WEIGHTINGS = ("hard", "variance", "linear", "linear_capped")
+
+
+# --- PFSP weightings ---------------------------------------------------------------------------
+
+
+def pfsp_weights(win_rates: Any, weighting: str = "hard", p: float = 2.0) -> np.ndarray:
+    """PFSP probabilities f(x) / sum f(x) over candidates with win rates x (uniform when every f(x) is 0).
+
+    ``hard``: f(x) = (1 - x)^p; ``variance``: f(x) = x (1 - x); ``linear``: 1 - x;
+    ``linear_capped``: min(0.5, 1 - x). The uniform fallback (all candidates beaten, or all at
+    0 or 1 under f_var) is the AlphaStar pseudocode's.
+    """
+    x = np.asarray(win_rates, dtype=np.float64).reshape(-1)
+    if x.size == 0:
+        raise LeagueError("PFSP needs at least one candidate")
+    if not np.all(np.isfinite(x)) or x.min() < 0.0 or x.max() > 1.0:
+        raise LeagueError(f"PFSP win rates must lie in [0, 1], got {x.tolist()}")
+    if weighting == "hard":
+        if not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):
+            raise LeagueError(f"PFSP f_hard exponent p must be positive, got {p!r}")
+        weights = (1.0 - x) ** float(p)
+    elif weighting == "variance":
+        weights = x * (1.0 - x)
+    elif weighting == "linear":
+        weights = 1.0 - x
+    elif weighting == "linear_capped":
+        weights = np.minimum(0.5, 1.0 - x)
+    else:
+        raise LeagueError(f"unknown PFSP weighting {weighting!r}; expected one of {WEIGHTINGS}")
+    total = float(weights.sum())
+    if total < 1e-10:
+        return np.full(x.size, 1.0 / x.size)
+    return weights / total
+
+
+# --- win rates -----------------------------------------------------------------------------------
+
+
+class WinRates:
+    """P[row beats column] over league ids; NaN marks an unplayed pair, read as 0.5."""
+
+    def __init__(self, ids: Sequence[str], matrix: Any) -> None:
+        ids = [str(i) for i in ids]
+        if len(set(ids)) != len(ids):
+            raise LeagueError(f"win-rate ids are not unique: {ids}")
+        values = np.asarray(matrix, dtype=np.float64)
+        if values.shape != (len(ids), len(ids)):
+            raise LeagueError(f"a win-rate matrix for {len(ids)} ids must be {len(ids)}x{len(ids)}, got {values.shape}")
+        known = values[~np.isnan(values)]
+        if np.any(~np.isfinite(known)) or np.any(known < 0.0) or np.any(known > 1.0):
+            raise LeagueError("win rates must lie in [0, 1] (NaN for unplayed pairs)")
+        self.ids = ids
+        self.index = {member_id: position for position, member_id in enumerate(ids)}
+        self.matrix = values
+
+    def __contains__(self, member_id: object) -> bool:
+        return member_id in self.index
+
+    def known(self, row: str | None, column: str | None) -> float | None:
+        """P[row beats column], or None when either id is unknown or the pair was never played."""
+        if row is None or column is None or row not in self.index or column not in self.index:
+            return None
+        value = self.matrix[self.index[row], self.index[column]]
+        return None if math.isnan(value) else float(value)
+
+    def rate(self, row: str | None, column: str) -> float:
+        """P[row beats column]; 0.5 when either id is unknown or the pair was never played."""
+        value = self.known(row, column)
+        return UNPLAYED_WIN_RATE if value is None else value
+
+    def rates(self, row: str | None, columns: Iterable[str]) -> np.ndarray:
+        """`rate` for each column."""
+        return np.array([self.rate(row, c) for c in columns], dtype=np.float64)
+
+    def with_row(self, row_id: str, rates: Mapping[str, float]) -> "WinRates":
+        """A copy with `row_id` added (or overwritten): its win rates, and 1 - rate as the columns'."""
+        ids = list(self.ids)
+        if row_id not in self.index:
+            ids.append(row_id)
+        matrix = np.full((len(ids), len(ids)), np.nan)
+        matrix[: len(self.ids), : len(self.ids)] = self.matrix
+        position = ids.index(row_id)
+        for column, value in rates.items():
+            if column not in self.index and column != row_id:
+                raise LeagueError(f"win rate against unknown id {column!r}")
+            value = float(value)
+            if not 0.0 <= value <= 1.0:
+                raise LeagueError(f"win rate {value} of {row_id!r} against {column!r} is not in [0, 1]")
+            other = ids.index(column)
+            matrix[position, other] = value
+            matrix[other, position] = 1.0 - value
+        return WinRates(ids, matrix)
+
+    @staticmethod
+    def from_payoffs(
+        table: PayoffTable,
+        populations: Population | Sequence[Population],
+        seat_population: Sequence[int] | None = None,
+        return_range: tuple[float, float] = (-1.0, 1.0),
+    ) -> "WinRates":
+        """Win rates of a two-seat table: mean return mapped from `return_range` to [0, 1], clipped.
+
+        The row member's return is read in each seat it can sit in against the column member; the
+        evaluated seat orders are averaged; a pair evaluated in neither stays NaN (reads 0.5).
+        `seat_population` defaults to [0, 0] for one population (symmetric game), [0, 1] for two.
+        """
+        pops = [populations] if isinstance(populations, Population) else list(populations)
+        if table.num_players != 2:
+            raise LeagueError(f"matchmaking pairs two players; the payoff table has {table.num_players} seats")
+        if seat_population is None:
+            seat_population = [0, 0] if len(pops) == 1 else [0, 1]
+        seat_population = [int(s) for s in seat_population]
+        if len(seat_population) != 2 or any(not 0 <= s < len(pops) for s in seat_population):
+            raise LeagueError(f"seat_population {seat_population} does not name the {len(pops)} populations")
+        low, high = (float(v) for v in return_range)
+        if not (math.isfinite(low) and math.isfinite(high) and high > low):
+            raise LeagueError(f"return_range must be finite with high > low, got {return_range}")
+        sizes = tuple(len(pops[s]) for s in seat_population)
+        if table.sizes != sizes:
+            raise LeagueError(f"payoff table sizes {table.sizes} do not match the populations' {sizes}")
+        ids = [m.id for pop in pops for m in pop]
+        offset, start = {}, 0
+        for position, pop in enumerate(pops):
+            offset[position] = start
+            start += len(pop)
+        total = np.zeros((len(ids), len(ids)))
+        seen = np.zeros((len(ids), len(ids)))
+        filled = table.filled()
+        for seat in (0, 1):
+            # values[a, b]: return of the member a sitting in `seat` against b in the other seat.
+            values = table.mean[seat] if seat == 0 else table.mean[seat].T
+            mask = filled if seat == 0 else filled.T
+            rows = offset[seat_population[seat]] + np.arange(values.shape[0])
+            cols = offset[seat_population[1 - seat]] + np.arange(values.shape[1])
+            rate = np.clip((np.where(mask, values, 0.0) - low) / (high - low), 0.0, 1.0)
+            total[np.ix_(rows, cols)] += np.where(mask, rate, 0.0)
+            seen[np.ix_(rows, cols)] += mask
+        with np.errstate(invalid="ignore", divide="ignore"):
+            matrix = np.where(seen > 0, total / np.maximum(seen, 1), np.nan)
+        return WinRates(ids, matrix)
+
+
+# --- the view a strategy decides from --------------------------------------------------------------
+
+
+@dataclass
+class Learner:
+    """A learning (not frozen) agent of the league: its id, role and the member it started from."""
+
+    id: str
+    role: str
+    initial_member: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.role not in ROLES:
+            raise LeagueConfigError(f"learner {self.id!r}: unknown role {self.role!r}; expected one of {ROLES}")
+
+
+def snapshot_info(learner: Learner) -> dict[str, Any]:
+    """The `Member.info` a snapshot of `learner` carries, so that matchmaking knows whose it is."""
+    return {"learner": learner.id, "learner_role": learner.role}
+
+
+@dataclass(frozen=True)
+class Match:
+    """One match: the learner, the opponent member, and the branch of the role that chose it."""
+
+    learner: str
+    opponent: str
+    branch: str
+    opponent_learner: str | None = None
+
+
+class MatchContext:
+    """The league as matchmaking sees it: candidate members (join order), learners and win rates."""
+
+    def __init__(
+        self,
+        members: Population | Sequence[Population] | Sequence[Member],
+        win_rates: WinRates,
+        learners: Mapping[str, Learner] | Sequence[Learner],
+    ) -> None:
+        if isinstance(members, Population):
+            members = list(members)
+        else:
+            members = [m for item in members for m in (item if isinstance(item, Population) else [item])]
+        self.members: list[Member] = members
+        self.member_ids = [m.id for m in members]
+        self.learners = dict(learners) if isinstance(learners, Mapping) else {l.id: l for l in learners}
+        self.win_rates = win_rates
+        self._owner = {m.id: (m.info or {}).get("learner") for m in members}
+
+    def snapshots_of(self, learner_id: str) -> list[str]:
+        """Member ids of the learner's snapshots, oldest first."""
+        return [m for m in self.member_ids if self._owner[m] == learner_id]
+
+    def owner(self, member_id: str) -> str | None:
+        """The learner a member is a snapshot of (None for the initial policy and other members)."""
+        return self._owner.get(member_id)
+
+    def latest_of(self, learner_id: str) -> str | None:
+        """The learner's latest snapshot, else the member it started from (if in the league), else None."""
+        snaps = self.snapshots_of(learner_id)
+        if snaps:
+            return snaps[-1]
+        initial = self.learners[learner_id].initial_member if learner_id in self.learners else None
+        return initial if initial in self._owner else None
+
+    def row(self, learner_id: str) -> str | None:
+        """The win-rate row standing for a learner: its own if given, else its latest snapshot's."""
+        if learner_id in self.win_rates:
+            return learner_id
+        snaps = self.snapshots_of(learner_id)
+        return snaps[-1] if snaps else None
+
+    def win_rate(self, learner_id: str, member_id: str) -> float:
+        """P[learner beats member] (0.5 when unknown)."""
+        return self.win_rates.rate(self.row(learner_id), member_id)
+
+    def win_rate_vs_learner(self, learner_id: str, other_learner: str) -> float:
+        """P[learner beats the current `other_learner`]: against its own row if measured, else its latest snapshot."""
+        row = self.row(learner_id)
+        live = self.win_rates.known(row, other_learner)
+        if live is not None:
+            return live
+        latest = self.latest_of(other_learner)
+        return UNPLAYED_WIN_RATE if latest is None else self.win_rates.rate(row, latest)
+
+    def learners_with_role(self, role: str) -> list[str]:
+        """Ids of the learners with `role`, in registration order."""
+        return [l.id for l in self.learners.values() if l.role == role]
+
+    def require(self, candidates: list[str], what: str) -> list[str]:
+        """`candidates`, or a LeagueError when there are none."""
+        if not candidates:
+            raise LeagueError(f"no opponent for {what}: the league has no candidate members")
+        return candidates
+
+
+def _draw(distribution: Mapping[str, float], rng: np.random.Generator) -> str:
+    keys = list(distribution)
+    probs = np.array([distribution[k] for k in keys], dtype=np.float64)
+    return keys[int(rng.choice(len(keys), p=probs / probs.sum()))]
+
+
+def _uniform(ids: Sequence[str]) -> dict[str, float]:
+    return {i: 1.0 / len(ids) for i in ids}
+
+
+def _mix(parts: Sequence[tuple[float, Mapping[str, float]]]) -> dict[str, float]:
+    mixed: dict[str, float] = {}
+    for weight, distribution in parts:
+        for key, prob in distribution.items():
+            mixed[key] = mixed.get(key, 0.0) + weight * prob
+    return mixed
+
+
+# --- snapshot rule --------------------------------------------------------------------------------
+
+
+@dataclass
+class SnapshotRule:
+    """Snapshot when the learner beats all its opponents at >= `win_rate_threshold`, or after a step budget.
+
+    Steps count from the learner's last snapshot; none is taken before `min_steps` (the paper's
+    2e9 frames before the win-rate check, 4e9 as the budget; ours are per-learner env steps).
+    """
+
+    win_rate_threshold: float = 0.7
+    min_steps: int = 0
+    step_budget: int = 1_000_000
+
+    def validate(self, where: str) -> None:
+        """LeagueConfigError naming `where` on an out-of-range value."""
+        if not 0.0 <= self.win_rate_threshold <= 1.0:
+            raise LeagueConfigError(f"{where}.win_rate_threshold: must lie in [0, 1], got {self.win_rate_threshold}")
+        if self.min_steps < 0 or self.step_budget < 1 or self.step_budget < self.min_steps:
+            raise LeagueConfigError(f"{where}: need 0 <= min_steps <= step_budget and step_budget >= 1, "
+                                    f"got {self.min_steps}, {self.step_budget}")
+
+    def decide(self, opponent_win_rates: np.ndarray, steps_since_snapshot: int) -> bool:
+        """The rule applied to the win rates against the learner's opponent set."""
+        if steps_since_snapshot < self.min_steps:
+            return False
+        if steps_since_snapshot >= self.step_budget:
+            return True
+        return bool(len(opponent_win_rates)) and float(np.min(opponent_win_rates)) >= self.win_rate_threshold
+
+
+# --- simple self-play strategies ------------------------------------------------------------------
+
+
+class _Strategy:
+    """Shared interface: a distribution over opponents, a seeded draw, a snapshot rule and a reset rule."""
+
+    name = "strategy"
+
+    def __init__(self, snapshot: SnapshotRule | None = None) -> None:
+        self.snapshot = snapshot or SnapshotRule()
+        self.snapshot.validate(self.name)
+
+    def branches(self, learner_id: str, context: MatchContext) -> list[tuple[float, str, dict[str, float], str | None]]:
+        """(probability, branch name, opponent distribution, opponent learner) for each branch."""
+        raise NotImplementedError
+
+    def opponent_distribution(self, learner_id: str, context: MatchContext) -> dict[str, float]:
+        """{member_id: probability} of the learner's next opponent (branches mixed by their weights)."""
+        return _mix([(w, d) for w, _, d, _ in self.branches(learner_id, context)])
+
+    def sample_match(self, learner_id: str, context: MatchContext, rng: np.random.Generator) -> Match:
+        """Draw a branch, then an opponent from it (one or two draws from `rng`)."""
+        branches = self.branches(learner_id, context)
+        if len(branches) == 1:
+            _, name, distribution, owner = branches[0]
+        else:
+            weights = np.array([b[0] for b in branches])
+            _, name, distribution, owner = branches[int(rng.choice(len(branches), p=weights / weights.sum()))]
+        return Match(learner_id, _draw(distribution, rng), name, owner)
+
+    def sample(self, learner_id: str, context: MatchContext, rng: np.random.Generator) -> str:
+        """The id of the learner's next opponent member."""
+        return self.sample_match(learner_id, context, rng).opponent
+
+    def snapshot_opponents(self, learner_id: str, context: MatchContext) -> list[str]:
+        """The members whose win rates the snapshot rule checks (default: all candidates)."""
+        return list(self.opponent_distribution(learner_id, context))
+
+    def should_snapshot(self, learner_id: str, context: MatchContext, steps_since_snapshot: int) -> bool:
+        """True when the learner should be frozen into the league now."""
+        opponents = self.snapshot_opponents(learner_id, context)
+        return self.snapshot.decide(context.win_rates.rates(context.row(learner_id), opponents)
+                                    if opponents else np.zeros(0), steps_since_snapshot)
+
+    def reset_after_snapshot(self, rng: np.random.Generator) -> bool:
+        """Whether the learner goes back to its initial parameters after a snapshot (default: never)."""
+        return False
+
+
+class LatestSelfPlay(_Strategy):
+    """Self-play: the opponent is the learner's own latest snapshot (its initial member before the first)."""
+
+    name = LATEST_SELF_PLAY
+
+    def branches(self, learner_id, context):
+        latest = context.latest_of(learner_id)
+        context.require([latest] if latest else [], f"self-play of {learner_id!r}")
+        return [(1.0, "self_play", {latest: 1.0}, learner_id)]
+
+
+def _pool(learner_id: str, context: MatchContext, pool: str) -> list[str]:
+    if pool == "league":
+        return list(context.member_ids)
+    own = context.snapshots_of(learner_id)
+    initial = context.learners[learner_id].initial_member if learner_id in context.learners else None
+    if initial in context.member_ids and initial not in own:
+        own = [initial] + own
+    return own
+
+
+class FictitiousSelfPlay(_Strategy):
+    """Fictitious self-play: uniform over past snapshots (``pool="self"``: its own and its initial member; ``"league"``: all)."""
+
+    name = FICTITIOUS_SELF_PLAY
+
+    def __init__(self, pool: str = "self", snapshot: SnapshotRule | None = None) -> None:
+        super().__init__(snapshot)
+        if pool not in ("self", "league"):
+            raise LeagueConfigError(f"{self.name}.pool: expected 'self' or 'league', got {pool!r}")
+        self.pool = pool
+
+    def branches(self, learner_id, context):
+        candidates = context.require(_pool(learner_id, context, self.pool), f"FSP of {learner_id!r}")
+        return [(1.0, "fsp", _uniform(candidates), None)]
+
+
+class PrioritizedFictitiousSelfPlay(_Strategy):
+    """PFSP: past players weighted by f(win rate), f_hard = (1 - x)^p or f_var = x (1 - x)."""
+
+    name = PRIORITIZED_FICTITIOUS_SELF_PLAY
+
+    def __init__(self, weighting: str = "hard", p: float = 2.0, pool: str = "league",
+                 snapshot: SnapshotRule | None = None) -> None:
+        super().__init__(snapshot)
+        if weighting not in WEIGHTINGS:
+            raise LeagueConfigError(f"{self.name}.weighting: expected one of {WEIGHTINGS}, got {weighting!r}")
+        if pool not in ("self", "league"):
+            raise LeagueConfigError(f"{self.name}.pool: expected 'self' or 'league', got {pool!r}")
+        self.weighting, self.p, self.pool = weighting, float(p), pool
+
+    def pfsp(self, learner_id: str, context: MatchContext, candidates: Sequence[str],
+             weighting: str | None = None) -> dict[str, float]:
+        """PFSP distribution of the learner over `candidates`."""
+        rates = np.array([context.win_rate(learner_id, c) for c in candidates])
+        probs = pfsp_weights(rates, weighting or self.weighting, self.p)
+        return {c: float(q) for c, q in zip(candidates, probs)}
+
+    def branches(self, learner_id, context):
+        candidates = context.require(_pool(learner_id, context, self.pool), f"PFSP of {learner_id!r}")
+        return [(1.0, "pfsp", self.pfsp(learner_id, context, candidates), None)]
+
+
+# --- AlphaStar roles -------------------------------------------------------------------------------
+
+
+class MainAgent(PrioritizedFictitiousSelfPlay):
+    """AlphaStar main agent: 35% self-play, 50% PFSP vs all past players, 15% PFSP vs forgotten players/exploiters."""
+
+    name = MAIN_AGENT
+
+    def __init__(
+        self,
+        self_play: float = 0.35,
+        pfsp: float = 0.5,
+        verification: float = 0.15,
+        weighting: str = "hard",
+        verification_weighting: str = "variance",
+        p: float = 2.0,
+        exploiter_win_rate_below: float = 0.3,
+        forgotten_win_rate_below: float = 0.7,
+        snapshot: SnapshotRule | None = None,
+    ) -> None:
+        super().__init__(weighting=weighting, p=p, pool="league", snapshot=snapshot)
+        shares = (self_play, pfsp, verification)
+        if min(shares) < 0 or not math.isclose(sum(shares), 1.0, abs_tol=1e-9):
+            raise LeagueConfigError(f"{self.name}: self_play + pfsp + verification must be 1 with no negative "
+                                    f"share, got {shares}")
+        if verification_weighting not in WEIGHTINGS:
+            raise LeagueConfigError(f"{self.name}.verification_weighting: expected one of {WEIGHTINGS}, "
+                                    f"got {verification_weighting!r}")
+        for key, value in (("exploiter_win_rate_below", exploiter_win_rate_below),
+                           ("forgotten_win_rate_below", forgotten_win_rate_below)):
+            if not 0.0 <= value <= 1.0:
+                raise LeagueConfigError(f"{self.name}.{key}: must lie in [0, 1], got {value}")
+        self.self_play_share, self.pfsp_share, self.verification_share = shares
+        self.verification_weighting = verification_weighting
+        self.exploiter_win_rate_below = exploiter_win_rate_below
+        self.forgotten_win_rate_below = forgotten_win_rate_below
+
+    def verification_candidates(self, learner_id: str, context: MatchContext) -> list[str]:
+        """Past main exploiters it still loses to and main-agent snapshots (not the latest) it no longer beats."""
+        exploiters = set(context.learners_with_role(MAIN_EXPLOITER))
+        mains = set(context.learners_with_role(MAIN_AGENT))
+        latest = {context.latest_of(m) for m in mains}
+        chosen = []
+        for member_id in context.member_ids:
+            owner, rate = context.owner(member_id), context.win_rate(learner_id, member_id)
+            if owner in exploiters and rate < self.exploiter_win_rate_below:
+                chosen.append(member_id)
+            elif owner in mains and member_id not in latest and rate < self.forgotten_win_rate_below:
+                chosen.append(member_id)
+        return chosen
+
+    def branches(self, learner_id, context):
+        mains = context.learners_with_role(MAIN_AGENT) or [learner_id]
+        self_play: dict[str, float] = {}
+        for main in mains:
+            latest = context.latest_of(main)
+            if latest is not None:
+                self_play[latest] = self_play.get(latest, 0.0) + 1.0
+        total = sum(self_play.values())
+        self_play = {k: v / total for k, v in self_play.items()}
+        everyone = context.require(list(context.member_ids), f"main agent {learner_id!r}")
+        if not self_play:
+            # No main agent has a snapshot or initial member: self-play falls back to the league.
+            self_play = _uniform(everyone)
+        verification = self.verification_candidates(learner_id, context)
+        result = [
+            (self.self_play_share, "self_play", self_play, None),
+            (self.pfsp_share, "pfsp", self.pfsp(learner_id, context, everyone), None),
+        ]
+        if verification:
+            result.append((self.verification_share, "verification",
+                           self.pfsp(learner_id, context, verification, self.verification_weighting), None))
+        else:
+            result[0] = (self.self_play_share + self.verification_share, "self_play", self_play, None)
+        return [b for b in result if b[0] > 0]
+
+    def snapshot_opponents(self, learner_id, context):
+        return list(context.member_ids)
+
+
+class MainExploiter(PrioritizedFictitiousSelfPlay):
+    """AlphaStar main exploiter: the current main agents, or PFSP (f_var) over their snapshots while it loses badly."""
+
+    name = MAIN_EXPLOITER
+
+    def __init__(self, curriculum_below: float = 0.1, weighting: str = "variance", p: float = 2.0,
+                 snapshot: SnapshotRule | None = None) -> None:
+        super().__init__(weighting=weighting, p=p, pool="league", snapshot=snapshot)
+        if not 0.0 <= curriculum_below <= 1.0:
+            raise LeagueConfigError(f"{self.name}.curriculum_below: must lie in [0, 1], got {curriculum_below}")
+        self.curriculum_below = curriculum_below
+
+    def branches(self, learner_id, context):
+        mains = context.learners_with_role(MAIN_AGENT)
+        if not mains:
+            raise LeagueError(f"main exploiter {learner_id!r} needs at least one main agent")
+        result = []
+        for main in mains:
+            latest = context.latest_of(main)
+            context.require([latest] if latest else [], f"main exploiter {learner_id!r} vs {main!r}")
+            if context.win_rate_vs_learner(learner_id, main) >= self.curriculum_below:
+                result.append((1.0 / len(mains), "main_agent", {latest: 1.0}, main))
+            else:
+                snaps = context.snapshots_of(main) or [latest]
+                result.append((1.0 / len(mains), "main_agent_snapshots", self.pfsp(learner_id, context, snaps), None))
+        return result
+
+    def snapshot_opponents(self, learner_id, context):
+        return [m for m in (context.latest_of(x) for x in context.learners_with_role(MAIN_AGENT)) if m]
+
+    def reset_after_snapshot(self, rng: np.random.Generator) -> bool:
+        """Always: a main exploiter restarts from the initial (supervised) parameters."""
+        return True
+
+
+class LeagueExploiter(PrioritizedFictitiousSelfPlay):
+    """AlphaStar league exploiter: PFSP (f_hard) against the whole league; reset with probability 0.25 on snapshot."""
+
+    name = LEAGUE_EXPLOITER
+
+    def __init__(self, reset_probability: float = 0.25, weighting: str = "hard", p: float = 2.0,
+                 snapshot: SnapshotRule | None = None) -> None:
+        super().__init__(weighting=weighting, p=p, pool="league", snapshot=snapshot)
+        if not 0.0 <= reset_probability <= 1.0:
+            raise LeagueConfigError(f"{self.name}.reset_probability: must lie in [0, 1], got {reset_probability}")
+        self.reset_probability = reset_probability
+
+    def reset_after_snapshot(self, rng: np.random.Generator) -> bool:
+        """With probability `reset_probability` (one uniform draw from `rng`)."""
+        return bool(rng.random() < self.reset_probability)
+
+
+def default_strategy(role: str) -> _Strategy:
+    """The strategy with the paper's (and this module's) defaults for a role."""
+    return {
+        MAIN_AGENT: MainAgent,
+        MAIN_EXPLOITER: MainExploiter,
+        LEAGUE_EXPLOITER: LeagueExploiter,
+        LATEST_SELF_PLAY: LatestSelfPlay,
+        FICTITIOUS_SELF_PLAY: FictitiousSelfPlay,
+        PRIORITIZED_FICTITIOUS_SELF_PLAY: PrioritizedFictitiousSelfPlay,
+    }[role]()
+
+
+# --- the matchmaker ---------------------------------------------------------------------------------
+
+
+class Matchmaker:
+    """The league's role schedule: next matches per learner, snapshot decisions and resets, all seeded.
+
+    Its state (RNG, each learner's step at its last snapshot and snapshot count) is plain JSON
+    data via `state_dict()`; the learners and strategies are configuration, rebuilt by the caller.
+    """
+
+    def __init__(
+        self,
+        learners: Sequence[Learner],
+        rng: np.random.Generator | int,
+        strategies: Mapping[str, _Strategy] | None = None,
+    ) -> None:
+        if not learners:
+            raise LeagueConfigError("matchmaker: at least one learner is needed")
+        self.learners = {}
+        for learner in learners:
+            if learner.id in self.learners:
+                raise LeagueConfigError(f"matchmaker: duplicate learner id {learner.id!r}")
+            self.learners[learner.id] = learner
+        strategies = dict(strategies or {})
+        unknown = set(strategies) - set(self.learners)
+        if unknown:
+            raise LeagueConfigError(f"matchmaker: strategies for unknown learners {sorted(unknown)}")
+        self.strategies = {lid: strategies.get(lid) or default_strategy(l.role) for lid, l in self.learners.items()}
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self.last_snapshot_step = {lid: 0 for lid in self.learners}
+        self.snapshots = {lid: 0 for lid in self.learners}
+
+    def context(self, population: Any, win_rates: WinRates) -> MatchContext:
+        """A MatchContext over `population` (a Population, populations or members) with these learners."""
+        return MatchContext(population, win_rates, self.learners)
+
+    def _learner(self, learner_id: str) -> _Strategy:
+        if learner_id not in self.strategies:
+            raise LeagueError(f"unknown learner {learner_id!r}")
+        return self.strategies[learner_id]
+
+    def opponent_distribution(self, learner_id: str, population: Any, win_rates: WinRates) -> dict[str, float]:
+        """The learner's current {member_id: probability}."""
+        return self._learner(learner_id).opponent_distribution(learner_id, self.context(population, win_rates))
+
+    def next_matches(self, population: Any, win_rates: WinRates, learner_ids: Sequence[str] | None = None,
+                     matches_per_learner: int = 1) -> list[Match]:
+        """Matches for each learner (registration order unless `learner_ids`), drawn from the matchmaker's RNG."""
+        if matches_per_learner < 1:
+            raise LeagueError(f"matches_per_learner must be >= 1, got {matches_per_learner}")
+        context = self.context(population, win_rates)
+        matches = []
+        for learner_id in learner_ids if learner_ids is not None else list(self.learners):
+            strategy = self._learner(learner_id)
+            matches.extend(strategy.sample_match(learner_id, context, self.rng) for _ in range(matches_per_learner))
+        return matches
+
+    def should_snapshot(self, learner_id: str, population: Any, win_rates: WinRates, steps: Mapping[str, int]) -> bool:
+        """Whether the learner (at total step ``steps[learner_id]``) should be snapshotted now."""
+        since = int(steps[learner_id]) - self.last_snapshot_step[learner_id]
+        return self._learner(learner_id).should_snapshot(learner_id, self.context(population, win_rates), since)
+
+    def snapshot_due(self, population: Any, win_rates: WinRates, steps: Mapping[str, int]) -> list[str]:
+        """The learners due for a snapshot, in registration order."""
+        return [lid for lid in self.learners if lid in steps and self.should_snapshot(lid, population, win_rates, steps)]
+
+    def record_snapshot(self, learner_id: str, step: int) -> bool:
+        """Note that the learner was snapshotted at `step`; returns whether to reset it (may draw from the RNG)."""
+        strategy = self._learner(learner_id)
+        self.last_snapshot_step[learner_id] = int(step)
+        self.snapshots[learner_id] += 1
+        return strategy.reset_after_snapshot(self.rng)
+
+    def state_dict(self) -> dict[str, Any]:
+        """JSON-ready state: format, RNG state, learners (for checking), last snapshot steps, snapshot counts."""
+        return {
+            "format": MATCHMAKER_FORMAT,
+            "rng_state": _jsonable(self.rng.bit_generator.state),
+            "learners": [asdict(l) for l in self.learners.values()],
+            "last_snapshot_step": dict(self.last_snapshot_step),
+            "snapshots": dict(self.snapshots),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore `state_dict()` output (LeagueStateError if it is malformed or for other learners)."""
+        if not isinstance(state, Mapping) or state.get("format") != MATCHMAKER_FORMAT:
+            raise LeagueStateError(f"matchmaker state: expected format {MATCHMAKER_FORMAT!r}")
+        if state.get("learners") != [asdict(l) for l in self.learners.values()]:
+            raise LeagueStateError("matchmaker state: its learners differ from this matchmaker's")
+        for key in ("last_snapshot_step", "snapshots"):
+            table = state.get(key)
+            if (not isinstance(table, Mapping) or set(table) != set(self.learners)
+                    or any(not isinstance(v, int) or isinstance(v, bool) or v < 0 for v in table.values())):
+                raise LeagueStateError(f"matchmaker state: {key!r} is malformed")
+        try:
+            rng = np.random.Generator(getattr(np.random, state["rng_state"]["bit_generator"])())
+            rng.bit_generator.state = state["rng_state"]
+        except (TypeError, ValueError, KeyError, AttributeError) as error:
+            raise LeagueStateError(f"matchmaker state: the RNG state is malformed ({error})") from None
+        self.rng = rng
+        self.last_snapshot_step = dict(state["last_snapshot_step"])
+        self.snapshots = dict(state["snapshots"])
+
+
+RoleSchedule = Matchmaker
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
