@@ -1,0 +1,620 @@
+"""Deep Q-networks (A13.144) with target networks (A13.148), double DQN (A13.151), dueling heads
+(A13.152), noisy nets (A13.153), prioritised replay (A13.154) and n-step returns (A13.155).
+
+One `DQN` learner (a `marl.core.Learner`) for one agent with a Discrete action space; every
+option is a field of `DQNConfig` and off by default, so the defaults are the plain DQN of
+A13.144. The update follows A13.144's sketch:
+
+  1. the online network Q(·,·; θ) and the target network Q(·,·; θ⁻) start equal (θ⁻ = θ);
+  2. acting is ε-greedy in Q(s,·; θ) (`DQNPolicy`); `observe` stores transitions in the
+     replay buffer D — through an n-step accumulator when ``n_step > 1`` (A13.155);
+  3. a minibatch is sampled from D — uniformly (A13.128) or ∝ p^α with importance weights
+     w = (N·P(i))^-β, β annealed to 1 (A13.154);
+  4. θ takes one Adam step on the (weighted) Huber or squared TD error against
+         y = R + γ^m (1 − terminated) · max_{a' legal} Q(s', a'; θ⁻)
+     or, with ``double``, Q(s', argmax_{a' legal} Q(s', a'; θ); θ⁻) (A13.151); R is the
+     (m-step) reward and γ^m is the transition's ``info["discount"]`` (γ for one-step data);
+  5. every ``target_update_interval`` gradient steps θ⁻ ← τ θ + (1 − τ) θ⁻ (A13.148: τ = 1 is
+     the hard copy, τ < 1 Polyak averaging).
+
+Termination ends the bootstrap; truncation (a time limit) does not: a truncated transition
+bootstraps from its next observation. Illegal actions (mask 0) get −inf before every argmax —
+when acting, and in the bootstrap max over ``next_legal_mask``; a non-terminal next state with
+no legal action has no continuation and bootstraps 0.
+
+Timing, all counted here so a loop can call `update()` after every `observe()`: ε, β and
+``learning_starts`` run on env steps (one per observed one-step transition); a training round
+of ``gradient_steps`` gradient steps happens at every multiple of ``train_frequency`` env steps
+from ``learning_starts`` on (several rounds at once when one observe brings several env steps,
+so the ratio of gradient steps to env steps does not depend on how many envs feed the
+learner); ``target_update_interval`` counts gradient steps. `update()` returns ``{}`` when no
+round was due; rounds that fall due while replay holds fewer than ``batch_size`` transitions
+are skipped, not saved up.
+
+Randomness: the seed argument seeds the weight initialisation, the replay sampling (numpy
+Generator), the noisy-net noise of gradient steps and, separately, the noise of acting
+snapshots (torch Generators), so asking for extra policies never changes what is learned.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from gymnasium import spaces
+from torch import nn
+
+from marl.buffers import DISCOUNT, NStepAccumulator, PrioritizedReplayBuffer, ReplayBuffer
+from marl.core import Transitions
+from marl.errors import CheckpointError, ConfigError
+from marl.networks import encode_obs, obs_size
+
+__all__ = ["DQN", "DQNConfig", "DQNPolicy", "FrozenQ", "NoisyLinear", "QNetwork", "dueling_q", "epsilon_greedy_probabilities"]
+
+
+# --- configuration -----------------------------------------------------------------------------
+
+
+@dataclass
+class DQNConfig:
+    """Hyperparameters of DQN and its options (all off by default: plain DQN, A13.144)."""
+
+    hidden_sizes: tuple[int, ...] = (128, 128)  # widths of the ReLU torso; () is a linear Q-function
+    learning_rate: float = 2.5e-4  # Adam step size
+    adam_eps: float = 1e-8  # Adam's ε (Rainbow uses 1.5e-4)
+    gamma: float = 0.99  # discount γ
+    buffer_size: int = 100_000  # replay capacity N
+    batch_size: int = 64  # transitions per gradient step
+    learning_starts: int = 1_000  # env steps before the first gradient step
+    train_frequency: int = 4  # env steps between training rounds
+    gradient_steps: int = 1  # gradient steps per training round
+    target_update_interval: int = 1_000  # gradient steps between target updates (C of A13.144)
+    tau: float = 1.0  # target update θ⁻ ← τθ + (1 − τ)θ⁻: 1 = hard copy, < 1 = Polyak (A13.148)
+    loss: str = "huber"  # "huber" (δ = 1) or "mse" on the TD error
+    max_grad_norm: float | None = 10.0  # clip the global gradient norm; None = no clipping
+    epsilon_start: float = 1.0  # ε at env step 0
+    epsilon_end: float = 0.05  # ε after the decay
+    epsilon_decay_steps: int = 10_000  # env steps of the linear decay from start to end
+    double: bool = False  # double-DQN target (A13.151)
+    dueling: bool = False  # dueling value / advantage heads (A13.152)
+    noisy: bool = False  # factorised Gaussian noisy linear layers (A13.153); set ε to 0 for noise-only exploration
+    noisy_sigma0: float = 0.5  # initial σ scale: σ = σ0 / sqrt(fan_in)
+    prioritized: bool = False  # proportional prioritised replay (A13.154)
+    prioritized_alpha: float = 0.6  # prioritisation exponent α
+    prioritized_beta_start: float = 0.4  # importance-weight exponent β at env step 0
+    prioritized_beta_steps: int = 100_000  # env steps over which β anneals linearly to 1
+    prioritized_epsilon: float = 1e-6  # ε in p = |δ| + ε
+    n_step: int = 1  # rewards summed before bootstrapping (A13.155)
+
+    def __post_init__(self) -> None:
+        """Reject values DQN cannot use, naming the field."""
+        if isinstance(self.hidden_sizes, (list, tuple)):
+            self.hidden_sizes = tuple(self.hidden_sizes)
+        if not isinstance(self.hidden_sizes, tuple) or not all(_is_int(h) and h > 0 for h in self.hidden_sizes):
+            raise ConfigError(f"dqn.hidden_sizes must be a list of positive ints, got {self.hidden_sizes!r}")
+        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+        for name in ("buffer_size", "batch_size", "train_frequency", "gradient_steps", "target_update_interval", "n_step"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < 1:
+                raise ConfigError(f"dqn.{name} must be a positive int, got {value!r}")
+        for name in ("learning_starts", "epsilon_decay_steps", "prioritized_beta_steps"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < 0:
+                raise ConfigError(f"dqn.{name} must be a non-negative int, got {value!r}")
+        for name in ("double", "dueling", "noisy", "prioritized"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"dqn.{name} must be a bool, got {getattr(self, name)!r}")
+        for name in ("learning_rate", "adam_eps", "noisy_sigma0", "prioritized_epsilon"):
+            value = getattr(self, name)
+            if not _is_real(value) or not value > 0:
+                raise ConfigError(f"dqn.{name} must be a positive number, got {value!r}")
+        for name in ("gamma", "epsilon_start", "epsilon_end", "prioritized_alpha", "prioritized_beta_start"):
+            value = getattr(self, name)
+            if not _is_real(value) or not 0.0 <= value <= 1.0:
+                raise ConfigError(f"dqn.{name} must lie in [0, 1], got {value!r}")
+        if not _is_real(self.tau) or not 0.0 < self.tau <= 1.0:
+            raise ConfigError(f"dqn.tau must lie in (0, 1], got {self.tau!r}")
+        if self.loss not in ("huber", "mse"):
+            raise ConfigError(f"dqn.loss must be 'huber' or 'mse', got {self.loss!r}")
+        if self.max_grad_norm is not None and (not _is_real(self.max_grad_norm) or not self.max_grad_norm > 0):
+            raise ConfigError(f"dqn.max_grad_norm must be a positive number or None, got {self.max_grad_norm!r}")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+# Fields that fix the shapes of what a state dict holds: a checkpoint must agree on them.
+_STATE_SHAPING_FIELDS = ("hidden_sizes", "dueling", "noisy", "buffer_size", "prioritized", "prioritized_alpha", "n_step", "gamma")
+
+
+# --- networks ----------------------------------------------------------------------------------
+
+
+class NoisyLinear(nn.Module):
+    """Factorised Gaussian noisy linear layer (A13.153): y = (μ_W + σ_W ⊙ ε_W) x + μ_b + σ_b ⊙ ε_b.
+
+    ε_W = f(ε_out) f(ε_in)ᵀ and ε_b = f(ε_out) with f(x) = sgn(x)·sqrt|x| and ε_in, ε_out standard
+    normal (Fortunato et al.'s factorised noise: p + q draws per layer instead of p·q). The noise
+    lives in buffers; zero noise gives the mean network, A13.153's "σ = 0" deterministic policy.
+    """
+
+    def __init__(self, in_features: int, out_features: int, sigma0: float, generator: torch.Generator) -> None:
+        """μ ~ U(±1/sqrt(in)), σ = σ0/sqrt(in), drawn from `generator`; noise starts at zero."""
+        super().__init__()
+        self.in_features, self.out_features = int(in_features), int(out_features)
+        bound = 1.0 / math.sqrt(in_features)
+        self.weight_mu = nn.Parameter(torch.empty(out_features, in_features).uniform_(-bound, bound, generator=generator))
+        self.bias_mu = nn.Parameter(torch.empty(out_features).uniform_(-bound, bound, generator=generator))
+        self.weight_sigma = nn.Parameter(torch.full((out_features, in_features), sigma0 * bound))
+        self.bias_sigma = nn.Parameter(torch.full((out_features,), sigma0 * bound))
+        self.register_buffer("weight_epsilon", torch.zeros(out_features, in_features))
+        self.register_buffer("bias_epsilon", torch.zeros(out_features))
+
+    def draw_noise(self, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """A fresh factorised sample (ε_W, ε_b) from `generator` (not stored)."""
+        def f(x: torch.Tensor) -> torch.Tensor:
+            """sgn(x)·sqrt|x|, the factorised-noise transform."""
+            return x.sign() * x.abs().sqrt()
+
+        eps_in = f(torch.randn(self.in_features, generator=generator))
+        eps_out = f(torch.randn(self.out_features, generator=generator))
+        return torch.outer(eps_out, eps_in), eps_out
+
+    def reset_noise(self, generator: torch.Generator) -> None:
+        """Store a fresh noise sample in the layer's buffers."""
+        weight, bias = self.draw_noise(generator)
+        self.weight_epsilon.copy_(weight)
+        self.bias_epsilon.copy_(bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The noisy affine map with the stored noise."""
+        weight = self.weight_mu + self.weight_sigma * self.weight_epsilon
+        bias = self.bias_mu + self.bias_sigma * self.bias_epsilon
+        return F.linear(x, weight, bias)
+
+
+def _linear(fan_in: int, fan_out: int, noisy: bool, sigma0: float, generator: torch.Generator) -> nn.Module:
+    """A linear layer initialised from `generator`: noisy, or plain with PyTorch's default U(±1/sqrt(fan_in))."""
+    if noisy:
+        return NoisyLinear(fan_in, fan_out, sigma0, generator)
+    # skip_init: nn.Linear's own initialisation would draw from torch's global generator.
+    layer = torch.nn.utils.skip_init(nn.Linear, fan_in, fan_out)
+    bound = 1.0 / math.sqrt(fan_in)
+    with torch.no_grad():
+        layer.weight.uniform_(-bound, bound, generator=generator)
+        layer.bias.uniform_(-bound, bound, generator=generator)
+    return layer
+
+
+class QNetwork(nn.Module):
+    """Q(s, ·; θ) `[B, A]`: a ReLU MLP torso and a linear Q head, or dueling heads V(s) and A(s, ·) (A13.152)."""
+
+    def __init__(
+        self, obs_dim: int, num_actions: int, hidden_sizes: tuple[int, ...], *, dueling: bool, noisy: bool,
+        sigma0: float, generator: torch.Generator,
+    ) -> None:
+        """Layers initialised from `generator` in order torso, (value), advantage/Q head."""
+        super().__init__()
+        layers: list[nn.Module] = []
+        width = obs_dim
+        for size in hidden_sizes:
+            layers += [_linear(width, size, noisy, sigma0, generator), nn.ReLU()]
+            width = size
+        self.torso = nn.Sequential(*layers)
+        self.dueling = dueling
+        self.value = _linear(width, 1, noisy, sigma0, generator) if dueling else None
+        self.head = _linear(width, num_actions, noisy, sigma0, generator)  # Q(s,·), or A(s,·) when dueling
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q-values of a batch of flattened observations."""
+        features = self.torso(obs)
+        out = self.head(features)
+        return out if self.value is None else dueling_q(self.value(features), out)
+
+    def reset_noise(self, generator: torch.Generator) -> None:
+        """Resample the noise of every noisy layer, in module order (nothing to do without noisy layers)."""
+        for module in self.modules():
+            if isinstance(module, NoisyLinear):
+                module.reset_noise(generator)
+
+    def frozen(self, generator: torch.Generator | None) -> "FrozenQ":
+        """Copies of the weights as a `FrozenQ`: noisy layers with a fresh noise sample from `generator`, or their mean if None."""
+        def weights(layer: nn.Module) -> tuple[torch.Tensor, torch.Tensor]:
+            """Detached (weight, bias) copies of one layer."""
+            with torch.no_grad():
+                if not isinstance(layer, NoisyLinear):
+                    return layer.weight.detach().clone(), layer.bias.detach().clone()
+                if generator is None:  # A13.153: σ-noise off gives the deterministic mean network
+                    return layer.weight_mu.detach().clone(), layer.bias_mu.detach().clone()
+                eps_w, eps_b = layer.draw_noise(generator)
+                return layer.weight_mu + layer.weight_sigma * eps_w, layer.bias_mu + layer.bias_sigma * eps_b
+
+        torso = [weights(layer) for layer in self.torso if not isinstance(layer, nn.ReLU)]
+        return FrozenQ(torso, weights(self.head), None if self.value is None else weights(self.value))
+
+
+def dueling_q(value: torch.Tensor, advantages: torch.Tensor) -> torch.Tensor:
+    """Q = V + A − mean_a A (A13.152): subtracting the mean advantage makes V and A identifiable."""
+    return value + advantages - advantages.mean(dim=-1, keepdim=True)
+
+
+class FrozenQ:
+    """A Q-network's weights frozen as plain tensors (noise already applied): the forward pass of a policy snapshot."""
+
+    def __init__(
+        self,
+        torso: list[tuple[torch.Tensor, torch.Tensor]],
+        head: tuple[torch.Tensor, torch.Tensor],
+        value: tuple[torch.Tensor, torch.Tensor] | None,
+    ) -> None:
+        """(weight, bias) of each torso layer, of the Q (or advantage) head and of the value head (dueling only)."""
+        self.torso, self.head, self.value = torso, head, value
+        self.num_actions = int(head[0].shape[0])
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        """The same function as `QNetwork.forward`, on the frozen weights."""
+        with torch.no_grad():
+            x = obs
+            for weight, bias in self.torso:
+                x = torch.relu(F.linear(x, weight, bias))
+            out = F.linear(x, *self.head)
+            return out if self.value is None else dueling_q(F.linear(x, *self.value), out)
+
+
+def _masked(q: torch.Tensor, legal: torch.Tensor) -> torch.Tensor:
+    """Q with illegal actions at −inf, so no argmax or max can pick them."""
+    return torch.where(legal, q, torch.full_like(q, -math.inf))
+
+
+# --- the policy --------------------------------------------------------------------------------
+
+
+def epsilon_greedy_probabilities(q: np.ndarray, legal: np.ndarray, epsilon: float) -> np.ndarray:
+    """ε-greedy `[B, A]`: ε spread over the legal actions, 1 − ε on the first legal maximiser (ties → lowest index)."""
+    counts = legal.sum(axis=1, keepdims=True)
+    if np.any(counts == 0):
+        raise ConfigError("a row of the action mask has no legal action")
+    greedy = np.where(legal, q, -np.inf).argmax(axis=1)
+    probs = epsilon * legal / counts
+    probs[np.arange(len(q)), greedy] += 1.0 - epsilon
+    return probs
+
+
+class DQNPolicy:
+    """A frozen ε-greedy (or greedy, ε = 0) policy over copies of the Q-network's weights (a `DiscretePolicy`).
+
+    The `FrozenQ` holds copies taken when the policy was made (for noisy nets: with the noise
+    sample drawn for it, or the mean weights for the greedy policy), so later updates of the
+    learner never change this policy.
+    """
+
+    def __init__(self, q_function: FrozenQ, epsilon: float, observation_space: Any, action_start: int) -> None:
+        """Wrap the frozen Q-function and the exploration rate."""
+        self._q = q_function
+        self.epsilon = float(epsilon)
+        self.observation_space = observation_space
+        self.action_start = int(action_start)
+        self.num_actions = q_function.num_actions
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q-values `[B, A]` (float64) of a batch of observations."""
+        x = torch.as_tensor(encode_obs(np.asarray(obs), self.observation_space))
+        return self._q(x).numpy().astype(np.float64)
+
+    def _legal(self, legal_mask: np.ndarray | None, batch: int) -> np.ndarray:
+        if legal_mask is None:
+            return np.ones((batch, self.num_actions), dtype=bool)
+        legal = np.asarray(legal_mask).reshape(batch, -1).astype(bool)
+        if legal.shape[1] != self.num_actions:
+            raise ConfigError(f"action mask has {legal.shape[1]} entries, the Q-network {self.num_actions} actions")
+        return legal
+
+    def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
+        """ε-greedy probabilities `[B, A]` over the legal actions (greedy, one-hot, when ε = 0)."""
+        q = self.q_values(obs)
+        return epsilon_greedy_probabilities(q, self._legal(legal_mask, len(q)), self.epsilon)
+
+    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
+        """One legal action per observation: drawn with `rng` from the ε-greedy probabilities (no draw when ε = 0)."""
+        probs = self.action_probabilities(obs, legal_mask)
+        if self.epsilon == 0.0:
+            choice = probs.argmax(axis=1)
+        else:
+            cumulative = probs.cumsum(axis=1)
+            # Scaling the draw by each row's total keeps rounding from landing past the last legal action.
+            draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
+            choice = (draws < cumulative).argmax(axis=1)
+        return choice.astype(np.int64) + self.action_start
+
+
+# --- the learner -------------------------------------------------------------------------------
+
+
+class DQN:
+    """Deep Q-learning (A13.144) with the options of `DQNConfig`; a `marl.core.Learner` for a Discrete action space."""
+
+    algorithm = "dqn"
+
+    def __init__(self, config: DQNConfig, observation_space: spaces.Space, action_space: spaces.Space, seed: int) -> None:
+        """Networks, optimiser, replay buffer and generators for one agent (the uniform learner constructor)."""
+        if not isinstance(config, DQNConfig):
+            raise ConfigError(f"DQN needs a DQNConfig, got {type(config).__name__}")
+        if not isinstance(action_space, spaces.Discrete):
+            raise ConfigError(f"dqn: action_space must be gymnasium.spaces.Discrete, got {action_space}")
+        if not _is_int(seed) or seed < 0:
+            raise ConfigError(f"dqn: seed must be a non-negative int, got {seed!r}")
+        self.config = config
+        self.observation_space = observation_space
+        self.action_space = action_space
+        self.seed = int(seed)
+        self.obs_dim = obs_size(observation_space)
+        self.num_actions = int(action_space.n)
+        self.action_start = int(action_space.start)
+
+        init_seq, replay_seq, train_seq, act_seq = np.random.SeedSequence([self.seed]).spawn(4)
+        init_generator = _torch_generator(init_seq)
+        self._rng = np.random.default_rng(replay_seq)  # replay sampling
+        self._train_generator = _torch_generator(train_seq)  # noise of gradient steps
+        self._act_generator = _torch_generator(act_seq)  # noise of acting snapshots
+
+        # Step 1 of A13.144: online network θ and target network θ⁻ = θ.
+        self.online = QNetwork(
+            self.obs_dim, self.num_actions, config.hidden_sizes, dueling=config.dueling, noisy=config.noisy,
+            sigma0=config.noisy_sigma0, generator=init_generator,
+        )
+        self.target = copy.deepcopy(self.online).requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.learning_rate, eps=config.adam_eps)
+
+        self.buffer: ReplayBuffer = (
+            PrioritizedReplayBuffer(config.buffer_size, config.prioritized_alpha, config.prioritized_epsilon)
+            if config.prioritized
+            else ReplayBuffer(config.buffer_size)
+        )
+        self.nstep = NStepAccumulator(config.n_step, config.gamma) if config.n_step > 1 else None
+
+        self.num_env_steps = 0  # one-step transitions observed: the clock of ε, β and training
+        self.num_gradient_steps = 0
+        self.num_target_updates = 0
+        self._trained_until = 0  # env step up to which training rounds have been accounted for
+
+    # --- schedules ---------------------------------------------------------------------------
+
+    @property
+    def epsilon(self) -> float:
+        """ε of the behaviour policy now: linear from epsilon_start to epsilon_end over epsilon_decay_steps env steps."""
+        c = self.config
+        if c.epsilon_decay_steps == 0:
+            return float(c.epsilon_end)
+        fraction = min(1.0, self.num_env_steps / c.epsilon_decay_steps)
+        return float(c.epsilon_start + fraction * (c.epsilon_end - c.epsilon_start))
+
+    @property
+    def beta(self) -> float:
+        """Importance-weight exponent β now: linear from prioritized_beta_start to 1 (A13.154)."""
+        c = self.config
+        if c.prioritized_beta_steps == 0:
+            return 1.0
+        fraction = min(1.0, self.num_env_steps / c.prioritized_beta_steps)
+        return float(c.prioritized_beta_start + fraction * (1.0 - c.prioritized_beta_start))
+
+    # --- Learner protocol --------------------------------------------------------------------
+
+    def policy(self, explore: bool = True) -> DQNPolicy:
+        """A frozen snapshot: ε-greedy with the current ε (and fresh noise, for noisy nets) if `explore`, else greedy."""
+        # Noisy nets explore with a fresh noise sample per snapshot (A13.153); greedy uses the mean weights.
+        q_function = self.online.frozen(self._act_generator if explore and self.config.noisy else None)
+        return DQNPolicy(q_function, self.epsilon if explore else 0.0, self.observation_space, self.action_start)
+
+    def observe(self, transitions: Transitions) -> None:
+        """Count the env steps and store the batch in replay (step 2), via the n-step accumulator when n > 1."""
+        n = len(transitions)
+        if n == 0:
+            return
+        actions = np.asarray(transitions.actions)
+        if actions.shape != (n,) or not np.issubdtype(actions.dtype, np.integer):
+            raise ConfigError(f"dqn: actions must be integers [B], got {actions.dtype} {actions.shape}")
+        low, high = self.action_start, self.action_start + self.num_actions
+        if actions.min() < low or actions.max() >= high:
+            raise ConfigError(f"dqn: actions must lie in [{low}, {high}), got {actions.min()}..{actions.max()}")
+        self.num_env_steps += n
+        if self.nstep is not None:
+            transitions = self.nstep.add(transitions)
+            if len(transitions) == 0:
+                return
+        self.buffer.add(self._encode(transitions))
+
+    def update(self) -> dict[str, float]:
+        """The training rounds due since the last call (steps 3-5 each gradient step); ``{}`` if none was due."""
+        c = self.config
+        first = max(self._trained_until, c.learning_starts - 1)
+        rounds = self.num_env_steps // c.train_frequency - first // c.train_frequency if self.num_env_steps > first else 0
+        self._trained_until = max(self._trained_until, self.num_env_steps)
+        if rounds <= 0 or len(self.buffer) < c.batch_size:
+            return {}
+        logs = [self._gradient_step() for _ in range(rounds * c.gradient_steps)]
+        metrics = {key: float(np.mean([log[key] for log in logs])) for key in logs[0]}
+        metrics["charts/gradient_steps"] = float(len(logs))
+        metrics["charts/epsilon"] = self.epsilon
+        if c.prioritized:
+            metrics["charts/beta"] = self.beta
+        return metrics
+
+    # --- the update --------------------------------------------------------------------------
+
+    def _gradient_step(self) -> dict[str, float]:
+        """Steps 3-5 of A13.144: sample a minibatch, one Adam step on the TD loss, maybe update the target."""
+        c = self.config
+        # Step 3: a minibatch from D — uniform, or prioritised with importance weights (A13.154).
+        if isinstance(self.buffer, PrioritizedReplayBuffer):
+            batch = self.buffer.sample(c.batch_size, self._rng, beta=self.beta)
+            weights = torch.as_tensor(batch.info["weights"], dtype=torch.float32)
+        else:
+            batch = self.buffer.sample(c.batch_size, self._rng)
+            weights = torch.ones(c.batch_size)
+        if c.noisy:  # A13.153: independent noise for the online and the target network at every step
+            self.online.reset_noise(self._train_generator)
+            self.target.reset_noise(self._train_generator)
+
+        # Step 4: regress Q(s, a; θ) on the target y (computed without gradient).
+        targets = self._targets(batch)
+        q = self.online(torch.as_tensor(batch.obs)).gather(1, torch.as_tensor(batch.actions).long().unsqueeze(1)).squeeze(1)
+        td = targets - q
+        if c.loss == "huber":
+            losses = F.huber_loss(q, targets, reduction="none", delta=1.0)
+        else:
+            losses = td.pow(2)
+        loss = (weights * losses).mean()
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(
+            self.online.parameters(), c.max_grad_norm if c.max_grad_norm is not None else math.inf
+        )
+        self.optimizer.step()
+        self.num_gradient_steps += 1
+        abs_td = td.detach().abs()
+        if isinstance(self.buffer, PrioritizedReplayBuffer):  # new priorities go back to the buffer, not onto the batch
+            self.buffer.update_priorities(batch.info["indices"], abs_td.numpy())
+
+        # Step 5: every C gradient steps, θ⁻ ← τθ + (1 − τ)θ⁻ (A13.148).
+        if self.num_gradient_steps % c.target_update_interval == 0:
+            self._update_target()
+        return {
+            "losses/td": float(loss.detach()),
+            "losses/td_error": float(abs_td.mean()),
+            "charts/q_mean": float(q.detach().mean()),
+            "charts/grad_norm": float(grad_norm),
+        }
+
+    def _targets(self, batch: Transitions) -> torch.Tensor:
+        """y = R + γ^m (1 − terminated) · V(s') with V the (double) masked max under θ⁻; batch as stored (encoded)."""
+        next_obs = torch.as_tensor(batch.next_obs)
+        next_legal = torch.as_tensor(batch.next_legal_mask).bool()
+        with torch.no_grad():
+            next_q_target = self.target(next_obs)
+            if self.config.double:
+                # A13.151: the online network selects a', the target network evaluates it.
+                best = _masked(self.online(next_obs), next_legal).argmax(dim=1, keepdim=True)
+                next_value = next_q_target.gather(1, best).squeeze(1)
+            else:
+                next_value = _masked(next_q_target, next_legal).max(dim=1).values
+            # No legal next action: nothing continues, so nothing to bootstrap (and no −inf in the sum).
+            next_value = torch.where(next_legal.any(dim=1), next_value, torch.zeros_like(next_value))
+            terminated = torch.as_tensor(batch.terminated).bool()
+            # Termination ends the return; truncation still bootstraps from next_obs.
+            bootstrap = torch.where(terminated, torch.zeros_like(next_value), next_value)
+            discount = torch.as_tensor(batch.info[DISCOUNT], dtype=torch.float32)
+            return torch.as_tensor(batch.rewards, dtype=torch.float32) + discount * bootstrap
+
+    def td_targets(self, transitions: Transitions) -> np.ndarray:
+        """The TD targets y `[B]` this learner would regress on for raw one-step (or n-step, with ``info["discount"]``) transitions."""
+        return self._targets(self._encode(transitions)).numpy().astype(np.float64)
+
+    def _update_target(self) -> None:
+        with torch.no_grad():
+            if self.config.tau == 1.0:
+                self.target.load_state_dict(self.online.state_dict())
+            else:
+                for target, online in zip(self.target.parameters(), self.online.parameters()):
+                    target.lerp_(online, self.config.tau)  # θ⁻ + τ(θ − θ⁻)
+        self.num_target_updates += 1
+
+    def _encode(self, transitions: Transitions) -> Transitions:
+        """The rows as replay stores them: flat float32 observations, 0-based int64 actions, masks always present, γ^m."""
+        n = len(transitions)
+        obs = encode_obs(np.asarray(transitions.obs), self.observation_space)
+        next_obs = encode_obs(np.asarray(transitions.next_obs), self.observation_space)
+        if obs.shape != (n, self.obs_dim) or next_obs.shape != (n, self.obs_dim):
+            raise ConfigError(f"dqn: observations flatten to {obs.shape[1:]}, the observation space to ({self.obs_dim},)")
+        discount = transitions.info.get(DISCOUNT)
+        if discount is None:
+            discount = np.full(n, self.config.gamma, dtype=np.float32)
+        return Transitions(
+            obs=obs,
+            actions=np.asarray(transitions.actions, dtype=np.int64) - self.action_start,
+            rewards=np.asarray(transitions.rewards, dtype=np.float32),
+            next_obs=next_obs,
+            terminated=np.asarray(transitions.terminated, dtype=bool),
+            truncated=np.asarray(transitions.truncated, dtype=bool),
+            legal_mask=self._mask(transitions.legal_mask, n),
+            next_legal_mask=self._mask(transitions.next_legal_mask, n),
+            info={DISCOUNT: np.asarray(discount, dtype=np.float32)},
+        )
+
+    def _mask(self, mask: np.ndarray | None, n: int) -> np.ndarray:
+        if mask is None:
+            return np.ones((n, self.num_actions), dtype=np.int8)
+        mask = np.asarray(mask).reshape(n, -1)
+        if mask.shape[1] != self.num_actions:
+            raise ConfigError(f"dqn: action mask has {mask.shape[1]} entries, the action space {self.num_actions}")
+        return mask.astype(bool).astype(np.int8)
+
+    # --- state -------------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Config, online + target networks, Adam state, replay (and n-step) contents, generator states and counters."""
+        return {
+            "algorithm": self.algorithm,
+            "config": asdict(self.config),
+            "online": {k: v.clone() for k, v in self.online.state_dict().items()},
+            "target": {k: v.clone() for k, v in self.target.state_dict().items()},
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
+            "buffer": self.buffer.state_dict(),
+            "nstep": None if self.nstep is None else self.nstep.state_dict(),
+            "rng": copy.deepcopy(self._rng.bit_generator.state),
+            "train_generator": self._train_generator.get_state(),
+            "act_generator": self._act_generator.get_state(),
+            "num_env_steps": self.num_env_steps,
+            "num_gradient_steps": self.num_gradient_steps,
+            "num_target_updates": self.num_target_updates,
+            "trained_until": self._trained_until,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore from `state_dict()`; the fields that shape the state (network, buffer, n-step) must match this config."""
+        try:
+            if state["algorithm"] != self.algorithm:
+                raise CheckpointError(f"state is from a {state['algorithm']} learner, this is {self.algorithm}")
+            saved = dict(state["config"])
+            for name in _STATE_SHAPING_FIELDS:
+                mine, theirs = getattr(self.config, name), saved[name]
+                if (tuple(theirs) if name == "hidden_sizes" else theirs) != mine:
+                    raise CheckpointError(f"dqn state has {name}={theirs!r}, this learner {mine!r}")
+            self.online.load_state_dict(state["online"])
+            self.target.load_state_dict(state["target"])
+            # A copy: Adam keeps the loaded moment tensors and updates them in place.
+            self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
+            self.buffer.load_state_dict(state["buffer"])
+            if self.nstep is not None:
+                self.nstep.load_state_dict(state["nstep"])
+            self._rng.bit_generator.state = state["rng"]
+            self._train_generator.set_state(torch.as_tensor(state["train_generator"], dtype=torch.uint8))
+            self._act_generator.set_state(torch.as_tensor(state["act_generator"], dtype=torch.uint8))
+            self.num_env_steps = int(state["num_env_steps"])
+            self.num_gradient_steps = int(state["num_gradient_steps"])
+            self.num_target_updates = int(state["num_target_updates"])
+            self._trained_until = int(state["trained_until"])
+        except CheckpointError:
+            raise
+        except (KeyError, TypeError, ValueError, RuntimeError) as error:
+            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise CheckpointError(f"dqn state is malformed: {first}") from None
+        # Optimiser settings come from this config (a resumed run may change them), its moments from the state.
+        for group in self.optimizer.param_groups:
+            group["lr"], group["eps"] = self.config.learning_rate, self.config.adam_eps
+
+
+def _torch_generator(seed_sequence: np.random.SeedSequence) -> torch.Generator:
+    """A CPU torch.Generator seeded from a numpy SeedSequence."""
+    generator = torch.Generator()
+    generator.manual_seed(int(seed_sequence.generate_state(1, np.uint64)[0] >> np.uint64(1)))
+    return generator
