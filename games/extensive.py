@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ import numpy as np
 import pyspiel
 
 from games.errors import PolicyError, SolverError
+from games.io import atomic_write_text
 from games.types import ExploitabilityResult
 
 POLICY_FORMAT = "marl.tabular_policy/1"
@@ -376,21 +376,8 @@ def save_tabular_policy(path: str | os.PathLike, game: pyspiel.Game, table: Mapp
         # float(...) keeps Python's shortest round-tripping repr, so loading gives the same bits.
         "policy": {key: [float(p) for p in probs] for key, probs in checked.items()},
     }
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    # Write beside the target and rename: a reader never sees a half-written policy file.
-    handle, temp_path = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            json.dump(document, stream)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temp_path, path)
-    except BaseException:
-        if os.path.exists(temp_path):
-            os.unlink(temp_path)
-        raise
+    # A reader never sees a half-written policy file.
+    atomic_write_text(path, json.dumps(document))
 
 
 def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:

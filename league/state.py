@@ -24,13 +24,13 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from games.io import atomic_write_bytes, atomic_write_text
 from league.errors import LeagueStateError
 from league.payoffs import PayoffTable
 from league.population import Member, Population
@@ -45,44 +45,7 @@ PAYOFFS_DIR = "payoffs"
 STATUSES = ("running", "finished")
 
 
-# --- atomic file primitives ---------------------------------------------------------------------
-
-
-def _fsync_directory(directory: Path) -> None:
-    # The rename itself must reach the disk too, or a crash can bring back the old name.
-    try:
-        handle = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(handle)
-    except OSError:
-        pass
-    finally:
-        os.close(handle)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` via a temporary file in the same directory, fsync and os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temp, path)
-    except BaseException:
-        if os.path.exists(temp):
-            os.unlink(temp)
-        raise
-    _fsync_directory(path.parent)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """`atomic_write_bytes` for UTF-8 text."""
-    atomic_write_bytes(path, text.encode("utf-8"))
+# --- serialisation helpers ------------------------------------------------------------------------
 
 
 def _sha256(data: bytes) -> str:

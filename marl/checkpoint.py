@@ -23,13 +23,13 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from games.io import atomic_write_bytes
 from marl.errors import CheckpointError
 
 __all__ = ["load_checkpoint", "read_meta", "save_checkpoint"]
@@ -106,30 +106,7 @@ def save_checkpoint(path: str | os.PathLike[str], tensors: dict[str, Any], meta:
         )
     except (TypeError, ValueError) as error:
         raise CheckpointError(f"checkpoint meta must be JSON (finite numbers, str keys): {error}") from None
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as file:
-            file.write(header.encode("utf-8") + b"\n")
-            file.write(payload)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(temp, target)
-    except BaseException:
-        if os.path.exists(temp):
-            os.unlink(temp)
-        raise
-    try:  # make the rename itself durable; not every filesystem lets a directory be opened
-        directory = os.open(target.parent, os.O_RDONLY)
-    except OSError:
-        return target
-    try:
-        os.fsync(directory)
-    except OSError:
-        pass
-    finally:
-        os.close(directory)
-    return target
+    return atomic_write_bytes(target, header.encode("utf-8") + b"\n" + payload)
 
 
 def _read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], bytes]:

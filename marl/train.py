@@ -56,13 +56,13 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from games.io import atomic_write_text
 from marl.buffers import EPISODE_ID
 from marl.config import TrainConfig, apply_overrides, dump_train_config, load_yaml_text, parse_overrides
 from marl.config import train_config_from_dict, train_config_to_dict
@@ -105,22 +105,6 @@ def _clean(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write `text` to `path` through a synced temporary file and `os.replace`: never half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as file:
-            file.write(text)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(temp, path)
-    except BaseException:
-        if os.path.exists(temp):
-            os.unlink(temp)
-        raise
 
 
 # --- the run's joint learner ---------------------------------------------------------------------

@@ -232,7 +232,7 @@ def write_report(league: Any, out: Any) -> list[Any]:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from league.state import atomic_write_bytes, atomic_write_text
+    from games.io import atomic_write_bytes, atomic_write_text
 
     out = Path(out)
     history = league.history
