@@ -8,6 +8,12 @@ A config file looks like::
       generations: 20
     prd:
       iterations: 20000
+    rl:                               # only read by the rl_br oracle (league.oracle: rl_br)
+      learner: tabular_q              # any discrete learner of marl.learners.registry
+      learner_config: {alpha: 0.01}   # that learner's config overrides (checked by its class)
+      steps_per_generation: 20000     # the learner's own decisions per response
+      greedy: true                    # member = greedy policy (false: final exploring policy)
+      warm_start: false               # not implemented yet: true is rejected
 
 Every section and key is optional. Unknown keys and wrong types are rejected with the key's
 path in the message ("league.generations: expected int, got 'ten'"); YAML is read with
@@ -29,7 +35,7 @@ from typing import Any
 from league.errors import LeagueConfigError
 
 META_SOLVERS = ("nash", "uniform", "alpharank", "prd")
-ORACLES = ("exact_br",)
+ORACLES = ("exact_br", "rl_br")
 INITIAL_POLICIES = ("uniform", "first_action", "random")
 POPULATION_MODES = ("auto", "per_seat", "shared")
 # The exact (non-iterative) methods of games.nash.solve_nash; iterative ones would make the
@@ -81,6 +87,30 @@ class AlphaRankConfig:
     population_size: int = field(default=50, metadata={"min": 2})
 
 
+def _default_learner_config() -> dict[str, Any]:
+    return {"alpha": 0.01, "epsilon": 0.2, "gamma": 1.0}
+
+
+@dataclass
+class RLConfig:
+    """The "rl_br" oracle: a marl learner trained for `steps_per_generation` of its own decisions per response.
+
+    `learner` is a name of marl.learners.registry (tabular_q, dqn, ppo, ...) and `learner_config`
+    its config overrides, validated by that learner's config class (errors name
+    ``rl.learner_config.<key>``). A `learner_config` given in YAML replaces the default mapping
+    as a whole (it is not merged key by key), so name every override the learner needs; the
+    default suits tabular_q only. `greedy`: the new member is the learner's greedy policy
+    (else its final exploring one). `warm_start` (start from the previous response's learner)
+    is part of the schema but not implemented yet: true is rejected.
+    """
+
+    learner: str = "tabular_q"
+    learner_config: dict = field(default_factory=_default_learner_config)
+    steps_per_generation: int = field(default=20_000, metadata={"min": 1})
+    warm_start: bool = False
+    greedy: bool = True
+
+
 @dataclass
 class Config:
     """Everything a league run needs."""
@@ -89,6 +119,7 @@ class Config:
     nash: NashConfig = field(default_factory=NashConfig)
     prd: PRDConfig = field(default_factory=PRDConfig)
     alpharank: AlphaRankConfig = field(default_factory=AlphaRankConfig)
+    rl: RLConfig = field(default_factory=RLConfig)
 
 
 # --- validation --------------------------------------------------------------------------------
@@ -117,6 +148,12 @@ def _check_value(path: str, value: Any, kind: Any, meta: dict[str, Any]) -> Any:
         raise LeagueConfigError(f"{path}: unsupported type {kind}")  # pragma: no cover
     if dataclasses.is_dataclass(kind):
         return _build(kind, value, path)
+    if kind is dict:
+        if value is None:
+            return {}
+        if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+            raise LeagueConfigError(f"{path}: expected a mapping of keys to values, got {value!r}")
+        return dict(value)
     if kind is bool:
         if not isinstance(value, bool):
             raise LeagueConfigError(f"{path}: expected bool, got {value!r}")
@@ -183,18 +220,45 @@ def _check_game(config: Config) -> None:
             f"league.game: {bare!r} has exact model {spec.exact_model!r}; the exact_br oracle needs a "
             "normal-form or OpenSpiel game"
         )
+    if config.league.oracle == "rl_br" and spec.exact_model != "openspiel":
+        raise LeagueConfigError(
+            f"league.oracle: the rl_br oracle needs an OpenSpiel game; {bare!r} has exact model {spec.exact_model!r}"
+        )
+
+
+def _check_rl(config: Config) -> None:
+    """Validate the `rl` section against the learner registry (only when the rl_br oracle uses it)."""
+    if config.league.oracle != "rl_br":
+        return
+    if config.rl.warm_start:
+        raise LeagueConfigError("rl.warm_start: warm starts are not implemented yet (each response trains from scratch)")
+    from marl.errors import ConfigError
+    from marl.learners.registry import learner_config
+
+    try:
+        learner_config(config.rl.learner, config.rl.learner_config, "rl")
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
 
 
 def config_from_dict(data: Any) -> Config:
     """A validated Config from a (possibly partial) nested mapping of overrides."""
     config = _build(Config, data, "")
     _check_game(config)
+    _check_rl(config)
     return config
 
 
 def config_to_dict(config: Config) -> dict[str, Any]:
-    """The fully resolved config as a nested dict (what `config.yaml` of a league directory holds)."""
-    return dataclasses.asdict(config)
+    """The fully resolved config as a nested dict (what `config.yaml` of a league directory holds).
+
+    The `rl` section is left out while no oracle uses it and it holds only defaults, so that the
+    config of an exact-oracle league reads (and is stored) as before the rl_br oracle existed.
+    """
+    data = dataclasses.asdict(config)
+    if config.league.oracle != "rl_br" and config.rl == RLConfig():
+        del data["rl"]
+    return data
 
 
 def load_config_text(text: str, source: str) -> Config:

@@ -51,7 +51,7 @@ class League:
         self.directory = directory
         self.executor = executor if executor is not None else LocalExecutor()
         self.game = ExactGame(config.league.game)
-        self.oracle = make_oracle(config.league.oracle)
+        self.oracle = make_oracle(config.league.oracle, config)
         self.rng = np.random.default_rng(config.league.seed)
         self.seat_population: list[int] = []
         self.populations: list[Population] = []
@@ -187,7 +187,7 @@ class League:
                 generation=generation,
                 policy=response.policy,
                 created_at=time.time(),
-                parent=None,  # an exact best response is computed from nothing, not trained from a member
+                parent=None,  # every response (exact or RL, no warm start) is computed from nothing, not from a member
                 info={**response.info, "seed": request.seed},
             )
             population.add(member)

@@ -18,8 +18,8 @@ sequence form this is the w-weighted sum of the members' realisation plans (Kuhn
 which is how `mix_tables` computes it: one pass over the information states, no tree walk per
 query. The tests check it against OpenSpiel's PolicyAggregator.
 
-Oracles follow a small interface (`Oracle.respond`) so that RL oracles can be added later; the
-one here, "exact_br", is pyspiel's C++ `TabularBestResponse` (OpenSpiel games) or the argmax of
+Oracles follow a small interface (`Oracle.respond`); "rl_br" (league.rl_oracle) trains a marl
+learner against the mixture, and the one here, "exact_br", is pyspiel's C++ `TabularBestResponse` (OpenSpiel games) or the argmax of
 the deviation payoffs (normal-form games). Every oracle and evaluation job is a top-level
 function of plain data run through a `marl.core.Executor`.
 """
@@ -294,10 +294,15 @@ class ExactBestResponse:
                 for r in results]
 
 
-def make_oracle(name: str) -> Oracle:
-    """The oracle called `name` (one of ORACLES)."""
+def make_oracle(name: str, config: Config | None = None) -> Oracle:
+    """The oracle called `name` (one of ORACLES); "rl_br" reads `config.rl` (defaults without a config)."""
     if name == "exact_br":
         return ExactBestResponse()
+    if name == "rl_br":
+        from league.config import RLConfig
+        from league.rl_oracle import RLBestResponse
+
+        return RLBestResponse(config.rl if config is not None else RLConfig())
     raise LeagueError(f"unknown oracle {name!r} (choose from {', '.join(ORACLES)})")
 
 

@@ -258,7 +258,12 @@ def test_config_defaults_overrides_and_round_trip(tmp_path):
 
 @pytest.mark.parametrize("preset", sorted(p.name for p in PRESETS.glob("*.yaml")))
 def test_every_preset_loads_and_runs_two_generations(preset, tmp_path):
-    config = with_overrides(load_config(PRESETS / preset), {"league.generations": 2})
+    config = load_config(PRESETS / preset)
+    overrides: dict = {"league.generations": 2}
+    if config.league.oracle == "rl_br":
+        # The presets' RL budgets are sized for real runs; a smoke run needs only a few steps.
+        overrides["rl.steps_per_generation"] = 500
+    config = with_overrides(config, overrides)
     league = League.create(config, tmp_path / "run").run()
     assert league.generation <= 2 and league.finished
     assert load(tmp_path / "run").generation == league.generation

@@ -1,0 +1,136 @@
+"""The RL best-response oracle (rl_br): near-exact responses on Kuhn, reproducible and resumable leagues, config errors."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from league.config import config_from_dict, load_config, with_overrides
+from league.errors import LeagueConfigError
+from league.loop import League, resume
+from league.payoffs import exact_model, sequence_form
+from league.psro import ExactGame, ResponseRequest, make_oracle, mix_tables, tabular_best_response
+from league.rl_oracle import rl_best_response_job
+
+PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
+KUHN = "openspiel/kuhn_poker"
+
+
+def _random_table(form, player: int, rng: np.random.Generator) -> dict:
+    table = {}
+    for key, legal in zip(form.keys[player], form.legal[player]):
+        row = rng.random(form.num_actions) * legal
+        table[key] = (row / row.sum()).tolist()
+    return table
+
+
+def _short(generations: int, steps: int = 4000, **league) -> dict:
+    return {
+        "league": {"game": KUHN, "oracle": "rl_br", "generations": generations, **league},
+        "rl": {"steps_per_generation": steps},
+    }
+
+
+def _members(league: League) -> list[list[dict]]:
+    return [[m.policy for m in population] for population in league.populations]
+
+
+class PicklingExecutor:
+    """Runs every job after a pickle round trip (as a Ray executor would) and counts them."""
+
+    def __init__(self) -> None:
+        self.calls: dict[str, int] = {}
+
+    def map(self, fn, jobs):
+        results = []
+        for job in jobs:
+            fn_copy, job_copy = pickle.loads(pickle.dumps((fn, job)))
+            results.append(pickle.loads(pickle.dumps(fn_copy(job_copy))))
+            self.calls[fn.__name__] = self.calls.get(fn.__name__, 0) + 1
+        return results
+
+
+def test_rl_response_to_a_fixed_mixture_is_within_0_05_of_the_exact_best_response():
+    model = exact_model(KUHN)
+    form = sequence_form(model)
+    rng = np.random.default_rng(7)
+    game = ExactGame(KUHN)
+    oracle = make_oracle("rl_br", config_from_dict(_short(1, steps=20000)))
+    requests = []
+    for seat in (0, 1):
+        other = 1 - seat
+        tables = [_random_table(form, other, rng) for _ in range(3)]
+        plans = form.realization_plans(other, tables)
+        mixture = mix_tables(form, other, plans, np.array([0.5, 0.3, 0.2]))
+        opponents = [None, None]
+        opponents[other] = mixture
+        requests.append(ResponseRequest(seat, seat, opponents, seed=11 + seat))
+    responses = oracle.respond(game, requests, PicklingExecutor())
+    for request, response in zip(requests, responses):
+        tables = list(request.opponents)
+        _, exact = tabular_best_response(model, form, request.seat, tables)
+        assert response.info["best_response_value"] == pytest.approx(exact, abs=1e-12)
+        assert response.value >= exact - 0.05, (request.seat, response.value, exact)
+        # The member is a valid table over the seat's information states.
+        game.check_policy(request.seat, response.policy, "the RL response")
+
+
+def test_short_rl_league_is_deterministic_and_goes_through_the_executor():
+    config = config_from_dict(_short(2))
+    executor = PicklingExecutor()
+    first = League.create(config, executor=executor).run()
+    second = League.create(config).run()
+    assert _members(first) == _members(second)
+    assert [e["exploitability"] for e in first.history] == [e["exploitability"] for e in second.history]
+    assert executor.calls["rl_best_response_job"] == 2 * 2
+    assert first.history[-1]["exploitability"] < first.history[0]["exploitability"]
+    # Another seed trains other responses (the seeds come from the league RNG).
+    other = League.create(config_from_dict(_short(2, seed=1))).run()
+    assert _members(other) != _members(first) or other.history != first.history
+
+
+def test_rl_league_resumes_identically_after_a_stop(tmp_path):
+    config = config_from_dict(_short(3))
+    reference = League.create(config, tmp_path / "whole").run()
+    out = tmp_path / "stopped"
+    League.create(config, out).run(max_generations=1)  # the process "dies" here
+    resumed = resume(out)
+    assert resumed.generation == reference.generation == 3
+    assert _members(resumed) == _members(reference)
+    strip = lambda h: [{k: v for k, v in e.items() if k != "wall_time"} for e in h]  # noqa: E731
+    assert strip(resumed.history) == strip(reference.history)
+
+
+@pytest.mark.parametrize(
+    "overrides, path",
+    [
+        ({"rl": {"learner": "dqnn"}}, "rl.learner"),
+        ({"rl": {"learner_config": {"alpha": "fast"}}}, "rl.learner_config.alpha"),
+        ({"rl": {"learner_config": {"alphaa": 0.1}}}, "rl.learner_config"),
+        ({"rl": {"learner_config": [1, 2]}}, "rl.learner_config"),
+        ({"rl": {"steps_per_generation": 0}}, "rl.steps_per_generation"),
+        ({"rl": {"greedy": "yes"}}, "rl.greedy"),
+        ({"rl": {"warm_start": True}}, "rl.warm_start"),
+        ({"rl": {"stepz": 3}}, "rl.stepz"),
+        ({"league": {"game": "matrix/biased_rps"}}, "league.oracle"),
+    ],
+)
+def test_rl_config_errors_name_the_key_path(overrides, path):
+    data = _short(1)
+    for section, values in overrides.items():
+        data[section] = {**data[section], **values}
+    with pytest.raises(LeagueConfigError) as error:
+        config_from_dict(data)
+    assert str(error.value).startswith(path), str(error.value)
+
+
+def test_rl_presets_load():
+    for name in ("kuhn_psro_rl.yaml", "leduc_psro_rl.yaml"):
+        config = load_config(PRESETS / name)
+        assert config.league.oracle == "rl_br"
+    # Other learners plug in by name (validated by their own config classes).
+    config = with_overrides(load_config(PRESETS / "kuhn_psro_rl.yaml"), {"rl.learner": "dqn", "rl.learner_config": {}})
+    assert config.rl.learner == "dqn"
