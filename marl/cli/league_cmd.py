@@ -222,8 +222,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def write_report(league: Any, out: Any) -> list[Any]:
-    """Write exploitability plots (PNG, matplotlib Agg) and report.md for a loaded league; returns the paths."""
-    import io
+    """Write the report's PNGs (exploitability, payoff heatmap, meta-strategy) and report.md; returns the paths."""
     from pathlib import Path
 
     import matplotlib
@@ -256,12 +255,37 @@ def write_report(league: Any, out: Any) -> list[Any]:
         axis.set_ylabel(f"exploitability (NashConv / N), floor {floor:g}")
         axis.set_title(title, fontsize=9)
         axis.grid(True, which="both", alpha=0.3)
-        buffer = io.BytesIO()
-        figure.tight_layout()
-        figure.savefig(buffer, format="png", dpi=110)
-        plt.close(figure)
-        atomic_write_bytes(out / name, buffer.getvalue())
-        written.append(out / name)
+        written.append(_save(figure, plt, out / name, atomic_write_bytes))
+
+    # Payoff heatmap: seat 0's mean return for every pair of members (two-seat leagues).
+    means = np.asarray(league.payoffs.mean, dtype=float)
+    has_heatmap = means.ndim == 3 and means.shape[0] == 2
+    if has_heatmap:
+        figure, axis = plt.subplots(figsize=(6.4, 5.2))
+        limit = float(np.nanmax(np.abs(means[0]))) or 1.0  # centre the colour scale on 0
+        image = axis.imshow(means[0], cmap="RdBu", vmin=-limit, vmax=limit, aspect="auto", interpolation="nearest")
+        figure.colorbar(image, ax=axis, label="mean return of seat 0")
+        axis.set_xlabel("seat-1 member (join order)")
+        axis.set_ylabel("seat-0 member (join order)")
+        axis.set_title(f"payoff table: {title}", fontsize=9)
+        written.append(_save(figure, plt, out / "payoff_heatmap.png", atomic_write_bytes))
+
+    # Meta-strategy weights of every member over the generations, one panel per population.
+    panels = len(league.populations)
+    figure, axes = plt.subplots(panels, 1, figsize=(6.4, 2.6 * panels), squeeze=False)
+    for index, axis in enumerate(axes[:, 0]):
+        size = len(league.populations[index])
+        weights = np.zeros((len(history), size))
+        for row, entry in enumerate(history):
+            strategy = entry["meta_strategy"][index]
+            weights[row, : len(strategy)] = strategy
+        axis.stackplot(generations, weights.T, linewidth=0.3)
+        axis.set_xlim(generations[0], generations[-1] if len(generations) > 1 else generations[0] + 1)
+        axis.set_ylim(0, 1)
+        axis.set_ylabel(f"population {index}\nweight")
+    axes[-1, 0].set_xlabel("generation (bands: members in join order)")
+    axes[0, 0].set_title(f"meta-strategy: {title}", fontsize=9)
+    written.append(_save(figure, plt, out / "meta_strategy.png", atomic_write_bytes))
 
     step = max(1, len(history) // 25)
     rows = [history[i] for i in range(0, len(history), step)]
@@ -285,6 +309,9 @@ def write_report(league: Any, out: Any) -> list[Any]:
         "",
         "![exploitability vs wall time](exploitability_time.png)",
         "",
+        *(["![payoff table](payoff_heatmap.png)", ""] if has_heatmap else []),
+        "![meta-strategy weights](meta_strategy.png)",
+        "",
         "| generation | exploitability | NashConv | members | wall time (s) |",
         "|---:|---:|---:|---|---:|",
     ]
@@ -300,3 +327,15 @@ def write_report(league: Any, out: Any) -> list[Any]:
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     written.append(out / "report.md")
     return written
+
+
+def _save(figure: Any, plt: Any, path: Any, write: Any) -> Any:
+    """Render `figure` to PNG bytes, write them atomically to `path`, close the figure."""
+    import io
+
+    buffer = io.BytesIO()
+    figure.tight_layout()
+    figure.savefig(buffer, format="png", dpi=110)
+    plt.close(figure)
+    write(path, buffer.getvalue())
+    return path

@@ -76,12 +76,15 @@ def test_report_writes_plots_and_markdown(capsys, tmp_path):
     code, stdout, _ = cli(capsys, "report", str(out), "--json")
     assert code == 0
     files = [Path(p) for p in json.loads(stdout)["files"]]
-    assert {p.name for p in files} == {"exploitability_generation.png", "exploitability_time.png", "report.md"}
+    assert {p.name for p in files} == {
+        "exploitability_generation.png", "exploitability_time.png", "payoff_heatmap.png", "meta_strategy.png", "report.md"
+    }
     for path in files:
         if path.suffix == ".png":
             assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     markdown = (out / "report" / "report.md").read_text()
     assert "| 3 |" in markdown and "![exploitability vs generation]" in markdown
+    assert "![payoff table](payoff_heatmap.png)" in markdown and "![meta-strategy weights]" in markdown
     # The league directory is still a valid league after a report.
     assert cli(capsys, "status", str(out))[0] == 0
 
