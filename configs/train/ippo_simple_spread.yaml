@@ -2,7 +2,10 @@
 # episodes, which end by truncation): one actor-critic for all agents, each agent's one-hot id
 # appended to its observation; settings after MAPPO's (lr 7e-4, value normalisation, 8 envs).
 # Measured (seed 0, 2-core dev machine, the first 150k steps only): greedy mean return per agent
-# -53 at 25k env steps, -25 at 50k, -23 at 100k (the untrained greedy policy scores about -47); 554 s.
+# -53 at 25k env steps, -25 at 50k, -23 at 100k (the untrained greedy policy scores about -47); 554 s
+# on a busy machine. A 1M-step run (--set num_env_steps=1000000 --set eval_every=200000, 20 eval
+# episodes): -23.0 at 200k, -21.2 at 400k, -18.4 at 600k, -17.3 at 800k, -15.9 at 1M, still
+# improving; 599 s (1,670 env-steps/s with evaluations). Target -12 within 2M: not yet shown.
 train:
   game: mpe/simple_spread?N=3
   game_options:
