@@ -263,30 +263,26 @@ def config_to_dict(config: Config) -> dict[str, Any]:
 
 def load_config_text(text: str, source: str) -> Config:
     """Parse YAML overrides (safe_load) and validate them; errors name `source` or the key path."""
-    import yaml
+    from marl.config import load_yaml_text
+    from marl.errors import ConfigError
 
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise LeagueConfigError(f"{source}: not valid YAML{where}: {problem}") from None
+        data = load_yaml_text(text, source)
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
     return config_from_dict(data)
 
 
 def load_config(path: str | Path) -> Config:
-    """Read and validate a YAML config file."""
-    path = Path(path)
+    """Read and validate a YAML config file (reading and YAML errors as in `marl.config.load_yaml`)."""
+    from marl.config import load_yaml
+    from marl.errors import ConfigError
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LeagueConfigError(f"{path}: no such config file") from None
-    except IsADirectoryError:
-        raise LeagueConfigError(f"{path}: is a directory, not a config file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise LeagueConfigError(f"{path}: cannot read the config file ({error})") from None
-    return load_config_text(text, str(path))
+        data = load_yaml(path)
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
+    return config_from_dict(data)
 
 
 def with_overrides(config: Config, overrides: dict[str, Any]) -> Config:
