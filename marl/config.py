@@ -67,6 +67,7 @@ from marl.errors import ConfigError
 
 __all__ = [
     "AgentLearnerConfig",
+    "ExecutorConfig",
     "TrainConfig",
     "apply_overrides",
     "from_dict",
@@ -348,6 +349,17 @@ class AgentLearnerConfig:
 
 
 @dataclass
+class ExecutorConfig:
+    """Where jobs run: ``local`` (this process, one after another) or ``ray`` (tasks on a Ray cluster; `marl.executors`)."""
+
+    kind: Literal["local", "ray"] = "local"
+    address: str | None = None  # ray: ``auto``, ``ray://host:10001``, or None for a local Ray started here
+    num_workers: int | None = field(default=None, metadata={"min": 1})  # ray: CPUs for a local Ray (None: all)
+    max_retries: int = field(default=3, metadata={"min": 0})  # ray: retries of a job whose worker died or raised
+    timeout_s: float | None = field(default=None, metadata={"min": 0.0})  # ray: per-job wall-clock limit
+
+
+@dataclass
 class TrainConfig:
     """A training run: the game, who learns with what, how long, how it is evaluated and saved (see module docstring)."""
 
@@ -369,6 +381,9 @@ class TrainConfig:
     checkpoint_every: int = field(default=10_000, metadata={"min": 0})
     log_every: int = field(default=1_000, metadata={"min": 1})
     out: str | None = None
+    trainer: str | None = None  # a joint trainer (marl.ctde.registry: maddpg, mappo, qmix, dial, ...) instead of per-agent learners
+    trainer_config: dict[str, Any] = field(default_factory=dict)  # that trainer's config overrides
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
     def agent_learner(self, agent: str) -> tuple[str, dict[str, Any], str]:
         """``(learner name, config overrides, key path)`` of a trained agent."""
@@ -399,6 +414,17 @@ def _check_train(config: TrainConfig) -> None:
         games.spec(bare).resolve_options({**query, **config.game_options})
     except GameError as error:
         raise ConfigError(f"train.game: {error}") from None
+    if config.trainer is not None:
+        from marl.ctde.registry import trainer_config
+
+        trainer_config(config.trainer, config.trainer_config, "train")
+        for key, empty in (("agents", {}), ("opponents", {}), ("learner_config", {})):
+            if getattr(config, key) != empty:
+                raise ConfigError(
+                    f"train.{key}: not used with train.trainer ({config.trainer!r} trains every agent itself); "
+                    "put its options under train.trainer_config"
+                )
+        return
     learner_config(config.learner, config.learner_config, "train")
     for agent in config.agents:
         name, overrides, path = config.agent_learner(agent)

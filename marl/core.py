@@ -187,3 +187,45 @@ def policy_table(policies: Mapping[AgentID, Policy] | Policy, agents: Sequence[A
             raise KeyError(f"no policy for agents {missing}")
         return dict(policies)
     return {agent: policies for agent in agents}
+
+
+@dataclass(frozen=True)
+class GameHandle:
+    """What a joint trainer is built for: a factory of fresh copies of the game and the game's agents and spaces."""
+
+    game_id: str
+    game_options: dict[str, Any]
+    make_env: Callable[[], Any]
+    agents: tuple[AgentID, ...]
+    observation_spaces: dict[AgentID, Any]
+    action_spaces: dict[AgentID, Any]
+    kind: str  # the spec's kind: "zero-sum", "cooperative", "general-sum", ...
+
+
+@dataclass
+class TrainStep:
+    """What one `SelfCollecting.train_step` did: env steps taken, learner metrics, the episodes that finished."""
+
+    env_steps: int
+    metrics: dict[str, float] = field(default_factory=dict)
+    returns: dict[AgentID, list[float]] = field(default_factory=dict)  # per agent, one entry per finished episode
+    lengths: list[float] = field(default_factory=list)  # one entry per finished episode
+
+
+@runtime_checkable
+class SelfCollecting(Protocol):
+    """A joint trainer that plays its own episodes (DIAL: gradients cross agents and time; AlphaZero: search).
+
+    `marl.train.Trainer` calls ``train_step`` instead of collect -> observe -> update, and
+    ``evaluate`` instead of its own evaluation; metrics, checkpoints and resume are as for every run.
+    """
+
+    trained_agents: list[AgentID]
+
+    def train_step(self, max_env_steps: int) -> TrainStep:
+        """Play and learn; take at most `max_env_steps` env steps (at least one)."""
+        ...
+
+    def evaluate(self, num_episodes: int, seed: int) -> dict[str, float]:
+        """Test-time play over `num_episodes` seeded by `seed`: ``eval/...`` keys, ``eval/mean_return`` among them."""
+        ...

@@ -66,7 +66,7 @@ from games.io import atomic_write_text
 from marl.buffers import EPISODE_ID
 from marl.config import TrainConfig, apply_overrides, dump_train_config, load_yaml_text, parse_overrides
 from marl.config import train_config_from_dict, train_config_to_dict
-from marl.core import AgentID, Policy, Transitions, UniformRandomPolicy
+from marl.core import AgentID, Policy, SelfCollecting, Transitions, UniformRandomPolicy
 from marl.errors import CheckpointError, ConfigError, MarlError
 
 __all__ = ["RESUME_KEYS", "RunLearners", "Trainer", "resume", "train"]
@@ -202,8 +202,6 @@ class Trainer:
         """Build the game, the learners and the (empty) schedule for `config`, writing into `out`."""
         import games
         from games.errors import GameError
-        from marl.independent import IndependentLearners, SharedLearners
-        from marl.learners.registry import build_learner
 
         self.config = config
         self.out = Path(out)
@@ -220,6 +218,29 @@ class Trainer:
         self.action_spaces = {a: probe.action_space(a) for a in self.agents}
         probe.close()
 
+        mode = config.eval_opponent
+        if mode == "auto":
+            mode = "uniform" if self.spec.kind == "zero-sum" and len(self.agents) > 1 else "learned"
+        self.eval_mode = mode
+        self.report_win_rate = self.spec.kind == "zero-sum" and len(self.agents) == 2
+        self.learner_names: dict[str, str] = {}
+        if config.trainer is not None:
+            from marl.core import GameHandle
+            from marl.ctde.registry import build_trainer
+
+            handle = GameHandle(bare, dict(self.game_options), self.make_env, tuple(self.agents),
+                                observation_spaces, dict(self.action_spaces), self.spec.kind)
+            self.learners = build_trainer(config.trainer, config.trainer_config, handle,
+                                          _seed_int(config.seed, _LEARNER_STREAM), "train")
+            self.learner_names["joint"] = config.trainer
+        else:
+            self._build_learners(config, observation_spaces)
+        self._init_schedule()
+
+    def _build_learners(self, config: TrainConfig, observation_spaces: dict[AgentID, Any]) -> None:
+        from marl.independent import IndependentLearners, SharedLearners
+        from marl.learners.registry import build_learner
+
         for key, table in (("agents", config.agents), ("opponents", config.opponents)):
             for agent in table:
                 if agent not in self.agents:
@@ -233,7 +254,6 @@ class Trainer:
 
         index = {a: i for i, a in enumerate(self.agents)}
         shared_group = [a for a in trained if a not in config.agents] if config.parameter_sharing else []
-        self.learner_names: dict[str, str] = {}
         shared = None
         if shared_group:
             first = shared_group[0]
@@ -267,12 +287,8 @@ class Trainer:
             independent = IndependentLearners(learners)
         self.learners = RunLearners(shared, independent, fixed)
 
-        mode = config.eval_opponent
-        if mode == "auto":
-            mode = "uniform" if self.spec.kind == "zero-sum" and len(self.agents) > 1 else "learned"
-        self.eval_mode = mode
-        self.report_win_rate = self.spec.kind == "zero-sum" and len(self.agents) == 2
-
+    def _init_schedule(self) -> None:
+        config = self.config
         # The schedule and counters; `resume_from` overwrites them from a checkpoint.
         self.env_steps = 0
         self.segment = 0  # collectors started so far (one per checkpoint interval)
@@ -455,6 +471,8 @@ class Trainer:
     def _iteration(self, bar: Any) -> bool:
         """One collect -> observe -> update (-> evaluate when due); True if it evaluated."""
         config = self.config
+        if isinstance(self.learners, SelfCollecting):
+            return self._self_collecting_iteration(bar)
         if self._collector is None:
             self._collector = self._new_collector()
         collector = self._collector
@@ -472,6 +490,28 @@ class Trainer:
                 raise _Diverged(self._divergence_message(key, value))
         self._window.add_metrics(metrics)
         self._window.add_episodes(collector.episode_stats(), self.learners.trained_agents)
+        self._window.steps += done
+        if self.next_eval is not None and self.env_steps >= self.next_eval and config.eval_episodes > 0:
+            self.evaluate()
+            self.next_eval = self._after(self.env_steps, config.eval_every)
+            return True
+        return False
+
+    def _self_collecting_iteration(self, bar: Any) -> bool:
+        """One ``train_step`` of a trainer that plays its own episodes (DIAL, AlphaZero)."""
+        config = self.config
+        step = self.learners.train_step(config.num_env_steps - self.env_steps)
+        done = int(step.env_steps)
+        if done <= 0:
+            raise MarlError(f"{config.trainer}: train_step took no env step (env step {self.env_steps})")
+        self.env_steps += done
+        bar.update(min(done, max(0, config.num_env_steps - bar.n)))
+        metrics = {_learner_key(k): float(v) for k, v in step.metrics.items()}
+        for key, value in metrics.items():
+            if key.startswith("losses/") and not math.isfinite(value):
+                raise _Diverged(self._divergence_message(key, value))
+        self._window.add_metrics(metrics)
+        self._window.add_episodes(step, self.learners.trained_agents)
         self._window.steps += done
         if self.next_eval is not None and self.env_steps >= self.next_eval and config.eval_episodes > 0:
             self.evaluate()
@@ -513,6 +553,13 @@ class Trainer:
         from marl.collector import VectorCollector
 
         config = self.config
+        if isinstance(self.learners, SelfCollecting):
+            result = {k: float(v) for k, v in self.learners.evaluate(config.eval_episodes, _seed_int(config.seed, _EVAL_STREAM)).items()}
+            if "eval/mean_return" not in result:
+                raise MarlError(f"{config.trainer}: evaluate() returned no eval/mean_return")
+            self.last_eval = result
+            self.last_eval_step = self.env_steps
+            return result
         greedy = self.learners.policies(explore=False)
         uniform = {a: UniformRandomPolicy(self.action_spaces[a]) for a in self.agents}
         trained = self.learners.trained_agents
