@@ -33,9 +33,10 @@ from pathlib import Path
 from typing import Any
 
 from league.errors import LeagueConfigError
+from marl.config import ExecutorConfig
 
 META_SOLVERS = ("nash", "uniform", "alpharank", "prd")
-ORACLES = ("exact_br", "rl_br")
+ORACLES = ("exact_br", "rl_br", "rllib_ppo")
 INITIAL_POLICIES = ("uniform", "first_action", "random")
 POPULATION_MODES = ("auto", "per_seat", "shared")
 # The exact (non-iterative) methods of games.nash.solve_nash; iterative ones would make the
@@ -120,6 +121,9 @@ class Config:
     prd: PRDConfig = field(default_factory=PRDConfig)
     alpharank: AlphaRankConfig = field(default_factory=AlphaRankConfig)
     rl: RLConfig = field(default_factory=RLConfig)
+    # The "rllib_ppo" oracle's options, validated by league.rllib_oracle (only read by that oracle).
+    rllib: dict = field(default_factory=dict)
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
 
 # --- validation --------------------------------------------------------------------------------
@@ -252,12 +256,17 @@ def config_from_dict(data: Any) -> Config:
 def config_to_dict(config: Config) -> dict[str, Any]:
     """The fully resolved config as a nested dict (what `config.yaml` of a league directory holds).
 
-    The `rl` section is left out while no oracle uses it and it holds only defaults, so that the
-    config of an exact-oracle league reads (and is stored) as before the rl_br oracle existed.
+    The `rl` and `rllib` sections are left out while no oracle uses them and they hold only
+    defaults, and `executor` while it is the default (local), so that the config of an
+    exact-oracle league reads (and is stored) as before those sections existed.
     """
     data = dataclasses.asdict(config)
     if config.league.oracle != "rl_br" and config.rl == RLConfig():
         del data["rl"]
+    if config.league.oracle != "rllib_ppo" and not config.rllib:
+        del data["rllib"]
+    if config.executor == ExecutorConfig():
+        del data["executor"]
     return data
 
 

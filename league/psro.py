@@ -303,6 +303,10 @@ def make_oracle(name: str, config: Config | None = None) -> Oracle:
         from league.rl_oracle import RLBestResponse
 
         return RLBestResponse(config.rl if config is not None else RLConfig())
+    if name == "rllib_ppo":
+        from league.rllib_oracle import RLlibPPOOracle
+
+        return RLlibPPOOracle(config.rllib if config is not None else {})
     raise LeagueError(f"unknown oracle {name!r} (choose from {', '.join(ORACLES)})")
 
 

@@ -23,6 +23,9 @@ A training config file holds overrides only (the dataclasses hold the defaults),
       checkpoint_every: 10000          # env steps between checkpoints (0: only at the end)
       log_every: 1000                  # env steps between rows of metrics.jsonl
       out: runs/train/ippo_spread      # the run directory
+      trainer: null                    # a joint trainer instead (maddpg, mappo, qmix, dial, alphazero) ...
+      trainer_config: {}               # ... and its config overrides (then learner/agents/opponents stay unset)
+      executor: {kind: local}          # where jobs run: local, or ray (address, num_workers, max_retries, timeout_s)
 
 Keys, in detail:
 
@@ -352,7 +355,7 @@ class AgentLearnerConfig:
 class ExecutorConfig:
     """Where jobs run: ``local`` (this process, one after another) or ``ray`` (tasks on a Ray cluster; `marl.executors`)."""
 
-    kind: Literal["local", "ray"] = "local"
+    kind: str = field(default="local", metadata={"choices": ("local", "ray")})
     address: str | None = None  # ray: ``auto``, ``ray://host:10001``, or None for a local Ray started here
     num_workers: int | None = field(default=None, metadata={"min": 1})  # ray: CPUs for a local Ray (None: all)
     max_retries: int = field(default=3, metadata={"min": 0})  # ray: retries of a job whose worker died or raised
