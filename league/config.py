@@ -299,9 +299,9 @@ def with_overrides(config: Config, overrides: dict[str, Any]) -> Config:
     data = config_to_dict(config)
     for dotted, value in overrides.items():
         section, _, key = dotted.partition(".")
-        if section not in data or not key:
+        if section not in {f.name for f in dataclasses.fields(Config)} or not key:
             raise LeagueConfigError(f"{dotted}: unknown key")
-        data[section][key] = value
+        data.setdefault(section, {})[key] = value  # a section config_to_dict left out holds defaults
     return config_from_dict(data)
 
 

@@ -52,6 +52,7 @@ data never depends on when evaluations happen. See `marl.config` for ``eval_oppo
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -88,6 +89,13 @@ _SEGMENT_ID_BITS = 32
 
 # Distinct streams of SeedSequence([seed, stream, ...]) for the run's random parts.
 _LEARNER_STREAM, _COLLECTOR_STREAM, _EVAL_STREAM = 1, 2, 3
+
+
+def make_game(game_id: str, options: Mapping[str, Any]) -> Any:
+    """A fresh copy of registered game `game_id` with `options` (a picklable env factory with functools.partial)."""
+    import games
+
+    return games.make(game_id, **options)
 
 
 def _seed_int(*entropy: int) -> int:
@@ -353,11 +361,11 @@ class Trainer:
             raise ConfigError(f"{directory}: not a training run directory (no {CHECKPOINT_FILE} or {CONFIG_FILE})")
         pairs = parse_overrides(overrides)
         for dotted, _ in pairs:
-            key = dotted.split(".", 1)[1] if "." in dotted else dotted
-            if key not in RESUME_KEYS:
+            key = dotted.split(".", 1)[1] if dotted.startswith("train.") else dotted
+            if key not in RESUME_KEYS and key.split(".")[0] != "executor":
                 raise ConfigError(
                     f"{dotted}: cannot change when resuming (the checkpoint fixes it); changeable: "
-                    + ", ".join(f"train.{k}" for k in RESUME_KEYS)
+                    + ", ".join(f"train.{k}" for k in RESUME_KEYS) + ", train.executor.*"
                 )
         config = train_config_from_dict(apply_overrides(data, pairs))
         config.out = str(directory)
@@ -415,7 +423,14 @@ class Trainer:
     def _new_collector(self) -> Any:
         from marl.collector import VectorCollector
 
-        return VectorCollector(self.make_env, self.config.num_envs, _seed_int(self.config.seed, _COLLECTOR_STREAM, self.segment))
+        seed = _seed_int(self.config.seed, _COLLECTOR_STREAM, self.segment)
+        if self.config.executor.kind == "ray":
+            # Env copies in Ray actors, policies shipped to them each call; same interface and data format.
+            from marl.executors.ray_collector import RayVectorCollector
+
+            factory = functools.partial(make_game, self.game_id, dict(self.game_options))  # picklable, unlike self.make_env
+            return RayVectorCollector(factory, self.config.num_envs, seed, self.config.executor)
+        return VectorCollector(self.make_env, self.config.num_envs, seed)
 
     def run(self, *, progress: bool = True, on_eval: Callable[[int, dict[str, float]], None] | None = None) -> dict[str, Any]:
         """Train to ``num_env_steps`` (progress bar on stderr when `progress` and stderr is a terminal); the summary."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 
 def _integer(text: str, what: str) -> int:
@@ -26,3 +27,22 @@ def non_negative_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
     return value
+
+
+def add_executor_arguments(parser: Any) -> None:
+    """``--executor local|ray``, ``--ray-address ADDR``, ``--num-workers K`` (override the config's executor block)."""
+    parser.add_argument("--executor", choices=("local", "ray"), help="where jobs run (default: the config's executor.kind, local)")
+    parser.add_argument("--ray-address", metavar="ADDR", help="Ray cluster to join, e.g. auto (with --executor ray)")
+    parser.add_argument("--num-workers", type=positive_int, metavar="K", help="CPUs of a local Ray started here (with --executor ray)")
+
+
+def executor_overrides(args: Any) -> dict[str, Any]:
+    """The ``executor.*`` overrides the executor arguments ask for (empty when none was given)."""
+    out: dict[str, Any] = {}
+    if getattr(args, "executor", None) is not None:
+        out["executor.kind"] = args.executor
+    if getattr(args, "ray_address", None) is not None:
+        out["executor.address"] = args.ray_address
+    if getattr(args, "num_workers", None) is not None:
+        out["executor.num_workers"] = args.num_workers
+    return out

@@ -18,7 +18,7 @@ import argparse
 import sys
 from typing import Any
 
-from marl.cli.args import non_negative_int, positive_int
+from marl.cli.args import add_executor_arguments, executor_overrides, non_negative_int, positive_int
 from marl.cli.output import emit, table
 
 
@@ -49,6 +49,7 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=non_negative_int, metavar="S", help="random seed (overrides the config)")
     p.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th generation (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
+    add_executor_arguments(p)
     p.set_defaults(handler=_run)
 
     p = league_sub.add_parser(
@@ -61,6 +62,7 @@ def register(sub: Any) -> None:
     p.add_argument("--generations", type=non_negative_int, metavar="N", help="raise the total number of generations")
     p.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th generation (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
+    add_executor_arguments(p)
     p.set_defaults(handler=_resume)
 
     p = league_sub.add_parser(
@@ -169,18 +171,25 @@ def _run(args: argparse.Namespace) -> int:
         overrides["league.seed"] = args.seed
     if args.out is not None:
         overrides["league.out"] = args.out
+    overrides.update(executor_overrides(args))
     if overrides:
         config = with_overrides(config, overrides)
     if config.league.out is None:
         raise LeagueError(f"{args.config}: no output directory; give --out DIR or set league.out")
-    league = League.create(config, config.league.out)
+    from marl.executors import make_executor
+
+    league = League.create(config, config.league.out, make_executor(config.executor))
     return _drive(league, args)
 
 
 def _resume(args: argparse.Namespace) -> int:
-    from league.loop import League
+    from league.config import with_overrides
+    from league.loop import League, load
+    from marl.executors import make_executor
 
-    league = League.resume(args.directory, generations=args.generations)
+    stored = load(args.directory).config  # checks the directory before anything starts
+    executor_config = with_overrides(stored, executor_overrides(args)).executor
+    league = League.resume(args.directory, make_executor(executor_config), generations=args.generations)
     if not args.json:
         if league.finished:
             sys.stdout.write(f"{args.directory}: the league is already finished\n")

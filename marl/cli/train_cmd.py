@@ -16,6 +16,7 @@ import argparse
 import sys
 from typing import Any
 
+from marl.cli.args import add_executor_arguments, executor_overrides
 from marl.cli.output import emit, table
 
 
@@ -43,6 +44,7 @@ def register(sub: Any) -> None:
                    help="override one config key, e.g. --set num_env_steps=5000 (repeatable)")
     p.add_argument("--out", metavar="DIR", help="run directory (default: train.out of the config)")
     p.add_argument("--json", action="store_true", help="print the final summary as one JSON document")
+    add_executor_arguments(p)
     p.set_defaults(handler=_train)
 
 
@@ -87,10 +89,11 @@ def _train(args: argparse.Namespace) -> int:
     from marl.config import load_train_config
     from marl.train import Trainer
 
+    overrides = list(args.overrides) + [f"train.{k}={v}" for k, v in executor_overrides(args).items()]
     if args.resume is not None:
-        trainer = Trainer.resume_from(args.resume, args.overrides)
+        trainer = Trainer.resume_from(args.resume, overrides)
     else:
-        config = load_train_config(args.config, args.overrides)
+        config = load_train_config(args.config, overrides)
         trainer = Trainer.create(config, args.out)
 
     def on_eval(env_steps: int, result: dict[str, float]) -> None:

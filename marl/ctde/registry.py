@@ -26,6 +26,7 @@ _TRAINERS: dict[str, tuple[str, str, str] | tuple[type, type]] = {
     "mappo": ("marl.ctde.mappo", "MAPPO", "MAPPOConfig"),
     "qmix": ("marl.ctde.qmix", "QMIX", "QMIXConfig"),
     "dial": ("marl.ctde.dial", "DIAL", "DIALConfig"),
+    "rial": ("marl.ctde.dial", "RIAL", "RIALConfig"),
     "alphazero": ("marl.learners.alphazero", "AlphaZero", "AlphaZeroConfig"),
 }
 
