@@ -1,0 +1,27 @@
+# DIAL (A13.264) on the 4-prisoner switch riddle, the paper's settings: 32 parallel episodes per
+# training step, GRU(128) x 2, DRU sigma 2, RMSProp lr 5e-4, gamma 1, epsilon 0.05, target copy
+# every 100 steps, gradient elements clipped to 10, shared parameters.
+# Env steps: one training step = 32 episode slots x T = 10 days = 320 env steps (marl/ctde/dial.py),
+# so num_env_steps 16000000 = 50000 training steps; eval every 320000 = 1000 steps, 1000 sampled
+# test episodes (4^10 schedules are too many to enumerate at every evaluation).
+# Measured: see bench/results/dial_switch.json (`bench/dial_switch.py train --which dial4`).
+train:
+  game: switch_riddle?n=4
+  trainer: dial
+  trainer_config:
+    hidden_size: 128
+    num_layers: 2
+    batch_size: 32
+    learning_rate: 5.0e-4
+    gamma: 1.0
+    epsilon: 0.05
+    target_update_interval: 100
+    grad_clip: 10.0
+    sigma: 2.0
+    parameter_sharing: true
+  num_env_steps: 16000000
+  eval_every: 320000
+  eval_episodes: 1000
+  checkpoint_every: 1600000
+  log_every: 32000
+  out: runs/train/dial_switch4
