@@ -1,0 +1,135 @@
+"""AlphaZero (preset alphazero_connect_four) on connect four against pyspiel's MCTSBot (200 simulations, random rollouts).
+
+Target (issue 9): >= 80% wins against the C++ `pyspiel.MCTSBot` (UCT c = 2, 200 simulations,
+one random rollout per leaf, solver on, as OpenSpiel's AlphaZero evaluation sets it up) within
+2 hours of training. This bench trains the preset's learner for ``--minutes`` of wall time on
+one core (the time budget of the run, which is far below 2 hours) and, every
+``--eval-minutes``, plays ``--eval-games`` games against the bot, half as each player; our side
+is the best network's greedy search (``eval_simulations`` PUCT simulations, most visited move).
+Every evaluation is recorded with the training seconds before it (evaluation time excluded).
+
+Run: ``/tmp/marl_heavy .venv/bin/python bench/alphazero_connect_four.py --minutes 15``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyspiel
+import torch
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.common import RESULTS, write_results  # noqa: E402
+from marl.config import train_config_from_dict  # noqa: E402
+from marl.train import Trainer  # noqa: E402
+
+PRESET = Path(__file__).resolve().parents[1] / "configs" / "train" / "alphazero_connect_four.yaml"
+BOT_SIMULATIONS = 200
+
+
+def vs_mcts_bot(learner, games: int, seed: int) -> dict[str, int]:
+    """`games` games of the best network's greedy search against MCTSBot(200), alternating who starts."""
+    game = learner.game
+    policies = learner.policies(explore=False)
+    rng = np.random.default_rng(seed)
+    tally = {"win": 0, "draw": 0, "loss": 0}
+    for i in range(games):
+        ours = i % 2
+        bot = pyspiel.MCTSBot(game, pyspiel.RandomRolloutEvaluator(1, seed + i), 2.0, BOT_SIMULATIONS, 10**9, True,
+                              seed + i, False)
+        policy = policies[learner.trained_agents[ours]]
+        state = game.new_initial_state()
+        while not state.is_terminal():
+            if state.current_player() == ours:
+                state.apply_action(policy.act_state(state, rng))
+            else:
+                state.apply_action(bot.step(state))
+        mine = state.returns()[ours]
+        tally["win" if mine > 0 else "draw" if mine == 0 else "loss"] += 1
+    return tally
+
+
+def run_seed(seed: int, minutes: float, eval_minutes: float, eval_games: int, final_games: int) -> dict:
+    """Train the preset with `seed` for `minutes`; the curve against the bot."""
+    data = yaml.safe_load(PRESET.read_text())
+    data["train"]["seed"] = seed
+    config = train_config_from_dict(data)
+    learner = Trainer(config, Path("runs/bench/alphazero_connect_four")).learners  # builds the learner only
+    curve = []
+    train_seconds = 0.0
+    train_cpu_seconds = 0.0
+    next_eval = 0.0
+    while True:
+        if train_seconds >= next_eval:
+            games = final_games if train_seconds >= minutes * 60 else eval_games
+            tally = vs_mcts_bot(learner, games, seed * 100_003 + len(curve) * 1009)
+            random_eval = learner.evaluate(20, seed)
+            point = {"train_seconds": train_seconds, "train_cpu_seconds": train_cpu_seconds, "env_steps": learner.env_steps, "games_played": learner.games_played,
+                     "vs_mcts200": tally, "win_rate_vs_mcts200": tally["win"] / games,
+                     "win_rate_vs_random": random_eval["eval/win_rate_vs_random"]}
+            curve.append(point)
+            print(json.dumps(point), flush=True)
+            next_eval += eval_minutes * 60
+            if train_seconds >= minutes * 60:
+                break
+        start, cpu = time.perf_counter(), time.process_time()
+        step = learner.train_step(10**9)
+        train_seconds += time.perf_counter() - start
+        train_cpu_seconds += time.process_time() - cpu
+        if learner.iteration % 20 == 0:
+            print(json.dumps({"iteration": learner.iteration, "train_seconds": round(train_seconds, 1),
+                              **{k: round(v, 4) for k, v in step.metrics.items()}}), flush=True)
+    return {"seed": seed, "train_seconds": train_seconds, "train_cpu_seconds": train_cpu_seconds, "env_steps": learner.env_steps, "games_played": learner.games_played,
+            "eval_simulations": learner.config.eval_simulations, "final_win_rate_vs_mcts200": curve[-1]["win_rate_vs_mcts200"],
+            "final_games": final_games, "curve": curve}
+
+
+def plot(results: list[dict], path: Path) -> None:
+    """Win rate against MCTSBot(200) over training minutes, one line per seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for r in results:
+        ax.plot([p["train_seconds"] / 60 for p in r["curve"]], [p["win_rate_vs_mcts200"] for p in r["curve"]],
+                marker="o", label=f"seed {r['seed']}")
+    ax.axhline(0.8, color="grey", linestyle="--", label="target 0.8")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("training minutes (1 core, evaluation excluded)")
+    ax.set_ylabel("win rate vs MCTSBot(200 sims)")
+    ax.set_title("AlphaZero connect four")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def main() -> None:
+    """Train and evaluate every seed; write JSON and PNG."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--minutes", type=float, default=15.0)
+    parser.add_argument("--eval-minutes", type=float, default=3.0)
+    parser.add_argument("--eval-games", type=int, default=20)
+    parser.add_argument("--final-games", type=int, default=40)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    results = [run_seed(s, args.minutes, args.eval_minutes, args.eval_games, args.final_games) for s in args.seeds]
+    command = "/tmp/marl_heavy .venv/bin/python " + " ".join(["bench/alphazero_connect_four.py", *sys.argv[1:]])
+    path = write_results("alphazero_connect_four", command, args.seeds,
+                         {"preset": PRESET.name, "opponent": f"pyspiel.MCTSBot(uct_c=2, {BOT_SIMULATIONS} simulations, random rollouts, solve)",
+                          "target": ">= 0.8 wins within 2 h of training", "runs": results})
+    plot(results, RESULTS / "alphazero_connect_four.png")
+    print(path)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""MCTS simulations per second on connect four: our UCT (marl.planning.mcts) vs OpenSpiel's C++ and Python MCTSBot.
+
+All three run UCT with c = 2, one uniformly random rollout per leaf, no solver, on the same
+positions (the opening and positions after 6, 12 and 18 random moves, from a fixed seed), with
+the same number of simulations per search; each (bot, position) is timed over `--repeats`
+searches and reported as simulations / second (every repeat's figure is kept). Ours runs with
+``batch_size`` 1 (the sequential algorithm) and 8 (eight leaves per evaluator call, virtual loss).
+Also reported: how often each bot's most visited root move agrees with the C++ bot's.
+
+Run (timings: both lanes): ``/tmp/marl_heavy --exclusive .venv/bin/python bench/mcts_speed.py``
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyspiel
+from open_spiel.python.algorithms import mcts as py_mcts
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.common import write_results  # noqa: E402
+from marl.planning.mcts import MCTS, MCTSConfig, RandomRolloutEvaluator  # noqa: E402
+
+UCT_C = 2.0
+
+
+def positions(game: pyspiel.Game, plies: list[int], seed: int) -> list[pyspiel.State]:
+    """States after `plies` random moves (non-terminal), from `seed`."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in plies:
+        while True:
+            state = game.new_initial_state()
+            for _ in range(n):
+                if state.is_terminal():
+                    break
+                state.apply_action(int(rng.choice(state.legal_actions())))
+            if not state.is_terminal():
+                out.append(state)
+                break
+    return out
+
+
+def ours(game: pyspiel.Game, simulations: int, batch_size: int, seed: int):
+    """A search function: state -> most visited move."""
+    search = MCTS(game, RandomRolloutEvaluator(1, seed), MCTSConfig(num_simulations=simulations, exploration=UCT_C, batch_size=batch_size))
+    rng = np.random.default_rng(seed)
+    return lambda state: search.search(state, rng).best_action()
+
+
+def cpp(game: pyspiel.Game, simulations: int, seed: int):
+    """pyspiel.MCTSBot (C++) with RandomRolloutEvaluator; `step` runs one search."""
+    bot = pyspiel.MCTSBot(game, pyspiel.RandomRolloutEvaluator(1, seed), UCT_C, simulations, 10**9, False, seed, False)
+    return lambda state: bot.step(state)
+
+
+def python(game: pyspiel.Game, simulations: int, seed: int):
+    """open_spiel.python.algorithms.mcts.MCTSBot with its random-rollout evaluator."""
+    evaluator = py_mcts.RandomRolloutEvaluator(n_rollouts=1, random_state=np.random.RandomState(seed))
+    bot = py_mcts.MCTSBot(game, UCT_C, simulations, evaluator, solve=False, random_state=np.random.RandomState(seed))
+    return lambda state: bot.step(state)
+
+
+def main() -> None:
+    """Time every bot on every position; write bench/results/mcts_speed.json."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--simulations", type=int, default=1000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    game = pyspiel.load_game("connect_four")
+    states = positions(game, [0, 6, 12, 18], args.seed)
+    bots = {
+        "ours_uct_batch1": lambda: ours(game, args.simulations, 1, args.seed),
+        "ours_uct_batch8": lambda: ours(game, args.simulations, 8, args.seed),
+        "openspiel_cpp_MCTSBot": lambda: cpp(game, args.simulations, args.seed),
+        "openspiel_python_MCTSBot": lambda: python(game, args.simulations, args.seed),
+    }
+    results: dict = {"simulations_per_search": args.simulations, "uct_c": UCT_C, "positions": [str(s.history()) for s in states],
+                     "bots": {}}
+    moves: dict[str, list[int]] = {}
+    for name, make in bots.items():
+        bot = make()
+        per_position = []
+        moves[name] = []
+        for state in states:
+            rates = []
+            for _ in range(args.repeats):
+                start = time.perf_counter()
+                move = bot(state.clone())
+                rates.append(args.simulations / (time.perf_counter() - start))
+            moves[name].append(int(move))
+            per_position.append({"history": state.history(), "sims_per_second": rates})
+        mean = float(np.mean([r for p in per_position for r in p["sims_per_second"]]))
+        results["bots"][name] = {"mean_sims_per_second": mean, "per_position": per_position, "last_moves": moves[name]}
+        print(f"{name:28s} {mean:10.0f} sims/s   moves {moves[name]}", flush=True)
+    reference = moves["openspiel_cpp_MCTSBot"]
+    for name in bots:
+        results["bots"][name]["agrees_with_cpp"] = float(np.mean([a == b for a, b in zip(moves[name], reference)]))
+    cpp_rate = results["bots"]["openspiel_cpp_MCTSBot"]["mean_sims_per_second"]
+    results["ratio_to_cpp"] = {name: results["bots"][name]["mean_sims_per_second"] / cpp_rate for name in bots}
+    command = "/tmp/marl_heavy --exclusive .venv/bin/python " + " ".join(["bench/mcts_speed.py", *sys.argv[1:]])
+    print(write_results("mcts_speed", command, [args.seed], results))
+
+
+if __name__ == "__main__":
+    main()
