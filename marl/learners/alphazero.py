@@ -12,8 +12,8 @@ One iteration of `AlphaZero.train_step` follows A13.217:
 2. Training. ``train_steps`` minibatches of ``batch_size`` positions sampled uniformly from the
    replay of the last ``buffer_size`` positions; one Adam step each on
        L(θ) = (z − v_θ(s))² − p_MCTS · log π_θ(· | s) + c ‖θ‖²,
-   c = ``l2``, the mean over the minibatch (the sign of A13.217's value term is a typo there:
-   the squared error is minimised).
+   c = ``l2`` on the weight matrices (not the biases), the two error terms averaged over the
+   minibatch (A13.217 writes the value term with a minus sign; the squared error is minimised).
 3. Gating (AlphaGo Zero's evaluator; off with ``gate_every: 0``, as in AlphaZero). Every
    ``gate_every`` iterations the trained network plays ``gate_games`` games against the best
    one, half of them as each player, with ``gate_simulations`` simulations and τ = 1 for the
@@ -35,6 +35,17 @@ The search policy. A search needs the game state, not an observation: `AlphaZero
 observation does not determine the state in general: argmax of the masked prior when greedy,
 a sample when exploring. `policies()` returns one such policy per player (the player index is
 part of the network input).
+
+Inside a search the network is evaluated by `NetworkEvaluator`, a numpy copy of its weights
+(several times faster than the torch module on the few leaves a search batches); illegal
+actions get no prior. Metrics: ``alphazero/losses/{value,policy,l2,total}`` and
+``alphazero/charts/{buffer_size,games,best_generation,gate_score,gate_accepted}`` (in
+`marl train`'s metrics.jsonl: ``losses/alphazero/value``, ...).
+
+Parallel self-play: the constructor takes ``executor`` (default `LocalExecutor`; the attribute
+can be set after construction, since `marl train` builds trainers as ``AlphaZero(config, game,
+seed)``); games, gating and evaluation games are mapped over it, one job per game, results in
+job order, so the result does not depend on the executor.
 
 Env steps are moves played in self-play (gating and evaluation games are not counted). A
 train step plays whole games, so it plays fewer than ``games_per_step`` games when
@@ -147,7 +158,8 @@ class PolicyValueNet(nn.Module):
     def __init__(self, input_size: int, num_actions: int, hidden_sizes: Sequence[int]) -> None:
         """A torso of `hidden_sizes` ReLU layers with a policy and a value head."""
         super().__init__()
-        hidden = tuple(hidden_sizes)
+        hidden = tuple(int(h) for h in hidden_sizes)
+        self.input_size, self.num_actions, self.hidden_sizes = int(input_size), int(num_actions), hidden
         self.torso = mlp([input_size, *hidden], nn.ReLU, output_activation=nn.ReLU, output_gain=math.sqrt(2.0)) if hidden else nn.Identity()
         width = hidden[-1] if hidden else input_size
         self.policy_head = mlp([width, num_actions], output_gain=0.01)
@@ -361,7 +373,14 @@ class AlphaZeroPolicy:
         self.player = int(player)
         self.explore = bool(explore)
         self.temperature = float(temperature)
+        self.search_config = search
         self.search = MCTS(game, NetworkEvaluator(self.net), search)
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # Picklable (a league member may travel to a worker): the game by its string, the network by its weights.
+        weights = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
+        return (_rebuild_policy, (str(self.game), self.net.input_size, self.net.hidden_sizes, weights, self.player, self.search_config,
+                                  self.explore, self.temperature))
 
     def search_probabilities(self, state: pyspiel.State, rng: np.random.Generator) -> np.ndarray:
         """π(a | s) from the root visit counts of a search from `state` (τ = temperature when exploring, else 0)."""
@@ -388,6 +407,13 @@ class AlphaZeroPolicy:
         if not self.explore:
             return probs.argmax(axis=1)
         return np.asarray([_sample(row, rng) for row in probs], dtype=np.int64)
+
+
+def _rebuild_policy(game: str, input_size: int, hidden: tuple[int, ...], weights: dict[str, torch.Tensor], player: int,
+                    search: MCTSConfig, explore: bool, temperature: float) -> AlphaZeroPolicy:
+    loaded = pyspiel.load_game(game)
+    net = _build_net(input_size, loaded.num_distinct_actions(), hidden, weights)
+    return AlphaZeroPolicy(loaded, net, player, search, explore=explore, temperature=temperature)
 
 
 # --- the trainer ----------------------------------------------------------------------------------

@@ -207,3 +207,47 @@ def test_numpy_evaluator_matches_the_torch_network():
     players = np.asarray([s.current_player() for s in states])
     np.testing.assert_allclose(values[np.arange(4), players], v.numpy(), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(values[:, 0], -values[:, 1])
+
+
+def test_policies_are_discrete_policies_and_pickle():
+    import pickle
+
+    from marl.core import DiscretePolicy
+
+    az = AlphaZero(tiny(eval_simulations=16), handle(), 0)
+    az.train_step(10_000)
+    for explore in (True, False):
+        policy = az.policies(explore=explore)["player_1"]
+        assert isinstance(policy, DiscretePolicy) and policy.player == 1
+        copy = pickle.loads(pickle.dumps(policy))
+        obs = np.random.default_rng(0).random((4, 27)).astype(np.float32)
+        np.testing.assert_allclose(copy.action_probabilities(obs), policy.action_probabilities(obs))
+        state = pyspiel.load_game("tic_tac_toe").new_initial_state().child(4)
+        assert copy.act_state(state, np.random.default_rng(1)) == policy.act_state(state, np.random.default_rng(1))
+
+
+class PicklingExecutor:
+    """Ships every job and result through pickle (as a process or Ray executor would) and maps in reverse order."""
+
+    def __init__(self) -> None:
+        self.jobs = 0
+
+    def map(self, fn, jobs):
+        import pickle
+
+        jobs = [pickle.loads(pickle.dumps(job)) for job in jobs]
+        self.jobs += len(jobs)
+        results = [pickle.loads(pickle.dumps(fn(job))) for job in reversed(jobs)]
+        return results[::-1]
+
+
+def test_jobs_run_through_any_executor_with_the_same_result():
+    local = AlphaZero(tiny(gate_every=1, gate_games=2, gate_simulations=4), handle(), 5)
+    executor = PicklingExecutor()
+    shipped = AlphaZero(tiny(gate_every=1, gate_games=2, gate_simulations=4), handle(), 5, executor=executor)
+    for _ in range(2):
+        assert local.train_step(10_000).metrics == shipped.train_step(10_000).metrics
+    assert local.evaluate(4, 1) == shipped.evaluate(4, 1)
+    assert executor.jobs == 2 * (2 + 2) + 4  # self-play and gating games, then evaluation games
+    for a, b in zip(weights(local), weights(shipped)):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)

@@ -178,3 +178,27 @@ def test_rejects_bad_settings_and_games():
         MCTS(pyspiel.load_game("matrix_rps"), RandomRolloutEvaluator())
     with pytest.raises(ConfigError, match="terminal"):
         uct("tic_tac_toe", 10).search(position("tic_tac_toe", [0, 3, 1, 4, 2]), np.random.default_rng(0))
+
+
+class FixedPrior:
+    """Value 0 everywhere and a prior that puts `weight` on one action (the rest spread evenly)."""
+
+    def __init__(self, action: int, weight: float, num_actions: int) -> None:
+        self.row = np.full(num_actions, (1.0 - weight) / (num_actions - 1))
+        self.row[action] = weight
+
+    def evaluate(self, states):
+        return np.tile(self.row, (len(states), 1)), np.zeros((len(states), 2))
+
+
+def test_puct_follows_the_prior_when_values_are_equal():
+    game = pyspiel.load_game("tic_tac_toe")
+    search = MCTS(game, FixedPrior(7, 0.6, 9), MCTSConfig(num_simulations=50, rule="puct", exploration=1.5))
+    result = search.search(game.new_initial_state(), np.random.default_rng(0))
+    visits = dict(zip(result.actions.tolist(), result.visits.tolist()))
+    assert max(visits, key=visits.get) == 7 and visits[7] > 0.5 * 50
+    np.testing.assert_allclose(result.priors, FixedPrior(7, 0.6, 9).row)  # all 9 moves legal: the prior as given
+    # Priors are renormalised over the legal moves: with 7 taken, the rest share it evenly.
+    state = game.new_initial_state().child(7)
+    again = search.search(state, np.random.default_rng(0))
+    np.testing.assert_allclose(again.priors, 1.0 / 8)
