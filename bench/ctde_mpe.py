@@ -1,0 +1,164 @@
+"""CTDE trainers on MPE: learning curves of MADDPG, MAPPO and QMIX on simple_spread and of MADDPG
+against the paper's DDPG baseline on simple_speaker_listener, beside the uniform-random anchor.
+
+Each run is a preset from configs/train/ trained through `marl.train` (the code `marl train`
+runs), in chunks: after every chunk the run is resumed with a larger ``num_env_steps`` (resume
+is exact), until it reaches ``--steps`` or has used ``--cpu-budget`` seconds of CPU time. The
+curve is the greedy evaluation (``eval/mean_return``, the mean per-agent return over 20
+episodes) the Trainer logs every ``eval_every`` steps. The anchor, uniform-random play, is
+measured in the same run with the Trainer's own evaluation collector.
+
+    bench/ctde_mpe.py run maddpg_spread --seed 0 --steps 2000000 --cpu-budget 600
+    bench/ctde_mpe.py combine        # bench/results/ctde_mpe.json and ctde_mpe.png from the runs
+
+`run` writes bench/results/ctde_mpe_<run>_s<seed>.json; `combine` gathers every such file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.common import RESULTS, write_results  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# run name -> (preset, game, target per-agent return within 2M env steps from issue 5)
+RUNS: dict[str, tuple[str, str, float]] = {
+    "maddpg_spread": ("maddpg_simple_spread.yaml", "mpe/simple_spread", -12.0),
+    "mappo_spread": ("mappo_simple_spread.yaml", "mpe/simple_spread", -11.0),
+    "qmix_spread": ("qmix_simple_spread.yaml", "mpe/simple_spread", -11.0),
+    "maddpg_speaker_listener": ("maddpg_speaker_listener.yaml", "mpe/simple_speaker_listener", -13.0),
+    "ddpg_speaker_listener": ("ddpg_speaker_listener.yaml", "mpe/simple_speaker_listener", -13.0),
+}
+RANDOM_ANCHOR_EPISODES = 100
+
+
+def random_anchor(config) -> float:
+    """Mean per-agent return of uniform-random play over the Trainer's evaluation episodes."""
+    from marl.collector import VectorCollector
+    from marl.core import UniformRandomPolicy
+    from marl.train import Trainer, _EVAL_STREAM, _seed_int
+
+    trainer = Trainer(config, Path("/tmp/ctde_mpe_anchor"))
+    table = {a: UniformRandomPolicy(trainer.action_spaces[a]) for a in trainer.agents}
+    collector = VectorCollector(trainer.make_env, 10, _seed_int(config.seed, _EVAL_STREAM))
+    try:
+        collector.collect_episodes(table, RANDOM_ANCHOR_EPISODES)
+        stats = collector.episode_stats()
+    finally:
+        collector.close()
+    return float(np.mean([np.mean(stats.returns[a]) for a in trainer.agents]))
+
+
+def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_root: Path) -> Path:
+    """Train run `name` with `seed` in chunks to `steps` or `cpu_budget` CPU seconds; write its JSON."""
+    import yaml
+
+    from marl.config import train_config_from_dict
+    from marl.train import resume, train
+
+    torch.set_num_threads(1)
+    preset, game, target = RUNS[name]
+    data = yaml.safe_load((ROOT / "configs" / "train" / preset).read_text(encoding="utf-8"))
+    data["train"].update({"seed": seed, "num_env_steps": min(chunk, steps), "checkpoint_every": 0})
+    out = out_root / f"{name}_s{seed}"
+    if out.exists():
+        shutil.rmtree(out)
+    config = train_config_from_dict(data)
+    anchor = random_anchor(config)
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    summary = train(config, out, progress=False)
+    while summary["env_steps"] < steps and time.process_time() - cpu0 < cpu_budget:
+        summary = resume(out, [f"num_env_steps={min(summary['env_steps'] + chunk, steps)}"], progress=False)
+    cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    curve = []
+    for line in (out / "metrics.jsonl").read_text().splitlines():
+        row = json.loads(line)
+        if "eval/mean_return" in row:
+            point = {"env_steps": row["env_steps"], "eval_mean_return": row["eval/mean_return"]}
+            point.update({k.split("/")[1]: v for k, v in row.items() if k.startswith("eval/") and k.count("/") == 2 and k.endswith("/mean_return")})
+            curve.append(point)
+    best = max(curve, key=lambda p: p["eval_mean_return"]) if curve else None
+    first_hit = next((p["env_steps"] for p in curve if p["eval_mean_return"] >= target), None)
+    result = {
+        "run": name, "preset": f"configs/train/{preset}", "game": game, "seed": seed,
+        "target_within_2M": target, "random_anchor": anchor,
+        "env_steps": summary["env_steps"], "requested_steps": steps, "cpu_seconds": cpu, "wall_seconds": wall,
+        "final_eval_mean_return": curve[-1]["eval_mean_return"] if curve else None,
+        "best_eval_mean_return": best["eval_mean_return"] if best else None,
+        "best_at_env_steps": best["env_steps"] if best else None,
+        "target_reached_at_env_steps": first_hit, "curve": curve,
+    }
+    command = " ".join(["bench/ctde_mpe.py", *sys.argv[1:]])
+    return write_results(f"ctde_mpe_{name}_s{seed}", command, [seed], result)
+
+
+def combine() -> Path:
+    """bench/results/ctde_mpe.json and ctde_mpe.png from every per-run file."""
+    runs = []
+    for path in sorted(RESULTS.glob("ctde_mpe_*_s*.json")):
+        document = json.loads(path.read_text())
+        runs.append({**document["results"], "command": document["command"], "date": document["date"]})
+    results: dict[str, list] = {}
+    for r in runs:
+        results.setdefault(r["run"], []).append(r)
+    seeds = sorted({r["seed"] for r in runs})
+    path = write_results("ctde_mpe", "bench/ctde_mpe.py combine", seeds, results)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for ax, game in zip(axes, ("mpe/simple_spread", "mpe/simple_speaker_listener")):
+        anchor = None
+        for name, items in results.items():
+            for r in items:
+                if r["game"] != game:
+                    continue
+                anchor = r["random_anchor"]
+                xs = [p["env_steps"] for p in r["curve"]]
+                ys = [p["eval_mean_return"] for p in r["curve"]]
+                ax.plot(xs, ys, marker=".", label=f"{name} seed {r['seed']}")
+                ax.axhline(r["target_within_2M"], ls=":", lw=0.8, color=ax.lines[-1].get_color())
+        if anchor is not None:
+            ax.axhline(anchor, color="grey", ls="--", label=f"uniform random ({anchor:.1f})")
+        ax.set_title(game)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("greedy eval return per agent")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "ctde_mpe.png", dpi=110)
+    return path
+
+
+def main() -> None:
+    """Command line: `run NAME` or `combine`."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("name", choices=sorted(RUNS))
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--steps", type=int, default=2_000_000)
+    r.add_argument("--cpu-budget", type=float, default=600.0, help="stop after the chunk that passes this many CPU seconds")
+    r.add_argument("--chunk", type=int, default=50_000)
+    r.add_argument("--out", type=Path, default=Path("/tmp/ctde_mpe_runs"))
+    sub.add_parser("combine")
+    args = parser.parse_args()
+    if args.command == "run":
+        print(run(args.name, args.seed, args.steps, args.cpu_budget, args.chunk, args.out))
+    else:
+        print(combine())
+
+
+if __name__ == "__main__":
+    main()

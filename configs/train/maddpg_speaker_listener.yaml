@@ -1,0 +1,16 @@
+# MADDPG (A13.263) on MPE simple_speaker_listener: the speaker sees the goal colour and only
+# speaks, the listener only moves; both receive the same reward. Original recipe (MADDPGConfig
+# defaults). Target (issue 5): >= -13 per agent (random -42.5; no communication -16.9), and the
+# DDPG baseline (ddpg_speaker_listener.yaml) lower. Measured: bench/results/ctde_mpe.json.
+train:
+  game: mpe/simple_speaker_listener
+  game_options:
+    max_cycles: 25
+  trainer: maddpg
+  trainer_config: {}
+  num_envs: 8
+  num_env_steps: 2000000
+  eval_every: 50000
+  eval_episodes: 20
+  checkpoint_every: 200000
+  out: runs/train/maddpg_speaker_listener
