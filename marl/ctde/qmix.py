@@ -1,0 +1,440 @@
+"""QMIX and VDN: per-agent Q-networks joined by a mixing network into Q_tot (value decomposition, CTDE A13.261).
+
+Each agent acts ε-greedily on its own Q_i(o_i, id_i) (one network shared by the agents, the
+one-hot id appended, as QMIX does). Training fits Q_tot(s, q_1..q_N) = mixer(q, s) to the team
+reward's TD target, with s the global state (the concatenated observations):
+
+- ``mixer: qmix`` — a monotonic mixing network: its weights are outputs of hypernetworks of s,
+  made non-negative by abs, so ∂Q_tot/∂Q_i ≥ 0 and the greedy joint action is each agent's own
+  greedy action (decentralised execution stays consistent with the centralised Q_tot):
+  Q_tot = |W2(s)|ᵀ elu(|W1(s)|ᵀ q + b1(s)) + V(s).
+- ``mixer: vdn`` — the additive special case Q_tot = Σ_i Q_i.
+
+One gradient step: a minibatch of whole episodes from the episode replay; per step t,
+y_t = r_t + γ (1 − terminated_t) Q'_tot(s_{t+1}, q'_1(o_{i,t+1}, a*_i)..), with a*_i the online
+networks' greedy (legal) action (double Q) and Q' the target agent network and target mixer;
+the squared TD error averaged over the valid (unpadded) steps, one Adam step with the gradient
+norm clipped. Targets are copied every ``target_update_interval`` gradient steps. ε decays
+linearly from ``epsilon_start`` to ``epsilon_finish`` over ``epsilon_anneal_steps`` env steps.
+
+Episodes. `observe` aligns the agents' rows by (env_index, episode_id, episode_step) and
+assembles episodes by episode id; an episode enters the replay when it terminates or is
+truncated (MPE's time limit: it bootstraps), or when its env copy starts another episode
+without ending it (a run's checkpoint cuts episodes; the cut one is stored as truncated).
+Episodes are padded to ``max_episode_length`` (default: the game's ``max_cycles`` / ``rounds``)
+and a mask marks the real steps.
+
+Agent networks are feed-forward. A recurrent (GRU) agent network is not offered: the hidden
+state would have to restart at every episode start, and `marl.core.Policy.act` is never told
+where the evaluation collector's episodes start.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from gymnasium import spaces
+from torch import nn
+
+from marl.buffers import ENV_INDEX, EPISODE_ID
+from marl.core import AgentID, GameHandle, Policy, Transitions
+from marl.ctde.maddpg import JointRows
+from marl.errors import CheckpointError, ConfigError
+from marl.independent import AgentIdPolicy
+from marl.learners.ddpg import FrozenMLP, build_mlp, require_float, require_int, seeded_generators
+from marl.networks import encode_obs, obs_size
+
+__all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "VDNMixer"]
+
+MIXERS = ("qmix", "vdn")
+TEAM_REWARDS = ("mean", "sum")
+
+
+@dataclass
+class QMIXConfig:
+    """Hyperparameters of QMIX / VDN; every field has a default."""
+
+    mixer: str = "qmix"  # "qmix" (monotonic hypernetwork mixer) or "vdn" (sum)
+    buffer_size: int = 5000  # episodes
+    batch_size: int = 32  # episodes per gradient step
+    learning_starts: int = 32  # episodes stored before the first gradient step
+    train_frequency: int = 200  # env steps per gradient step
+    learning_rate: float = 5e-4
+    gamma: float = 0.99
+    target_update_interval: int = 200  # gradient steps between hard target copies
+    epsilon_start: float = 1.0
+    epsilon_finish: float = 0.05
+    epsilon_anneal_steps: int = 50_000  # env steps
+    hidden_sizes: tuple[int, ...] = (64, 64)  # agent network
+    mixing_embed_dim: int = 32
+    hypernet_embed_dim: int = 64
+    double_q: bool = True
+    max_grad_norm: float = 10.0
+    team_reward: str = "mean"  # the team reward from the agents' rewards: their "mean" or "sum"
+    max_episode_length: int | None = None  # None: the game's max_cycles (MPE) or rounds (matrix games)
+
+    def __post_init__(self) -> None:
+        """Reject values QMIX cannot use, naming the field."""
+        s = "qmix"
+        if self.mixer not in MIXERS:
+            raise ConfigError(f"{s}.mixer must be one of {MIXERS}, got {self.mixer!r}")
+        if self.team_reward not in TEAM_REWARDS:
+            raise ConfigError(f"{s}.team_reward must be one of {TEAM_REWARDS}, got {self.team_reward!r}")
+        for name in ("buffer_size", "batch_size", "train_frequency", "target_update_interval",
+                     "mixing_embed_dim", "hypernet_embed_dim"):
+            setattr(self, name, require_int(s, name, getattr(self, name), 1))
+        self.learning_starts = require_int(s, "learning_starts", self.learning_starts, 1)
+        self.epsilon_anneal_steps = require_int(s, "epsilon_anneal_steps", self.epsilon_anneal_steps, 0)
+        self.learning_rate = require_float(s, "learning_rate", self.learning_rate, 0.0, low_open=True)
+        self.gamma = require_float(s, "gamma", self.gamma, 0.0, 1.0)
+        self.epsilon_start = require_float(s, "epsilon_start", self.epsilon_start, 0.0, 1.0)
+        self.epsilon_finish = require_float(s, "epsilon_finish", self.epsilon_finish, 0.0, 1.0)
+        self.max_grad_norm = require_float(s, "max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
+        if not isinstance(self.double_q, bool):
+            raise ConfigError(f"{s}.double_q must be true or false, got {self.double_q!r}")
+        if self.max_episode_length is not None:
+            self.max_episode_length = require_int(s, "max_episode_length", self.max_episode_length, 1)
+        sizes = self.hidden_sizes
+        if isinstance(sizes, (str, bytes)) or not isinstance(sizes, (list, tuple)):
+            raise ConfigError(f"{s}.hidden_sizes must be a list of positive ints, got {sizes!r}")
+        self.hidden_sizes = tuple(require_int(s, "hidden_sizes", h, 1) for h in sizes)
+
+
+# --- mixers ------------------------------------------------------------------------------------------
+
+
+class VDNMixer(nn.Module):
+    """Q_tot = Σ_i Q_i (VDN)."""
+
+    def forward(self, q: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Q_tot `[...]` of agent values `[..., N]` (the state is not used)."""
+        return q.sum(dim=-1)
+
+
+class QMixer(nn.Module):
+    """The monotonic QMIX mixer: hypernetworks of the state give non-negative (abs) mixing weights."""
+
+    def __init__(self, num_agents: int, state_dim: int, embed_dim: int, hypernet_dim: int, generator: torch.Generator) -> None:
+        """Hypernetworks for `num_agents` values mixed through one hidden layer of `embed_dim`."""
+        super().__init__()
+        self.num_agents, self.embed_dim = num_agents, embed_dim
+        self.hyper_w1 = build_mlp(state_dim, num_agents * embed_dim, (hypernet_dim,), generator)
+        self.hyper_b1 = build_mlp(state_dim, embed_dim, (), generator)
+        self.hyper_w2 = build_mlp(state_dim, embed_dim, (hypernet_dim,), generator)
+        self.value = build_mlp(state_dim, 1, (embed_dim,), generator)
+
+    def forward(self, q: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Q_tot `[...]` of agent values `[..., N]` at states `[..., state_dim]`."""
+        lead = q.shape[:-1]
+        q = q.reshape(-1, 1, self.num_agents)
+        s = state.reshape(-1, state.shape[-1])
+        w1 = self.hyper_w1(s).abs().view(-1, self.num_agents, self.embed_dim)  # abs: ∂Q_tot/∂Q_i ≥ 0
+        b1 = self.hyper_b1(s).view(-1, 1, self.embed_dim)
+        hidden = F.elu(torch.bmm(q, w1) + b1)
+        w2 = self.hyper_w2(s).abs().view(-1, self.embed_dim, 1)
+        total = torch.bmm(hidden, w2).view(-1) + self.value(s).view(-1)
+        return total.view(lead)
+
+
+# --- the policy ----------------------------------------------------------------------------------------
+
+
+class QMIXPolicy:
+    """ε-greedy over a frozen agent Q-network's legal actions (ε = 0 when greedy)."""
+
+    def __init__(self, net: nn.Sequential, num_actions: int, start: int, epsilon: float) -> None:
+        """Snapshot `net` (input: id-augmented flat observations)."""
+        self.net = FrozenMLP(net)
+        self.num_actions, self.start, self.epsilon = int(num_actions), int(start), float(epsilon)
+
+    def _legal(self, legal_mask: np.ndarray | None, batch: int) -> np.ndarray:
+        if legal_mask is None:
+            return np.ones((batch, self.num_actions), dtype=bool)
+        return np.asarray(legal_mask).reshape(batch, self.num_actions).astype(bool)
+
+    def _greedy(self, obs: np.ndarray, legal: np.ndarray) -> np.ndarray:
+        q = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))).numpy()
+        return np.where(legal, q, -np.inf).argmax(axis=1)
+
+    def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
+        """ε spread over the legal actions plus 1 − ε on the greedy one."""
+        legal = self._legal(legal_mask, len(obs))
+        probs = self.epsilon * legal / legal.sum(axis=1, keepdims=True)
+        probs[np.arange(len(obs)), self._greedy(obs, legal)] += 1.0 - self.epsilon
+        return probs
+
+    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
+        """ε-greedy actions, randomness from `rng`."""
+        legal = self._legal(legal_mask, len(obs))
+        actions = self._greedy(obs, legal)
+        if self.epsilon > 0:
+            explore = rng.random(len(obs)) < self.epsilon
+            random = (rng.random((len(obs), 1)) * legal.sum(axis=1, keepdims=True)).astype(np.int64)
+            random_actions = (np.cumsum(legal, axis=1) > random).argmax(axis=1)
+            actions = np.where(explore, random_actions, actions)
+        return actions.astype(np.int64) + self.start
+
+
+# --- episode replay --------------------------------------------------------------------------------------
+
+
+class EpisodeReplay:
+    """A ring of whole episodes padded to `length` steps, sampled uniformly (numpy; checkpointable)."""
+
+    FIELDS = ("obs", "actions", "reward", "next_obs", "terminated", "avail", "next_avail", "valid")
+
+    def __init__(self, capacity: int, length: int, num_agents: int, obs_dim: int, num_actions: int) -> None:
+        """Room for `capacity` episodes of up to `length` steps."""
+        n, t = num_agents, length
+        self.capacity, self.length = capacity, length
+        self.data = {
+            "obs": np.zeros((capacity, t, n, obs_dim), np.float32), "actions": np.zeros((capacity, t, n), np.int64),
+            "reward": np.zeros((capacity, t), np.float32), "next_obs": np.zeros((capacity, t, n, obs_dim), np.float32),
+            "terminated": np.zeros((capacity, t), np.float32), "avail": np.ones((capacity, t, n, num_actions), bool),
+            "next_avail": np.ones((capacity, t, n, num_actions), bool), "valid": np.zeros((capacity, t), np.float32),
+        }
+        self.pos = 0
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, episode: Mapping[str, np.ndarray]) -> None:
+        """Store one episode (arrays of its real length; padded here)."""
+        steps = len(episode["reward"])
+        if steps > self.length:
+            raise ConfigError(f"an episode has {steps} steps; qmix.max_episode_length is {self.length}")
+        slot = self.pos
+        for name in self.FIELDS:
+            self.data[name][slot] = 0 if name not in ("avail", "next_avail") else True
+            if name == "valid":
+                self.data[name][slot, :steps] = 1.0
+            else:
+                self.data[name][slot, :steps] = episode[name]
+        self.pos = (self.pos + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """`batch_size` episodes drawn uniformly with replacement."""
+        index = rng.integers(0, self.size, size=batch_size)
+        return {name: value[index] for name, value in self.data.items()}
+
+    def state_dict(self) -> dict[str, Any]:
+        """The filled part, position and size."""
+        return {"pos": self.pos, "size": self.size, "data": {k: v[: self.size].copy() for k, v in self.data.items()}}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore from `state_dict()`."""
+        self.pos, self.size = int(state["pos"]), int(state["size"])
+        for name in self.FIELDS:
+            self.data[name][: self.size] = np.asarray(state["data"][name])
+
+
+# --- the trainer ----------------------------------------------------------------------------------------
+
+
+class QMIX:
+    """QMIX (or VDN with ``mixer: vdn``) for a game whose agents share Discrete action and observation spaces."""
+
+    algorithm = "qmix"
+
+    def __init__(self, config: QMIXConfig, game: GameHandle, seed: int) -> None:
+        """Agent network, mixer and targets initialised from `seed`; empty episode replay."""
+        import games
+
+        self.config = config
+        self.game = game
+        self.agents: list[AgentID] = list(game.agents)
+        self.trained_agents = list(self.agents)
+        first = self.agents[0]
+        for agent in self.agents[1:]:
+            if game.observation_spaces[agent] != game.observation_spaces[first] or game.action_spaces[agent] != game.action_spaces[first]:
+                raise ConfigError(f"train.trainer: qmix shares one agent network, but {agent} and {first} have different spaces")
+        self.observation_space = game.observation_spaces[first]
+        self.action_space = game.action_spaces[first]
+        if not isinstance(self.action_space, spaces.Discrete):
+            raise ConfigError(f"train.trainer: qmix needs Discrete actions, got {self.action_space}")
+        n = len(self.agents)
+        self.num_actions = int(self.action_space.n)
+        self.obs_dim = obs_size(self.observation_space)
+        self.state_dim = self.obs_dim * n
+        length = config.max_episode_length
+        if length is None:
+            options = {**games.spec(game.game_id).options, **game.game_options}
+            length = options.get("max_cycles", options.get("rounds"))
+            if length is None:
+                raise ConfigError("train.trainer_config.max_episode_length: the game has no max_cycles / rounds; set it")
+        self.length = int(length)
+        init, self.generator, self.rng = seeded_generators(seed)
+        self.agent_net = build_mlp(self.obs_dim + n, self.num_actions, config.hidden_sizes, init)
+        self.mixer: nn.Module = (QMixer(n, self.state_dim, config.mixing_embed_dim, config.hypernet_embed_dim, init)
+                                 if config.mixer == "qmix" else VDNMixer())
+        self.target_agent_net = copy.deepcopy(self.agent_net).requires_grad_(False)
+        self.target_mixer = copy.deepcopy(self.mixer).requires_grad_(False)
+        self._parameters = [*self.agent_net.parameters(), *self.mixer.parameters()]
+        self.optimizer = torch.optim.Adam(self._parameters, lr=config.learning_rate)
+        self.replay = EpisodeReplay(config.buffer_size, self.length, n, self.obs_dim, self.num_actions)
+        self.rows = JointRows(self.agents)
+        self._open: dict[int, dict[str, list]] = {}  # episode id -> its steps so far
+        self._env_episode: dict[int, int] = {}  # env copy -> its open episode id
+        self.env_steps = 0
+        self._credit = 0
+        self.num_gradient_steps = 0
+        self._policies: dict[bool, dict[AgentID, Policy]] = {}
+        self._ids = torch.eye(n)
+
+    # --- JointLearner protocol -----------------------------------------------------------------------
+
+    @property
+    def epsilon(self) -> float:
+        """The exploring policy's ε at the current env step (linear decay)."""
+        c = self.config
+        if c.epsilon_anneal_steps == 0:
+            return c.epsilon_finish
+        frac = min(1.0, self.env_steps / c.epsilon_anneal_steps)
+        return c.epsilon_start + frac * (c.epsilon_finish - c.epsilon_start)
+
+    def policies(self, explore: bool = True) -> dict[AgentID, Policy]:
+        """The shared agent network seen from each agent (id appended), ε-greedy when exploring."""
+        epsilon = self.epsilon if explore else 0.0
+        cached = self._policies.get(explore)
+        if cached is None or next(iter(cached.values())).inner.epsilon != epsilon:
+            inner = QMIXPolicy(self.agent_net, self.num_actions, int(self.action_space.start), epsilon)
+            cached = {a: AgentIdPolicy(inner, i, len(self.agents)) for i, a in enumerate(self.agents)}
+            self._policies[explore] = cached
+        return dict(cached)
+
+    def observe(self, transitions: Mapping[AgentID, Transitions]) -> None:
+        """Align the agents' rows, extend their episodes and store every finished one."""
+        aligned = self.rows.add(transitions)
+        if not aligned:
+            return
+        parts = [aligned[a] for a in self.agents]
+        first = parts[0]
+        obs = np.stack([encode_obs(t.obs, self.observation_space) for t in parts], axis=1)
+        next_obs = np.stack([encode_obs(t.next_obs, self.observation_space) for t in parts], axis=1)
+        actions = np.stack([np.asarray(t.actions, dtype=np.int64) - int(self.action_space.start) for t in parts], axis=1)
+        rewards = np.stack([np.asarray(t.rewards, dtype=np.float64) for t in parts], axis=1)
+        reward = rewards.mean(axis=1) if self.config.team_reward == "mean" else rewards.sum(axis=1)
+        terminated = np.any([np.asarray(t.terminated, dtype=bool) for t in parts], axis=0)
+        ended = terminated | np.any([np.asarray(t.truncated, dtype=bool) for t in parts], axis=0)
+        ones = np.ones((len(first), len(parts), self.num_actions), dtype=bool)
+        avail = ones if any(t.legal_mask is None for t in parts) else np.stack([np.asarray(t.legal_mask, bool) for t in parts], 1)
+        next_avail = ones if any(t.next_legal_mask is None for t in parts) else np.stack(
+            [np.asarray(t.next_legal_mask, bool) for t in parts], 1)
+        for k in range(len(first)):
+            env, episode = int(first.info[ENV_INDEX][k]), int(first.info[EPISODE_ID][k])
+            previous = self._env_episode.get(env)
+            if previous is not None and previous != episode and previous in self._open:
+                self._close(previous)  # cut without a flag: stored as truncated (it bootstraps)
+            self._env_episode[env] = episode
+            steps = self._open.setdefault(episode, {name: [] for name in EpisodeReplay.FIELDS if name != "valid"})
+            for name, value in (("obs", obs[k]), ("actions", actions[k]), ("reward", reward[k]), ("next_obs", next_obs[k]),
+                                ("terminated", float(terminated[k])), ("avail", avail[k]), ("next_avail", next_avail[k])):
+                steps[name].append(value)
+            if ended[k]:
+                self._close(episode)
+        self.env_steps += len(first)
+        if len(self.replay) >= self.config.learning_starts:
+            self._credit += len(first)
+
+    def update(self) -> dict[str, float]:
+        """The gradient steps earned since the last call; {} when none."""
+        rounds, self._credit = divmod(self._credit, self.config.train_frequency)
+        if not rounds:
+            return {}
+        metrics = [self._gradient_step() for _ in range(rounds)]
+        self._policies = {}
+        out = {f"shared/{k}": float(np.mean([m[k] for m in metrics])) for k in metrics[0]}
+        out["shared/charts/epsilon"] = self.epsilon
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, targets, optimiser, episode replay, open episodes, RNG states and counters."""
+        modules = {"agent": self.agent_net, "mixer": self.mixer, "target_agent": self.target_agent_net, "target_mixer": self.target_mixer}
+        return {
+            "algorithm": self.algorithm, "config": asdict(self.config),
+            "modules": {name: {k: v.detach().clone() for k, v in m.state_dict().items()} for name, m in modules.items()},
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
+            "replay": self.replay.state_dict(),
+            "rng": copy.deepcopy(self.rng.bit_generator.state), "torch_rng": self.generator.get_state(),
+            "open": {str(e): {k: np.asarray(v) for k, v in steps.items()} for e, steps in self._open.items()},
+            "env_episode": {str(k): v for k, v in self._env_episode.items()},
+            "pending": self.rows.state_dict(),
+            "counters": {"env_steps": self.env_steps, "credit": self._credit, "num_gradient_steps": self.num_gradient_steps},
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore from `state_dict()` (CheckpointError if it does not fit)."""
+        try:
+            if state["algorithm"] != self.algorithm:
+                raise CheckpointError(f"state is from a {state['algorithm']} trainer, this is {self.algorithm}")
+            for name, module in (("agent", self.agent_net), ("mixer", self.mixer), ("target_agent", self.target_agent_net),
+                                 ("target_mixer", self.target_mixer)):
+                module.load_state_dict(state["modules"][name])
+            self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
+            self.replay.load_state_dict(state["replay"])
+            self.rng.bit_generator.state = copy.deepcopy(state["rng"])
+            self.generator.set_state(torch.as_tensor(state["torch_rng"], dtype=torch.uint8).clone())
+            self._open = {int(e): {k: list(np.asarray(v)) for k, v in steps.items()} for e, steps in state["open"].items()}
+            self._env_episode = {int(k): int(v) for k, v in state["env_episode"].items()}
+            self.rows.load_state_dict(state["pending"])
+            c = state["counters"]
+            self.env_steps, self._credit, self.num_gradient_steps = int(c["env_steps"]), int(c["credit"]), int(c["num_gradient_steps"])
+        except CheckpointError:
+            raise
+        except (KeyError, TypeError, ValueError, RuntimeError) as error:
+            raise CheckpointError(f"qmix state does not fit this trainer: {str(error).splitlines()[0]}") from None
+        self._policies = {}
+
+    # --- learning ------------------------------------------------------------------------------------
+
+    def _close(self, episode: int) -> None:
+        steps = self._open.pop(episode)
+        self.replay.add({name: np.asarray(values) for name, values in steps.items()})
+
+    def agent_q(self, obs: torch.Tensor, target: bool = False) -> torch.Tensor:
+        """Q_i(o_i, id_i) `[..., N, A]` of observations `[..., N, obs_dim]`."""
+        net = self.target_agent_net if target else self.agent_net
+        ids = self._ids.expand(*obs.shape[:-1], len(self.agents))
+        return net(torch.cat([obs, ids], dim=-1))
+
+    def mix(self, q: torch.Tensor, state: torch.Tensor, target: bool = False) -> torch.Tensor:
+        """Q_tot of chosen agent values `[..., N]` at states `[..., state_dim]`."""
+        return (self.target_mixer if target else self.mixer)(q, state)
+
+    def _gradient_step(self) -> dict[str, float]:
+        c = self.config
+        batch = {k: torch.from_numpy(v) for k, v in self.replay.sample(c.batch_size, self.rng).items()}
+        obs, next_obs = batch["obs"], batch["next_obs"]  # [B, T, N, D]
+        state = obs.flatten(start_dim=-2)
+        next_state = next_obs.flatten(start_dim=-2)
+        q_all = self.agent_q(obs)
+        q_taken = q_all.gather(-1, batch["actions"].unsqueeze(-1)).squeeze(-1)  # [B, T, N]
+        q_tot = self.mix(q_taken, state)
+        with torch.no_grad():
+            target_all = self.agent_q(next_obs, target=True)
+            avail = batch["next_avail"]
+            chooser = self.agent_q(next_obs) if c.double_q else target_all
+            best = chooser.masked_fill(~avail, -torch.inf).argmax(dim=-1, keepdim=True)
+            target_q = target_all.gather(-1, best).squeeze(-1)
+            target_tot = self.mix(target_q, next_state, target=True)
+            y = batch["reward"] + c.gamma * (1.0 - batch["terminated"]) * target_tot
+        valid = batch["valid"]
+        td = (q_tot - y) * valid
+        loss = td.pow(2).sum() / valid.sum().clamp_min(1.0)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        norm = float(nn.utils.clip_grad_norm_(self._parameters, c.max_grad_norm))
+        self.optimizer.step()
+        self.num_gradient_steps += 1
+        if self.num_gradient_steps % c.target_update_interval == 0:
+            self.target_agent_net.load_state_dict(self.agent_net.state_dict())
+            self.target_mixer.load_state_dict(self.mixer.state_dict())
+        return {"losses/td": float(loss.detach()), "charts/q_tot": float((q_tot.detach() * valid).sum() / valid.sum().clamp_min(1.0)),
+                "charts/grad_norm": norm}

@@ -1,0 +1,94 @@
+"""QMIX / VDN: monotonic mixer, VDN is the sum, episode assembly, a one-step coordination game, resume, seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from marl.collector import VectorCollector
+from marl.config import train_config_from_dict
+from marl.ctde.qmix import QMIX, QMIXConfig, QMixer, VDNMixer
+from marl.errors import ConfigError
+from marl.train import Trainer
+
+torch.set_num_threads(1)
+
+
+def run(tmp_path, game: str, trainer_config: dict, steps: int, seed: int = 0, name: str = "run", eval_episodes: int = 0) -> Trainer:
+    config = train_config_from_dict({"train": {
+        "game": game, "trainer": "qmix", "trainer_config": trainer_config, "num_envs": 4, "num_env_steps": steps,
+        "seed": seed, "eval_every": 0, "eval_episodes": eval_episodes, "checkpoint_every": 0, "log_every": steps,
+    }})
+    trainer = Trainer.create(config, tmp_path / name)
+    trainer.run(progress=False)
+    return trainer
+
+
+def params(q: QMIX) -> list[torch.Tensor]:
+    return [p.detach().clone() for m in (q.agent_net, q.mixer, q.target_agent_net, q.target_mixer) for p in m.state_dict().values()]
+
+
+def test_qmix_mixer_is_monotonic_in_every_agent_value() -> None:
+    mixer = QMixer(3, 10, 8, 16, torch.Generator().manual_seed(0))
+    rng = torch.Generator().manual_seed(1)
+    q = (torch.randn(256, 3, generator=rng) * 5).requires_grad_(True)
+    state = torch.randn(256, 10, generator=rng) * 3
+    mixer(q, state).sum().backward()
+    assert (q.grad >= 0).all() and (q.grad > 0).any()
+    # Raising one agent's value never lowers Q_tot, whatever the state.
+    with torch.no_grad():
+        bumped = q.detach().clone()
+        bumped[:, 1] += 2.0
+        assert (mixer(bumped, state) >= mixer(q.detach(), state) - 1e-6).all()
+
+
+def test_vdn_is_the_sum() -> None:
+    q = torch.randn(4, 7, 3)
+    assert torch.equal(VDNMixer()(q, torch.zeros(4, 7, 9)), q.sum(dim=-1))
+
+
+def test_episodes_are_assembled_in_order_from_aligned_rows(tmp_path) -> None:
+    trainer = run(tmp_path, "mpe/simple_spread", {"learning_starts": 1000}, 4 * 60)
+    qmix: QMIX = trainer.learners
+    assert len(qmix.replay) == 4 * 2  # two finished 25-step episodes per copy; the third is open
+    data = qmix.replay.data
+    assert np.all(data["valid"][:8].sum(axis=1) == 25)
+    assert np.allclose(data["obs"][:8, 1:], data["next_obs"][:8, :-1])  # step t+1 starts where step t ended
+    assert np.all(data["terminated"][:8] == 0)  # MPE truncates: those steps bootstrap
+    with pytest.raises(ConfigError, match="mixer"):
+        QMIXConfig(mixer="sum")
+
+
+@pytest.mark.parametrize("mixer", ["qmix", "vdn"])
+def test_learns_a_one_step_coordination_game(tmp_path, mixer: str) -> None:
+    trainer = run(tmp_path, "matrix/coordination", {"mixer": mixer, "batch_size": 32, "learning_starts": 32,
+                                                    "train_frequency": 4, "epsilon_anneal_steps": 500,
+                                                    "target_update_interval": 20, "learning_rate": 5e-3},
+                  1500, eval_episodes=10)
+    assert trainer.last_eval["eval/mean_return"] == 1.0
+    qmix: QMIX = trainer.learners
+    obs = torch.zeros(1, 2, 4)
+    with torch.no_grad():
+        q = qmix.agent_q(obs)[0]  # [N, A]
+        greedy = q.argmax(dim=-1)
+        q_tot = qmix.mix(q.gather(-1, greedy[:, None]).T, obs.flatten(start_dim=-2))
+    assert greedy[0] == greedy[1] and abs(float(q_tot) - 1.0) < 0.15  # Q_tot of the coordinated action ≈ its payoff
+
+
+def test_state_dict_round_trip_and_seeds(tmp_path) -> None:
+    small = {"batch_size": 4, "learning_starts": 4, "train_frequency": 20}
+    a = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="a").learners
+    b = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="b").learners
+    c = run(tmp_path, "mpe/simple_spread", small, 300, seed=3, name="c").learners
+    assert a.num_gradient_steps > 0
+    assert all(torch.equal(x, y) for x, y in zip(params(a), params(b)))
+    assert not all(torch.equal(x, y) for x, y in zip(params(a), params(c)))
+    copy = QMIX(QMIXConfig(**small), a.game, seed=9)
+    copy.load_state_dict(a.state_dict())
+    batch = VectorCollector(a.game.make_env, 4, 3).collect(a.policies(explore=True), 30)
+    for learner in (a, copy):
+        learner.observe(batch)
+        assert learner.update()
+    assert all(torch.equal(x, y) for x, y in zip(params(a), params(copy)))
+    assert len(a.replay) == len(copy.replay)
