@@ -3,7 +3,7 @@
 # training step, GRU(128) x 2, RMSProp lr 5e-4, gamma 1, epsilon 0.05, target copy
 # every 100 steps, gradient elements clipped to 10, shared parameters.
 # Env steps: one training step = 32 episode slots x T = 6 days = 192 env steps (marl/ctde/dial.py),
-# so num_env_steps 960000 = 5000 training steps; eval every 48000 = 250 steps, 1000 sampled
+# so num_env_steps 960000 = 5000 training steps; eval every 19200 = 100 steps, 1000 sampled
 # test episodes plus the exact value over all 729 schedules (eval/exact_normalized_return).
 # Measured: see bench/results/dial_switch.json (`bench/dial_switch.py train --which rial3`).
 train:
@@ -20,7 +20,7 @@ train:
     grad_clip: 10.0
     parameter_sharing: true
   num_env_steps: 960000
-  eval_every: 48000
+  eval_every: 19200
   eval_episodes: 1000
   checkpoint_every: 192000
   log_every: 9600
