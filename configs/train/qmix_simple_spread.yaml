@@ -1,7 +1,7 @@
 # QMIX on MPE simple_spread (3 agents, 25-step episodes ending by truncation): one agent
 # Q-network shared by the agents (id appended), a monotonic hypernetwork mixer on the global
 # state (all observations), team reward = the mean of the agents' rewards, double Q, episode
-# replay of 5000 episodes, 32 episodes per step, one step per 200 env steps, Adam 5e-4, epsilon
+# replay of 5000 episodes, 32 episodes per step, one step per 100 env steps (4 episodes), Adam 5e-4, epsilon
 # 1 -> 0.05 over 50k env steps, hard target copies every 200 steps (QMIXConfig defaults).
 # `--set train.trainer_config.mixer=vdn` gives VDN. Target (issue 5): >= -11 per agent within
 # 2M env steps (random -28.2). Measured: bench/results/ctde_mpe.json (bench/ctde_mpe.py).
@@ -10,7 +10,8 @@ train:
   game_options:
     max_cycles: 25
   trainer: qmix
-  trainer_config: {}
+  trainer_config:
+    train_frequency: 100
   num_envs: 8
   num_env_steps: 2000000
   eval_every: 50000

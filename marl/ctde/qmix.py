@@ -62,7 +62,7 @@ class QMIXConfig:
     mixer: str = "qmix"  # "qmix" (monotonic hypernetwork mixer) or "vdn" (sum)
     buffer_size: int = 5000  # episodes
     batch_size: int = 32  # episodes per gradient step
-    learning_starts: int = 32  # episodes stored before the first gradient step
+    learning_starts: int = 800  # env steps before the first gradient step (32 MPE episodes)
     train_frequency: int = 200  # env steps per gradient step
     learning_rate: float = 5e-4
     gamma: float = 0.99
@@ -88,7 +88,7 @@ class QMIXConfig:
         for name in ("buffer_size", "batch_size", "train_frequency", "target_update_interval",
                      "mixing_embed_dim", "hypernet_embed_dim"):
             setattr(self, name, require_int(s, name, getattr(self, name), 1))
-        self.learning_starts = require_int(s, "learning_starts", self.learning_starts, 1)
+        self.learning_starts = require_int(s, "learning_starts", self.learning_starts, 0)
         self.epsilon_anneal_steps = require_int(s, "epsilon_anneal_steps", self.epsilon_anneal_steps, 0)
         self.learning_rate = require_float(s, "learning_rate", self.learning_rate, 0.0, low_open=True)
         self.gamma = require_float(s, "gamma", self.gamma, 0.0, 1.0)
@@ -339,12 +339,13 @@ class QMIX:
                 steps[name].append(value)
             if ended[k]:
                 self._close(episode)
-        self.env_steps += len(first)
-        if len(self.replay) >= self.config.learning_starts:
-            self._credit += len(first)
+        before, self.env_steps = self.env_steps, self.env_steps + len(first)
+        self._credit += max(0, self.env_steps - max(before, self.config.learning_starts))
 
     def update(self) -> dict[str, float]:
-        """The gradient steps earned since the last call; {} when none."""
+        """The gradient steps earned since the last call ({} when none; earned steps wait for a first episode)."""
+        if not len(self.replay):
+            return {}
         rounds, self._credit = divmod(self._credit, self.config.train_frequency)
         if not rounds:
             return {}

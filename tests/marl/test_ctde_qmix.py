@@ -49,7 +49,7 @@ def test_vdn_is_the_sum() -> None:
 
 
 def test_episodes_are_assembled_in_order_from_aligned_rows(tmp_path) -> None:
-    trainer = run(tmp_path, "mpe/simple_spread", {"learning_starts": 1000}, 4 * 60)
+    trainer = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4 * 60)
     qmix: QMIX = trainer.learners
     assert len(qmix.replay) == 4 * 2  # two finished 25-step episodes per copy; the third is open
     data = qmix.replay.data
