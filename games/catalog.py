@@ -59,20 +59,28 @@ _MARKOV = {
 }
 
 
+# Options of a Markov game beyond max_steps, passed to its builder (soccer's start possession, say).
+_MARKOV_OPTIONS: dict[str, dict[str, Any]] = {"soccer": {"start_ball": "random"}}
+
+
+def _markov_game(name: str, options: dict[str, Any]):
+    from games.markov import markov_game, soccer
+
+    if name == "soccer":
+        return soccer(start_ball=options["start_ball"])
+    return markov_game(name)
+
+
 def _markov_model(name: str):
     def build(options: dict[str, Any]):
-        from games.markov import markov_game
-
-        return markov_game(name)
+        return _markov_game(name, options)
 
     return build
 
 
 def _markov_env(name: str):
     def build(options: dict[str, Any]):
-        from games.markov import markov_game
-
-        return markov_game(name).parallel_env(max_steps=options["max_steps"])
+        return _markov_game(name, options).parallel_env(max_steps=options["max_steps"])
 
     return build
 
@@ -85,7 +93,7 @@ for _name, (_desc, _kind) in _MARKOV.items():
             api="parallel",
             kind=_kind,  # type: ignore[arg-type]
             exact_model="markov",
-            options={"max_steps": 100},
+            options={"max_steps": 100, **_MARKOV_OPTIONS.get(_name, {})},
             env_fn=_markov_env(_name),
             model_fn=_markov_model(_name),
         )

@@ -681,7 +681,7 @@ def _soccer_arrays(draw_probability: float) -> tuple[np.ndarray, np.ndarray, np.
     return _read_only(P), _read_only(R), _read_only(initial), _read_only(terminal), names
 
 
-def soccer(draw_probability: float = 0.1, gamma: float = 0.9) -> MarkovGame:
+def soccer(draw_probability: float = 0.1, gamma: float = 0.9, start_ball: str = "random") -> MarkovGame:
     """Littman's (1994) two-player zero-sum soccer ("Markov games as a framework for multi-agent RL").
 
     A 4x5 grid (cells (row, column), row 0 at the top); players "A" and "B"; actions N, S, E, W,
@@ -694,7 +694,8 @@ def soccer(draw_probability: float = 0.1, gamma: float = 0.9) -> MarkovGame:
     probability `draw_probability` after each step (Littman's 0.1), reward 0 ("draw").
 
     Start (Littman's Figure 1): A at (1, 3) on the right, B at (2, 1) on the left, the ball with
-    either player with probability 1/2. States are (A's cell, B's cell, who has the ball) with
+    either player with probability 1/2 (``start_ball="random"``), or with "A" or "B" for certain (a
+    start whose Shapley value is not 0 by symmetry: +-0.1315 at gamma 0.9). States are (A's cell, B's cell, who has the ball) with
     distinct cells, named like "A(1,3) B(2,1) ball:A", plus the three terminal states: 763 in all.
     Rewards are expectations over the move order (an order-dependent goal pays +-1/2).
     """
@@ -702,7 +703,13 @@ def soccer(draw_probability: float = 0.1, gamma: float = 0.9) -> MarkovGame:
         raise GameOptionError(f"draw_probability must be a number in [0, 1), got {draw_probability!r}")
     if not 0.0 <= float(draw_probability) < 1.0:
         raise GameOptionError(f"draw_probability must be in [0, 1), got {draw_probability}")
+    if start_ball not in ("random", "A", "B"):
+        raise GameOptionError(f"start_ball must be 'random', 'A' or 'B', got {start_ball!r}")
     P, R, initial, terminal, names = _soccer_arrays(float(draw_probability))
+    if start_ball != "random":
+        start = np.flatnonzero(initial)  # the two start states, ball with A then with B
+        initial = np.zeros_like(initial)
+        initial[start["AB".index(start_ball)]] = 1.0
     return MarkovGame(
         P,
         R,

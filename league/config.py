@@ -219,7 +219,7 @@ def _check_game(config: Config) -> None:
         spec.resolve_options(options)
     except GameError as error:
         raise LeagueConfigError(f"league.game: {error}") from None
-    if config.league.oracle == "exact_br" and spec.exact_model not in ("normal-form", "openspiel"):
+    if config.league.oracle == "exact_br" and spec.exact_model not in ("normal-form", "openspiel", "markov"):
         raise LeagueConfigError(
             f"league.game: {bare!r} has exact model {spec.exact_model!r}; the exact_br oracle needs a "
             "normal-form or OpenSpiel game"

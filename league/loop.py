@@ -171,7 +171,7 @@ class League:
         for population, seed in zip(self.populations, seeds):
             seat = population.seats[0]
             opponents = [None if s == seat else mixtures[self.seat_population[s]] for s in range(self.game.num_players)]
-            requests.append(ResponseRequest(population.index, seat, opponents, seed))
+            requests.append(ResponseRequest(population.index, seat, opponents, seed, mixtures[population.index]))
         responses = self.oracle.respond(self.game, requests, self.executor)
         self.counters["oracle_jobs"] += len(requests)
         added = []
@@ -266,7 +266,10 @@ class League:
             "population_sizes": [len(p) for p in self.populations],
             "new_members": added,
             "meta_strategy": [[float(w) for w in m] for m in self.meta_strategy],
+            "meta_game_values": self._meta_game_values(),
         }
+        if "bound" in result:
+            entry["exploitability_bound"] = str(result["bound"])
         self.history.append(entry)
         self.generation = generation
         target = self.config.league.target_exploitability
@@ -276,6 +279,18 @@ class League:
             self.status, self.stop_reason = "finished", "generations"
         self._save()
         return entry
+
+    def _meta_game_values(self) -> list[float]:
+        """Each seat's expected return when every seat plays its meta-strategy (exact payoffs)."""
+        table = self.payoffs.values()
+        weights = [self.meta_strategy[self.seat_population[s]] for s in range(self.game.num_players)]
+        values = []
+        for seat in range(self.game.num_players):
+            value = table[seat]
+            for w in reversed(weights):
+                value = value @ w
+            values.append(float(value))
+        return values
 
     def _evaluate_new_entries(self) -> None:
         old = self.payoffs.sizes

@@ -46,19 +46,22 @@ def exact_model(game_id: str) -> Any:
     import games
 
     spec = games.spec(game_id)
-    if spec.exact_model not in ("normal-form", "openspiel"):
+    if spec.exact_model not in ("normal-form", "openspiel", "markov"):
         raise LeagueError(
-            f"game {game_id!r} has exact model {spec.exact_model!r}; the exact league needs a normal-form "
-            "or OpenSpiel game (RL oracles for other games come later)"
+            f"game {game_id!r} has exact model {spec.exact_model!r}; the exact league needs a normal-form, "
+            "Markov or OpenSpiel game"
         )
     return games.model(game_id)
 
 
 def model_kind(model: Any) -> str:
-    """'normal-form' for a NormalFormGame, 'openspiel' for a pyspiel.Game."""
+    """'normal-form' for a NormalFormGame, 'markov' for a MarkovGame, 'openspiel' for a pyspiel.Game."""
+    from games.markov import MarkovGame
     from games.normal_form import NormalFormGame
 
-    return "normal-form" if isinstance(model, NormalFormGame) else "openspiel"
+    if isinstance(model, NormalFormGame):
+        return "normal-form"
+    return "markov" if isinstance(model, MarkovGame) else "openspiel"
 
 
 # --- the sequence form of an OpenSpiel game ------------------------------------------------------
@@ -264,6 +267,10 @@ def payoff_block_job(job: dict[str, Any]) -> np.ndarray:
             values = np.tensordot(values, strategies, axes=([seat + 1], [1]))
             values = np.moveaxis(values, -1, seat + 1)
         return values
+    if model_kind(model) == "markov":
+        from league.markov_psro import pair_values
+
+        return pair_values(model, policies)
     form = sequence_form(model)
     plans = [form.realization_plans(seat, policies[seat]) for seat in range(form.num_players)]
     return form.values(plans)

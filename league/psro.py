@@ -51,7 +51,7 @@ class ExactGame:
         self.game_id = game_id
         self.model = exact_model(game_id)
         self.kind = model_kind(self.model)
-        if self.kind == "normal-form":
+        if self.kind in ("normal-form", "markov"):
             self.num_players = int(self.model.num_players)
             self.form: SequenceForm | None = None
         else:
@@ -81,6 +81,10 @@ class ExactGame:
                 return [1.0 / n] * n
             action = 0 if how == "first_action" else int(rng.integers(n))
             return _one_hot(action, n)
+        if self.kind == "markov":
+            from league import markov_psro
+
+            return markov_psro.initial_policy(self.model, seat, how, rng)
         assert self.form is not None
         table: dict[str, list[float]] = {}
         for key, legal in zip(self.form.keys[seat], self.form.legal[seat]):
@@ -103,6 +107,11 @@ class ExactGame:
             ) > 1e-9:
                 raise LeagueError(f"{what} is not a strategy over the {n} actions of seat {seat}")
             return
+        if self.kind == "markov":
+            from league import markov_psro
+
+            markov_psro.check_policy(self.model, seat, policy, what)
+            return
         assert self.form is not None
         if not isinstance(policy, dict) or set(policy) != set(self.form.keys[seat]):
             raise LeagueError(f"{what} is not a table over the information states of seat {seat}")
@@ -119,6 +128,10 @@ class ExactGame:
         if self.kind == "normal-form":
             strategies = np.asarray([m.policy for m in members], dtype=np.float64)
             return [float(p) for p in weights @ strategies]
+        if self.kind == "markov":
+            from league import markov_psro
+
+            return markov_psro.mixture([m.policy for m in members], weights)
         assert self.form is not None
         plans = np.stack([self._plan(seat, m) for m in members])
         return mix_tables(self.form, seat, plans, weights)
@@ -137,9 +150,12 @@ class ExactGame:
         """A `payoff_block_job` for the given members' policies (one list per seat)."""
         return {"game": self.game_id, "policies": block_policies}
 
-    def best_response_job(self, seat: int, opponents: Sequence[Any], seed: int) -> dict[str, Any]:
-        """An `exact_best_response_job` for `seat` against the other seats' policies."""
-        return {"game": self.game_id, "seat": seat, "opponents": list(opponents), "seed": int(seed)}
+    def best_response_job(self, seat: int, opponents: Sequence[Any], seed: int, own: Any = None) -> dict[str, Any]:
+        """An `exact_best_response_job` for `seat` against the other seats' policies (`own`: the seat's mixture)."""
+        job = {"game": self.game_id, "seat": seat, "opponents": list(opponents), "seed": int(seed)}
+        if self.kind == "markov" and own is not None:
+            job["candidates"] = list(own["policies"])  # the stationary search starts from them too
+        return job
 
     def exploitability_job(self, policies: Sequence[Any]) -> dict[str, Any]:
         """An `exploitability_job` for the profile that plays `policies[s]` in seat s."""
@@ -192,6 +208,11 @@ def exact_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
         deviation = model.deviation_payoffs(profile, seat)
         action = int(np.argmax(deviation))
         return {"policy": _one_hot(action, len(deviation)), "value": float(deviation[action])}
+    if model_kind(model) == "markov":
+        from league.markov_psro import best_response_to_mixture
+
+        policy, value = best_response_to_mixture(model, seat, opponents[1 - seat], job.get("candidates", ()))
+        return {"policy": policy, "value": value}
     form = sequence_form(model)
     policy, value = tabular_best_response(model, form, seat, opponents)
     return {"policy": policy, "value": value}
@@ -242,6 +263,10 @@ def exploitability_job(job: dict[str, Any]) -> dict[str, Any]:
         from games.nash import nash_conv
 
         return nash_conv(model, [np.asarray(p, dtype=np.float64) for p in policies]).to_dict()
+    if model_kind(model) == "markov":
+        from league.markov_psro import exploitability
+
+        return exploitability(model, policies)
     form = sequence_form(model)
     plans = [form.realization_plans(seat, [policies[seat]]) for seat in range(form.num_players)]
     values = form.values(plans).reshape(form.num_players)
@@ -260,6 +285,7 @@ class ResponseRequest:
     seat: int
     opponents: list[Any]  # the meta-strategy mixture in every seat (None at `seat`)
     seed: int
+    own: Any = None  # the seat's own meta-strategy mixture (a starting point for local-search oracles)
 
 
 @dataclass
@@ -288,7 +314,7 @@ class ExactBestResponse:
 
     def respond(self, game: ExactGame, requests: Sequence[ResponseRequest], executor: Any) -> list[Response]:
         """Exact best responses to each request's opponents, as executor jobs."""
-        jobs = [game.best_response_job(r.seat, r.opponents, r.seed) for r in requests]
+        jobs = [game.best_response_job(r.seat, r.opponents, r.seed, r.own) for r in requests]
         results = executor.map(exact_best_response_job, jobs)
         return [Response(policy=r["policy"], value=float(r["value"]), info={"best_response_value": float(r["value"])})
                 for r in results]
