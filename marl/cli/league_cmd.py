@@ -279,6 +279,21 @@ def write_report(league: Any, out: Any) -> list[Any]:
         axis.set_title(f"payoff table: {title}", fontsize=9)
         written.append(_save(figure, plt, out / "payoff_heatmap.png", atomic_write_bytes))
 
+    # Elo of every member (from the payoff table's expected scores), in join order per population.
+    from league.elo import member_elo
+
+    elo = member_elo(league.payoffs, league.populations, league.seat_population)
+    if elo is not None:
+        figure, axis = plt.subplots(figsize=(6.4, 3.6))
+        population_of = [int(name.split("-")[0][1:]) for name in elo["names"]]
+        colours = [f"C{p}" for p in population_of]
+        axis.bar(range(len(elo["names"])), elo["ratings"], color=colours)
+        axis.set_xticks(range(len(elo["names"])), elo["names"], rotation=90, fontsize=6)
+        axis.set_ylabel("Elo (mean 0)")
+        axis.set_title(f"member Elo from the payoff table: {title}", fontsize=9)
+        axis.grid(True, axis="y", alpha=0.3)
+        written.append(_save(figure, plt, out / "elo.png", atomic_write_bytes))
+
     # Meta-strategy weights of every member over the generations, one panel per population.
     panels = len(league.populations)
     figure, axes = plt.subplots(panels, 1, figsize=(6.4, 2.6 * panels), squeeze=False)
@@ -321,6 +336,10 @@ def write_report(league: Any, out: Any) -> list[Any]:
         *(["![payoff table](payoff_heatmap.png)", ""] if has_heatmap else []),
         "![meta-strategy weights](meta_strategy.png)",
         "",
+        *(["![member Elo](elo.png)", "",
+           "Elo: a Bradley-Terry fit (Elo scale, mean 0) to each pair's expected score, the mean return "
+           "mapped from [-M, M] to [0, 1] with M the largest |mean return| in the table (`league.elo`).", ""]
+          if elo is not None else []),
         "| generation | exploitability | NashConv | members | wall time (s) |",
         "|---:|---:|---:|---|---:|",
     ]
@@ -329,6 +348,10 @@ def write_report(league: Any, out: Any) -> list[Any]:
             f"| {e['generation']} | {e['exploitability']:.4e} | {e['nash_conv']:.4e} | "
             f"{', '.join(map(str, e['population_sizes']))} | {e['wall_time']:.3f} |"
         )
+    if elo is not None:
+        order = np.argsort(elo["ratings"])[::-1]
+        lines += ["", "| member | Elo |", "|---|---:|"]
+        lines += [f"| {elo['names'][i]} | {elo['ratings'][i]:.0f} |" for i in order]
     lines += ["", "Final meta-strategy (weight per member):", ""]
     for index, (members, weights) in enumerate(zip(summary["members"], summary["meta_strategy"])):
         support = [f"{m} {w:.4f}" for m, w in zip(members, weights) if w > 1e-9]

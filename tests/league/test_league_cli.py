@@ -77,7 +77,8 @@ def test_report_writes_plots_and_markdown(capsys, tmp_path):
     assert code == 0
     files = [Path(p) for p in json.loads(stdout)["files"]]
     assert {p.name for p in files} == {
-        "exploitability_generation.png", "exploitability_time.png", "payoff_heatmap.png", "meta_strategy.png", "report.md"
+        "exploitability_generation.png", "exploitability_time.png", "payoff_heatmap.png", "meta_strategy.png",
+        "elo.png", "report.md",
     }
     for path in files:
         if path.suffix == ".png":
@@ -85,6 +86,7 @@ def test_report_writes_plots_and_markdown(capsys, tmp_path):
     markdown = (out / "report" / "report.md").read_text()
     assert "| 3 |" in markdown and "![exploitability vs generation]" in markdown
     assert "![payoff table](payoff_heatmap.png)" in markdown and "![meta-strategy weights]" in markdown
+    assert "![member Elo](elo.png)" in markdown and "| p0-0000 |" in markdown
     # The league directory is still a valid league after a report.
     assert cli(capsys, "status", str(out))[0] == 0
 

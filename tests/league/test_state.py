@@ -140,6 +140,55 @@ def test_sigkill_during_a_run_then_resume(tmp_path):
     assert _snapshot(resumed) == _snapshot(reference)
 
 
+def _history_lines(out: Path) -> int:
+    try:
+        return (out / "history.jsonl").read_bytes().count(b"\n")
+    except FileNotFoundError:
+        return 0
+
+
+def test_sigkill_at_five_random_points_loses_nothing(tmp_path):
+    """Kill -9 the same league five times at random generations; each resume keeps every member, entry and
+    generation, and the league ends identical to an uninterrupted run."""
+    out = tmp_path / "killed"
+    config_file = tmp_path / "fsp.yaml"
+    total = 400
+    config_file.write_text(
+        f"league:\n  game: matrix/biased_rps\n  meta_solver: uniform\n  initial_policy: first_action\n  generations: {total}\n"
+    )
+    environment = {**os.environ, "PYTHONPATH": str(ROOT), "TQDM_DISABLE": "1"}
+    rng = np.random.default_rng(2026)
+    previous = {"generation": -1, "members": 0, "entries": 0}
+    kills = 0
+    for attempt in range(5):
+        command = ["league", "run", str(config_file), "--out", str(out)] if attempt == 0 else ["league", "resume", str(out)]
+        start_lines = _history_lines(out)
+        wait_for = start_lines + int(rng.integers(1, 40))  # a random number of further generations
+        process = subprocess.Popen([sys.executable, "-m", "marl.cli", *command], cwd=ROOT, env=environment,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        deadline = time.monotonic() + 120
+        try:
+            while time.monotonic() < deadline and process.poll() is None and _history_lines(out) < wait_for:
+                time.sleep(0.002)
+            if process.poll() is None:
+                os.kill(process.pid, signal.SIGKILL)
+                kills += 1
+        finally:
+            process.wait(timeout=60)
+        saved = load(out)  # the state on disk is whole after every kill
+        members = sum(len(p) for p in saved.populations)
+        entries = int(saved.payoffs.filled().sum())
+        assert saved.generation >= previous["generation"]
+        assert members >= previous["members"] and entries >= previous["entries"]
+        assert len(saved.history) == saved.generation + 1
+        previous = {"generation": saved.generation, "members": members, "entries": entries}
+    assert kills == 5, "a run ended before its kill point; the test needs more generations"
+    assert previous["generation"] < total
+    finished = resume(out)
+    reference = League.create(load_config(config_file)).run()
+    assert _snapshot(finished) == _snapshot(reference)
+
+
 # --- corrupt or foreign directories -------------------------------------------------------------------
 
 
