@@ -114,6 +114,7 @@ def run_seed(seed: int, num_env_steps: int | None, out: Path, games_curve: int, 
         curve.append(point)
         print(json.dumps(point), flush=True)
 
+    control = untrained_control(policy_for, solver, game, seed, games_final)
     summary = trainer.run(progress=False, on_eval=on_eval)
     train_seconds = time.perf_counter() - start - eval_seconds[0]
     final_first = play_vs_minimax(policy_for, solver, game, 0, games_final, seed + 77)
@@ -121,7 +122,30 @@ def run_seed(seed: int, num_env_steps: int | None, out: Path, games_curve: int, 
     return {"seed": seed, "train_seconds": train_seconds, "env_steps": summary["env_steps"],
             "games_played": learner.games_played, "eval_simulations": learner.config.eval_simulations,
             "final_vs_minimax_first": final_first, "final_vs_minimax_second": final_second,
-            "no_loss": final_first["loss"] == 0 and final_second["loss"] == 0, "curve": curve}
+            "no_loss": final_first["loss"] == 0 and final_second["loss"] == 0, "untrained_control": control, "curve": curve}
+
+
+def untrained_control(policy_for, solver: Minimax, game: pyspiel.Game, seed: int, games: int) -> dict:
+    """The same search with the untrained network (step 0): what the search alone achieves against minimax."""
+    return {"vs_minimax_first": play_vs_minimax(policy_for, solver, game, 0, games, seed + 77),
+            "vs_minimax_second": play_vs_minimax(policy_for, solver, game, 1, games, seed + 78)}
+
+
+def control_only(seeds: list[int], games: int) -> dict:
+    """The untrained-network control of every seed, without training."""
+    out = []
+    for seed in seeds:
+        data = yaml.safe_load(PRESET.read_text())
+        data["train"]["seed"] = seed
+        learner = Trainer(train_config_from_dict(data), Path(".")).learners  # builds the learner only, writes nothing
+        solver = Minimax()
+
+        def policy_for(player: int) -> AlphaZeroPolicy:
+            return learner.policies(explore=False)[learner.trained_agents[player]]
+
+        out.append({"seed": seed, "eval_simulations": learner.config.eval_simulations,
+                    **untrained_control(policy_for, solver, learner.game, seed, games)})
+    return {"preset": PRESET.name, "runs": out}
 
 
 def plot(results: list[dict], path: Path) -> None:
@@ -152,10 +176,14 @@ def main() -> None:
     parser.add_argument("--curve-games", type=int, default=20)
     parser.add_argument("--final-games", type=int, default=100)
     parser.add_argument("--out", type=Path, default=Path("runs/bench/alphazero_tic_tac_toe"))
+    parser.add_argument("--control-only", action="store_true", help="only the untrained-network control (JSON ..._control)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    results = [run_seed(s, args.num_env_steps, args.out, args.curve_games, args.final_games) for s in args.seeds]
     command = "/tmp/marl_heavy .venv/bin/python " + " ".join(["bench/alphazero_tic_tac_toe.py", *sys.argv[1:]])
+    if args.control_only:
+        print(write_results("alphazero_tic_tac_toe_control", command, args.seeds, control_only(args.seeds, args.final_games)))
+        return
+    results = [run_seed(s, args.num_env_steps, args.out, args.curve_games, args.final_games) for s in args.seeds]
     path = write_results("alphazero_tic_tac_toe", command, args.seeds, {"preset": str(PRESET.name), "runs": results})
     plot(results, RESULTS / "alphazero_tic_tac_toe.png")
     print(path)

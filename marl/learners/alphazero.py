@@ -442,8 +442,9 @@ class AlphaZero:
         self.trained_agents: list[AgentID] = list(game.agents)
         self.num_actions = pyspiel_game.num_distinct_actions()
         self.input_size = int(np.prod(pyspiel_game.observation_tensor_shape())) + 2
-        torch.manual_seed(self.seed)
-        self.net = PolicyValueNet(self.input_size, self.num_actions, config.hidden_sizes)
+        with torch.random.fork_rng(devices=[]):  # the seed fixes the initial weights without touching the global RNG
+            torch.manual_seed(self.seed)
+            self.net = PolicyValueNet(self.input_size, self.num_actions, config.hidden_sizes)
         self.best = _build_net(self.input_size, self.num_actions, config.hidden_sizes, self.net.state_dict())
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
         capacity = config.buffer_size

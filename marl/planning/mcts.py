@@ -36,8 +36,8 @@ Root noise (AlphaZero): ``dirichlet_alpha > 0`` mixes the root's prior as
 
 Storage. The tree lives in flat numpy arrays that grow by doubling: per node its state, player,
 first edge and edge count; per edge its action, prior, n and W. A selection step is a handful
-of vectorised operations on one node's slice of edges; no Python object is created per
-simulation except the states of new nodes. pyspiel's own `MCTSBot` (C++) and
+of vectorised operations on one node's slice of edges; a simulation creates no per-node Python
+objects, only the path's two short lists and the new leaf's cloned state. pyspiel's own `MCTSBot` (C++) and
 `open_spiel.python.algorithms.mcts.MCTSBot` are the anchors `bench/mcts_speed.py` compares
 against; they are not used here because the AlphaZero learner needs batched network
 evaluation, virtual loss and root noise under its control, and a per-player value interface
