@@ -99,7 +99,8 @@ class RayVectorCollector:
             seeds = [int(np.random.SeedSequence([self.seed, w]).generate_state(1)[0]) for w in range(self.num_shards)]
         # num_cpus=0: an actor's CPU is what it computes on while the driver waits; reserving one
         # per actor would leave no CPU for the tasks of a league or evaluation on a small machine.
-        actor = ray.remote(num_cpus=0, max_restarts=0)(_Shard)
+        # Without a CPU demand the scheduler would pack the actors onto one node: SPREAD them.
+        actor = ray.remote(num_cpus=0, max_restarts=0)(_Shard).options(scheduling_strategy="SPREAD")
         self._actors = [actor.remote(env_factory, n, s) for n, s in zip(self.sizes, seeds)]
         self._stats: list[Any] = []
         self._steps = [0] * self.num_shards
