@@ -159,11 +159,22 @@ def _summary_text(summary: dict[str, Any]) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from league.config import load_config, with_overrides
-    from league.errors import LeagueError
+    from league.config import config_from_dict, with_overrides
+    from league.errors import LeagueConfigError, LeagueError
     from league.loop import League
+    from league.selfplay import is_selfplay_config
+    from marl.config import load_yaml
+    from marl.errors import ConfigError
 
-    config = load_config(args.config)
+    try:
+        data = load_yaml(args.config)
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
+    if is_selfplay_config(data):
+        from marl.cli import selfplay_cmd
+
+        return selfplay_cmd.run(args, data)
+    config = config_from_dict(data)
     overrides: dict[str, Any] = {}
     if args.generations is not None:
         overrides["league.generations"] = args.generations
@@ -183,6 +194,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _resume(args: argparse.Namespace) -> int:
+    from marl.cli import selfplay_cmd
+
+    if selfplay_cmd.is_selfplay_directory(args.directory):
+        return selfplay_cmd.resume(args)
     from league.config import with_overrides
     from league.loop import League, load
     from marl.executors import make_executor
@@ -201,6 +216,10 @@ def _resume(args: argparse.Namespace) -> int:
 
 
 def _status(args: argparse.Namespace) -> int:
+    from marl.cli import selfplay_cmd
+
+    if selfplay_cmd.is_selfplay_directory(args.directory):
+        return selfplay_cmd.status(args)
     from league.loop import load
 
     league = load(args.directory)
@@ -219,6 +238,11 @@ def _status(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     from pathlib import Path
+
+    from marl.cli import selfplay_cmd
+
+    if selfplay_cmd.is_selfplay_directory(args.directory):
+        return selfplay_cmd.report(args)
 
     from league.loop import load
 

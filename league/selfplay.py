@@ -1,0 +1,639 @@
+"""Self-play leagues of RL learners: latest / fictitious / prioritised self-play and AlphaStar roles (seed A13.262).
+
+Where PSRO (`league.loop`) adds exact best responses to a population, a self-play league trains
+RL learners (any learner of `marl.learners.registry`, e.g. PPO) against opponents that
+`league.matchmaking.Matchmaker` draws from a growing population of frozen snapshots, as in
+AlphaStar (Vinyals et al. 2019): main agents, main exploiters and league exploiters, with their
+snapshot and reset rules, or plain latest / fictitious / prioritised fictitious self-play.
+
+One round, for every learner in turn:
+
+1. the matchmaker draws its opponent (a member) from the learner's role, using win rates read
+   off the payoff table (`WinRates.from_payoffs`);
+2. the learner trains for ``steps_per_round`` env steps against that frozen opponent, half of
+   them in each seat (symmetric games: one learner plays both seats), through a
+   `marl.collector.VectorCollector` exactly as `marl train` trains against fixed opponents;
+3. if the role's snapshot rule fires, the learner's greedy policy is frozen into a new member
+   (its learner state saved once, ``members/<id>.pt``), the payoff table gains the new member's
+   row and column — *sampled*: ``eval_episodes`` episodes per new pair, split over both seat
+   orders — and the role's reset rule may re-initialise the learner.
+
+After every round the whole league — learners (weights, optimisers, buffers, RNGs), the
+matchmaker's state, the population, the payoff table, the league RNG and the history — is written
+atomically as one checkpoint (``league.pt``, `marl.checkpoint`, loaded with
+``weights_only=True``), so a killed run resumes from its last round. Each history row records
+every learner's win rate against uniform random play (both seats) and the Elo of the members
+(`league.elo`, from the sampled table).
+
+Two layouts: a symmetric two-player game (``sides`` unset: one population, members play either
+seat; connect four) and a team game (``sides: {adversary: [...], agent: [...]}``: one population
+per side, each learner controls one side with parameters shared by the side's agents and its
+agent-id one-hot appended; simple_tag). In team games the opponents come from the other side's
+population, so only the pool-"league" roles (fictitious or prioritised fictitious self-play) apply.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from league.errors import LeagueConfigError, LeagueError, LeagueStateError
+from league.matchmaking import (
+    FICTITIOUS_SELF_PLAY,
+    PRIORITIZED_FICTITIOUS_SELF_PLAY,
+    FictitiousSelfPlay,
+    LatestSelfPlay,
+    LeagueExploiter,
+    MainAgent,
+    MainExploiter,
+    Matchmaker,
+    PrioritizedFictitiousSelfPlay,
+    SnapshotRule,
+    WinRates,
+    snapshot_info,
+)
+from league.matchmaking import Learner as LeagueLearner
+from league.payoffs import PayoffTable
+from league.population import Member, Population
+
+STATE_FILE = "league.pt"
+CONFIG_FILE = "config.yaml"
+_KIND = "marl-selfplay-league"
+_SEGMENT_BITS = 32
+
+
+@dataclass
+class LearnerSpec:
+    """One learning agent of the league: its id, its role and (team games) the side it plays."""
+
+    id: str
+    role: str = "self_play"
+    side: str | None = None
+
+
+@dataclass
+class SnapshotSpec:
+    """When a learner is frozen into the league (league.matchmaking.SnapshotRule; steps are the learner's env steps)."""
+
+    win_rate_threshold: float = 0.7
+    min_steps: int = field(default=0, metadata={"min": 0})
+    step_budget: int = field(default=100_000, metadata={"min": 1})
+
+
+@dataclass
+class SelfPlayConfig:
+    """A self-play league: game, learner, roles, how long, how it is measured."""
+
+    game: str
+    learner: str = "ppo"
+    learner_config: dict[str, Any] = field(default_factory=dict)
+    learners: list[LearnerSpec] = field(default_factory=lambda: [LearnerSpec("main")])
+    sides: dict[str, list[str]] | None = None  # team games: side -> agent ids (None: a symmetric two-player game)
+    rounds: int = field(default=10, metadata={"min": 1})
+    steps_per_round: int = field(default=20_000, metadata={"min": 2})
+    num_envs: int = field(default=8, metadata={"min": 1})
+    snapshot: SnapshotSpec = field(default_factory=SnapshotSpec)
+    eval_episodes: int = field(default=40, metadata={"min": 2})  # per new payoff entry (both seat orders)
+    uniform_eval_episodes: int = field(default=100, metadata={"min": 0})  # per learner per round, vs uniform
+    seed: int = field(default=0, metadata={"min": 0})
+    out: str | None = None
+
+
+@dataclass
+class SelfPlayFile:
+    """The root of a self-play league config file."""
+
+    selfplay: SelfPlayConfig
+
+
+def is_selfplay_config(data: Any) -> bool:
+    """Whether a loaded YAML document is a self-play league config (it has a ``selfplay:`` section)."""
+    return isinstance(data, Mapping) and "selfplay" in data
+
+
+def config_from_dict(data: Any) -> SelfPlayConfig:
+    """A validated SelfPlayConfig (errors name the key path, as LeagueConfigError)."""
+    from marl.config import from_dict
+    from marl.errors import ConfigError
+    from marl.learners.registry import learner_config
+
+    try:
+        config = from_dict(SelfPlayFile, data, "").selfplay
+        learner_config(config.learner, config.learner_config, "selfplay")
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
+    ids = [spec.id for spec in config.learners]
+    if not ids or len(set(ids)) != len(ids):
+        raise LeagueConfigError(f"selfplay.learners: need at least one learner and distinct ids, got {ids}")
+    for index, spec in enumerate(config.learners):
+        LeagueLearner(spec.id, spec.role)  # checks the role
+        where = f"selfplay.learners[{index}]"
+        if config.sides is None and spec.side is not None:
+            raise LeagueConfigError(f"{where}.side: only team games (selfplay.sides) have sides")
+        if config.sides is not None:
+            if spec.side not in config.sides:
+                raise LeagueConfigError(f"{where}.side: expected one of {sorted(config.sides)}, got {spec.side!r}")
+            if spec.role not in (FICTITIOUS_SELF_PLAY, PRIORITIZED_FICTITIOUS_SELF_PLAY):
+                raise LeagueConfigError(
+                    f"{where}.role: team games draw opponents from the other side's population; use "
+                    f"{FICTITIOUS_SELF_PLAY} or {PRIORITIZED_FICTITIOUS_SELF_PLAY}, not {spec.role!r}"
+                )
+    if config.sides is not None and len(config.sides) != 2:
+        raise LeagueConfigError(f"selfplay.sides: a team league has exactly two sides, got {sorted(config.sides)}")
+    SnapshotRule(**dataclasses.asdict(config.snapshot)).validate("selfplay.snapshot")
+    return config
+
+
+def dump_config(config: SelfPlayConfig) -> str:
+    """The resolved config as YAML text."""
+    import yaml
+
+    from marl.config import to_dict
+
+    return yaml.safe_dump({"selfplay": to_dict(config)}, sort_keys=False)
+
+
+def _strategy(role: str, rule: SnapshotRule) -> Any:
+    """The matchmaking strategy of a role with this league's snapshot rule (team games: pool "league")."""
+    return {
+        "main_agent": lambda: MainAgent(snapshot=rule),
+        "main_exploiter": lambda: MainExploiter(snapshot=rule),
+        "league_exploiter": lambda: LeagueExploiter(snapshot=rule),
+        "self_play": lambda: LatestSelfPlay(snapshot=rule),
+        FICTITIOUS_SELF_PLAY: lambda: FictitiousSelfPlay(pool="league", snapshot=rule),
+        PRIORITIZED_FICTITIOUS_SELF_PLAY: lambda: PrioritizedFictitiousSelfPlay(pool="league", snapshot=rule),
+    }[role]()
+
+
+class SelfPlayLeague:
+    """A resumable self-play league of RL learners (see the module docstring)."""
+
+    def __init__(self, config: SelfPlayConfig, out: str | Path | None) -> None:
+        import games
+        from games.errors import GameError
+
+        self.config = config
+        self.out = Path(out) if out is not None else None
+        try:
+            bare, query = games.parse_id(config.game)
+            self.game_id, self.game_options = bare, dict(query)
+            probe = games.make(bare, **self.game_options)
+        except GameError as error:
+            raise LeagueConfigError(f"selfplay.game: {error}") from None
+        self.agents = list(probe.possible_agents)
+        self.observation_spaces = {a: probe.observation_space(a) for a in self.agents}
+        self.action_spaces = {a: probe.action_space(a) for a in self.agents}
+        probe.close()
+        if config.sides is None:
+            if len(self.agents) != 2:
+                raise LeagueConfigError(f"selfplay.game: a symmetric league needs a two-player game; "
+                                        f"{config.game} has {len(self.agents)} agents (give selfplay.sides)")
+            for spaces in (self.observation_spaces, self.action_spaces):
+                if spaces[self.agents[0]] != spaces[self.agents[1]]:
+                    raise LeagueConfigError(f"selfplay.game: the two seats of {config.game} have different spaces; "
+                                            "give selfplay.sides to train one learner per seat")
+            self.side_agents = {"both": list(self.agents)}
+        else:
+            listed = [a for agents in config.sides.values() for a in agents]
+            if sorted(listed) != sorted(self.agents):
+                raise LeagueConfigError(f"selfplay.sides: must split the agents {self.agents} into two sides, got {config.sides}")
+            self.side_agents = {side: list(agents) for side, agents in config.sides.items()}
+        self.sides = list(self.side_agents)
+        # Seat s of the payoff table is side s (symmetric: both seats are the one population "both").
+        self.seat_population = [0, 0] if config.sides is None else [0, 1]
+        self.populations = [Population(i, (i,) if config.sides else (0, 1)) for i in range(len(self.sides))]
+        self.payoffs = PayoffTable(2, (0, 0))
+        self.rng = np.random.default_rng(config.seed)
+        rule = SnapshotRule(**dataclasses.asdict(config.snapshot))
+        specs = [LeagueLearner(s.id, s.role) for s in config.learners]
+        self.matchmaker = Matchmaker(specs, np.random.default_rng([config.seed, 1]),
+                                     {s.id: _strategy(s.role, rule) for s in config.learners})
+        self.learner_side = {s.id: (s.side if s.side is not None else "both") for s in config.learners}
+        self.learners = {s.id: self._new_learner(s.id, 0) for s in config.learners}
+        self.learner_steps = {s.id: 0 for s in config.learners}
+        self.resets = {s.id: 0 for s in config.learners}
+        self.segments = 0
+        self.round = 0
+        self.history: list[dict[str, Any]] = []
+        self.elapsed_before = 0.0
+        self._session_start = time.perf_counter()
+        self._policy_cache: dict[str, Any] = {}
+
+    # --- learners and policies ----------------------------------------------------------------------
+
+    def _side_space(self, side: str) -> tuple[Any, Any, bool]:
+        """(observation space, action space, append agent id) of a side's shared learner."""
+        from marl.train import _flat_obs_space
+
+        agents = self.side_agents[side]
+        first = agents[0]
+        for agent in agents[1:]:
+            if self.observation_spaces[agent] != self.observation_spaces[first] or self.action_spaces[agent] != self.action_spaces[first]:
+                raise LeagueConfigError(f"selfplay.sides.{side}: {agent} and {first} have different spaces")
+        append = self.config.sides is not None and len(agents) > 1
+        space = _flat_obs_space(self.observation_spaces[first], len(agents)) if append else self.observation_spaces[first]
+        return space, self.action_spaces[first], append
+
+    def _new_learner(self, learner_id: str, generation: int) -> Any:
+        from marl.learners.registry import build_learner
+
+        side = self.learner_side[learner_id]
+        obs_space, act_space, _ = self._side_space(side)
+        seed = int(np.random.SeedSequence([self.config.seed, 7, len(learner_id), generation,
+                                           *map(ord, learner_id)]).generate_state(1)[0])
+        return build_learner(self.config.learner, self.config.learner_config, obs_space, act_space, seed, "selfplay")
+
+    def _side_policies(self, side: str, policy: Any) -> dict[str, Any]:
+        """A side's policy for each of its agents (id-appended when the side shares parameters)."""
+        from marl.independent import AgentIdPolicy
+
+        agents = self.side_agents[side]
+        _, _, append = self._side_space(side)
+        if not append:
+            return {a: policy for a in agents}
+        return {a: AgentIdPolicy(policy, i, len(agents)) for i, a in enumerate(agents)}
+
+    def member_policy(self, member: Member) -> Any:
+        """The frozen policy of a member (loaded from its file once, then cached)."""
+        from marl.checkpoint import load_checkpoint
+        from marl.core import UniformRandomPolicy
+
+        cached = self._policy_cache.get(member.id)
+        if cached is not None:
+            return cached
+        side = self.sides[member.population]
+        if member.policy == {"uniform": True}:
+            policy = UniformRandomPolicy(self.action_spaces[self.side_agents[side][0]])
+        else:
+            if self.out is None:
+                raise LeagueError(f"member {member.id} has no file: the league has no directory")
+            tensors, _ = load_checkpoint(self.out / member.policy["file"])
+            learner = self._new_learner(str(member.info.get("learner")), 0)
+            learner.load_state_dict(tensors["learner"])
+            policy = learner.policy(explore=False)
+        self._policy_cache[member.id] = policy
+        return policy
+
+    # --- playing ----------------------------------------------------------------------------------
+
+    def _play_table(self, first: Any, second: Any, swap: bool) -> dict[str, Any]:
+        """Agent -> policy with `first` in seat 0 and `second` in seat 1 (swapped when `swap`)."""
+        a, b = (second, first) if swap else (first, second)
+        if self.config.sides is None:
+            return {self.agents[0]: a, self.agents[1]: b}
+        return {**self._side_policies(self.sides[0], a), **self._side_policies(self.sides[1], b)}
+
+    def _collector(self, seed: int) -> Any:
+        import functools
+
+        from marl.collector import VectorCollector
+        from marl.train import make_game
+
+        return VectorCollector(functools.partial(make_game, self.game_id, self.game_options), self.config.num_envs, seed)
+
+    def _side_return(self, stats: Any, seat: int, swap: bool) -> np.ndarray:
+        """Per episode, the mean return of the agents in payoff seat `seat` (the side, or the agent)."""
+        if self.config.sides is None:
+            agent = self.agents[seat ^ int(swap)]
+            return np.asarray(stats.returns[agent], dtype=np.float64)
+        agents = self.side_agents[self.sides[seat]]
+        return np.mean([np.asarray(stats.returns[a], dtype=np.float64) for a in agents], axis=0)
+
+    def play(self, first: Any, second: Any, episodes: int, seed: int, swap: bool = False) -> np.ndarray:
+        """Returns [episodes, 2] of payoff seats 0 and 1 with `first` in seat 0 (`swap`: agents' seats exchanged)."""
+        collector = self._collector(seed)
+        try:
+            collector.collect_episodes(self._play_table(first, second, swap), episodes)
+            stats = collector.episode_stats()
+        finally:
+            collector.close()
+        return np.stack([self._side_return(stats, 0, swap), self._side_return(stats, 1, swap)], axis=1)
+
+    def _train(self, learner_id: str, opponent: Any) -> dict[str, float]:
+        """``steps_per_round`` env steps of the learner against `opponent`, half in each seat (symmetric games)."""
+        learner = self.learners[learner_id]
+        side = self.learner_side[learner_id]
+        seats = [0, 1] if self.config.sides is None else [self.sides.index(side)]
+        metrics: dict[str, list[float]] = {}
+        for seat in seats:
+            steps = self.config.steps_per_round // len(seats)
+            collector = self._collector(int(self.rng.integers(2**31 - 1)))
+            offset = (self.segments + 1) << _SEGMENT_BITS
+            self.segments += 1
+            try:
+                done = 0
+                mine = learner.policy(explore=True)
+                while done < steps:
+                    if self.config.sides is None:
+                        table = {self.agents[seat]: mine, self.agents[1 - seat]: opponent}
+                        trained = [self.agents[seat]]
+                    else:
+                        other = self.sides[1 - seat]
+                        table = {**self._side_policies(side, mine), **self._side_policies(other, opponent)}
+                        trained = self.side_agents[side]
+                    before = collector.num_env_steps
+                    batch = collector.collect(table, 1)
+                    done += collector.num_env_steps - before
+                    for agent in trained:
+                        transitions = batch[agent]
+                        if len(transitions):
+                            learner.observe(_renumbered(transitions, offset, self, side, agent))
+                    update = learner.update()
+                    if update:  # the learner changed: act with its new parameters from now on
+                        mine = learner.policy(explore=True)
+                    for key, value in update.items():
+                        metrics.setdefault(key, []).append(float(value))
+                self.learner_steps[learner_id] += done
+            finally:
+                collector.close()
+        return {k: float(np.mean(v)) for k, v in metrics.items()}
+
+    # --- the loop ---------------------------------------------------------------------------------
+
+    @property
+    def finished(self) -> bool:
+        """True once every round has run."""
+        return self.round >= self.config.rounds
+
+    def _win_rates(self) -> WinRates:
+        return WinRates.from_payoffs(self.payoffs, self.populations, self.seat_population,
+                                     return_range=self._return_range())
+
+    def _return_range(self) -> tuple[float, float]:
+        filled = self.payoffs.filled()
+        if not filled.any():
+            return (-1.0, 1.0)
+        scale = float(np.nanmax(np.abs(self.payoffs.mean[:, filled]))) or 1.0
+        return (-scale, scale)
+
+    def _candidates(self, learner_id: str) -> Population:
+        side = self.learner_side[learner_id]
+        if self.config.sides is None:
+            return self.populations[0]
+        return self.populations[1 - self.sides.index(side)]
+
+    def _add_member(self, population: int, role: str, policy: Any, info: dict[str, Any]) -> Member:
+        pop = self.populations[population]
+        member = Member(id=pop.next_id(), population=population, role=role, generation=self.round,
+                        policy=policy, created_at=time.time(), info=info)
+        pop.add(member)
+        self._grow_payoffs(member)
+        return member
+
+    def _grow_payoffs(self, member: Member) -> None:
+        """Sample the new member's matchups against every member it can meet (both seat orders)."""
+        new = tuple(len(self.populations[p]) for p in self.seat_population)
+        self.payoffs.grow(new)
+        half = max(1, self.config.eval_episodes // 2)
+        policy = self.member_policy(member)
+        for seat in (0, 1):
+            if self.seat_population[seat] != member.population:
+                continue
+            index = len(self.populations[member.population]) - 1
+            others = self.populations[self.seat_population[1 - seat]]
+            for j, other in enumerate(others):
+                entry = (index, j) if seat == 0 else (j, index)
+                if self.payoffs.filled()[entry]:
+                    continue
+                first, second = (policy, self.member_policy(other)) if seat == 0 else (self.member_policy(other), policy)
+                # Table entry (i, j) is member i in seat 0 against member j in seat 1.
+                self.payoffs.add_samples(entry, self.play(first, second, 2 * half, int(self.rng.integers(2**31 - 1))))
+
+    def _initialize(self) -> None:
+        for population in range(len(self.populations)):
+            self._add_member(population, "initial", {"uniform": True}, {"initial_policy": "uniform"})
+        self._save()
+
+    def step(self) -> dict[str, Any]:
+        """One round: every learner trains against its matched opponent; due snapshots join; state saved."""
+        if self.finished:
+            raise LeagueError("the self-play league has run all its rounds")
+        self.round += 1
+        entry: dict[str, Any] = {"round": self.round, "learners": {}}
+        for spec in self.config.learners:
+            learner_id = spec.id
+            candidates = self._candidates(learner_id)
+            rates = self._win_rates()
+            match = self.matchmaker.next_matches(candidates, rates, [learner_id])[0]
+            opponent = self.member_policy(next(m for m in candidates if m.id == match.opponent))
+            metrics = self._train(learner_id, opponent)
+            record = {"opponent": match.opponent, "branch": match.branch, "steps": self.learner_steps[learner_id],
+                      "metrics": metrics}
+            if self.config.uniform_eval_episodes > 0:
+                record.update(self._vs_uniform(learner_id))
+            due = self.matchmaker.should_snapshot(learner_id, candidates, self._win_rates(), self.learner_steps)
+            if due or self.round == self.config.rounds:
+                member = self._snapshot(learner_id)
+                record["snapshot"] = member.id
+                if self.matchmaker.record_snapshot(learner_id, self.learner_steps[learner_id]):
+                    self.resets[learner_id] += 1
+                    self.learners[learner_id] = self._new_learner(learner_id, self.resets[learner_id])
+                    record["reset"] = True
+            entry["learners"][learner_id] = record
+        entry["elo"] = self._elo()
+        entry["population_sizes"] = [len(p) for p in self.populations]
+        entry["wall_time"] = self.wall_time
+        self.history.append(entry)
+        self._save()
+        return entry
+
+    def _vs_uniform(self, learner_id: str) -> dict[str, float]:
+        """The learner's greedy win rate and mean return against uniform play, half the episodes in each seat."""
+        from marl.core import UniformRandomPolicy
+
+        side = self.learner_side[learner_id]
+        greedy = self.learners[learner_id].policy(explore=False)
+        half = max(1, self.config.uniform_eval_episodes // 2)
+        wins, returns = [], []
+        if self.config.sides is None:
+            uniform = UniformRandomPolicy(self.action_spaces[self.agents[0]])
+            for seat in (0, 1):
+                table = (greedy, uniform) if seat == 0 else (uniform, greedy)
+                played = self.play(*table, half, int(self.rng.integers(2**31 - 1)))
+                wins.extend(played[:, seat] > played[:, 1 - seat])
+                returns.extend(played[:, seat])
+        else:
+            seat = self.sides.index(side)
+            other = self.sides[1 - seat]
+            uniform = UniformRandomPolicy(self.action_spaces[self.side_agents[other][0]])
+            table = (greedy, uniform) if seat == 0 else (uniform, greedy)
+            played = self.play(*table, 2 * half, int(self.rng.integers(2**31 - 1)))
+            wins.extend(played[:, seat] > played[:, 1 - seat])
+            returns.extend(played[:, seat])
+        return {"win_rate_vs_uniform": float(np.mean(wins)), "return_vs_uniform": float(np.mean(returns))}
+
+    def _snapshot(self, learner_id: str) -> Member:
+        from marl.checkpoint import save_checkpoint
+
+        side = self.learner_side[learner_id]
+        population = 0 if self.config.sides is None else self.sides.index(side)
+        pop = self.populations[population]
+        member_id = pop.next_id()
+        relative = f"members/{member_id}.pt"
+        learner = self.learners[learner_id]
+        if self.out is not None:
+            save_checkpoint(self.out / relative, {"learner": learner.state_dict()},
+                            {"kind": "marl-selfplay-member", "member": member_id, "learner": learner_id})
+        spec = next(s for s in self.config.learners if s.id == learner_id)
+        info = {**snapshot_info(LeagueLearner(spec.id, spec.role)), "steps": self.learner_steps[learner_id]}
+        if self.out is None:  # in-memory leagues keep the frozen policy object itself
+            self._policy_cache[member_id] = learner.policy(explore=False)
+        return self._add_member(population, spec.role, {"file": relative}, info)
+
+    def _elo(self) -> dict[str, float] | None:
+        from league.elo import member_elo
+
+        elo = member_elo(self.payoffs, self.populations, self.seat_population)
+        return None if elo is None else dict(zip(elo["names"], elo["ratings"]))
+
+    def run(self, callback: Callable[["SelfPlayLeague", dict[str, Any]], None] | None = None) -> "SelfPlayLeague":
+        """Run the remaining rounds; `callback(league, entry)` after each."""
+        while not self.finished:
+            entry = self.step()
+            if callback is not None:
+                callback(self, entry)
+        return self
+
+    @property
+    def wall_time(self) -> float:
+        """Seconds this league has run, over all its sessions."""
+        return self.elapsed_before + (time.perf_counter() - self._session_start)
+
+    # --- saving -------------------------------------------------------------------------------------
+
+    def _save(self) -> None:
+        if self.out is None:
+            return
+        from marl.checkpoint import save_checkpoint
+
+        tensors = {
+            "learners": {lid: learner.state_dict() for lid, learner in self.learners.items()},
+            "payoffs": self.payoffs.to_arrays(),
+        }
+        meta = {
+            "kind": _KIND,
+            "config_yaml": dump_config(self.config),
+            "round": self.round,
+            "learner_steps": self.learner_steps,
+            "resets": self.resets,
+            "segments": self.segments,
+            "rng": _jsonable(self.rng.bit_generator.state),
+            "matchmaker": self.matchmaker.state_dict(),
+            "populations": [{"index": p.index, "seats": list(p.seats),
+                             "members": [{**m.metadata(), "policy": m.policy} for m in p]} for p in self.populations],
+            "history": self.history,
+            "elapsed": self.wall_time,
+        }
+        save_checkpoint(self.out / STATE_FILE, tensors, meta)
+
+    @classmethod
+    def create(cls, config: SelfPlayConfig, out: str | Path) -> "SelfPlayLeague":
+        """A new league in `out` (which must not hold a league yet), with its generation-0 members."""
+        from games.io import atomic_write_text
+
+        out = Path(out)
+        if (out / STATE_FILE).exists() or (out / "state.json").exists():
+            raise LeagueConfigError(f"{out} already holds a league; resume it with `marl league resume {out}`")
+        league = cls(config, out)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / CONFIG_FILE, dump_config(config))
+        league._initialize()
+        return league
+
+    @classmethod
+    def load(cls, out: str | Path) -> "SelfPlayLeague":
+        """The league saved in `out` (its last completed round)."""
+        from marl.checkpoint import load_checkpoint
+        from marl.config import load_yaml_text
+        from marl.errors import CheckpointError
+
+        out = Path(out)
+        try:
+            tensors, meta = load_checkpoint(out / STATE_FILE)
+        except CheckpointError as error:
+            raise LeagueStateError(str(error)) from None
+        if meta.get("kind") != _KIND:
+            raise LeagueStateError(f"{out / STATE_FILE}: not a self-play league state")
+        config = config_from_dict(load_yaml_text(meta["config_yaml"], f"{out / STATE_FILE} (config)"))
+        league = cls(config, out)
+        try:
+            league.round = int(meta["round"])
+            league.learner_steps = {k: int(v) for k, v in meta["learner_steps"].items()}
+            league.resets = {k: int(v) for k, v in meta["resets"].items()}
+            for lid, count in league.resets.items():
+                if count:
+                    league.learners[lid] = league._new_learner(lid, count)
+            for lid, state in tensors["learners"].items():
+                league.learners[lid].load_state_dict(state)
+            league.segments = int(meta["segments"])
+            league.rng.bit_generator.state = meta["rng"]
+            league.matchmaker.load_state_dict(meta["matchmaker"])
+            league.populations = []
+            for data in meta["populations"]:
+                population = Population(int(data["index"]), tuple(data["seats"]))
+                for entry in data["members"]:
+                    policy = entry.pop("policy")
+                    population.add(Member.from_metadata(entry, policy, str(out / STATE_FILE)))
+                league.populations.append(population)
+            league.payoffs = PayoffTable.from_arrays(tensors["payoffs"], str(out / STATE_FILE))
+            league.history = list(meta["history"])
+            league.elapsed_before = float(meta["elapsed"])
+        except (KeyError, TypeError, ValueError) as error:
+            raise LeagueStateError(f"{out / STATE_FILE}: not a self-play league state ({error})") from None
+        return league
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready: game, rounds, learners' last results, population sizes, Elo."""
+        last = self.history[-1] if self.history else {}
+        return {
+            "kind": "selfplay",
+            "game": self.config.game,
+            "learner": self.config.learner,
+            "roles": {s.id: s.role for s in self.config.learners},
+            "round": self.round,
+            "rounds": self.config.rounds,
+            "status": "finished" if self.finished else "running",
+            "learner_steps": dict(self.learner_steps),
+            "last": last.get("learners", {}),
+            "population_sizes": [len(p) for p in self.populations],
+            "elo": last.get("elo"),
+            "wall_time": self.wall_time,
+            "out": None if self.out is None else str(self.out),
+        }
+
+
+def _renumbered(transitions: Any, offset: int, league: SelfPlayLeague, side: str, agent: str) -> Any:
+    """Episode ids made unique across the league's collectors; agent id appended for a sharing side."""
+    from marl.buffers import EPISODE_ID
+    from marl.independent import append_agent_ids
+
+    info = dict(transitions.info)
+    if EPISODE_ID in info:
+        info[EPISODE_ID] = np.asarray(info[EPISODE_ID], dtype=np.int64) + offset
+    out = dataclasses.replace(transitions, info=info)
+    _, _, append = league._side_space(side)
+    if append:
+        agents = league.side_agents[side]
+        index = agents.index(agent)
+        rows = np.full(len(out), index)
+        out = dataclasses.replace(out, obs=append_agent_ids(out.obs, rows, len(agents)),
+                                  next_obs=append_agent_ids(out.next_obs, rows, len(agents)))
+    return out
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

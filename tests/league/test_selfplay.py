@@ -1,0 +1,112 @@
+"""Self-play leagues of RL learners (league.selfplay): presets, exact resume, AlphaStar resets, config errors."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from league.errors import LeagueConfigError
+from league.selfplay import SelfPlayLeague, config_from_dict
+from marl.config import load_yaml
+
+PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
+SELFPLAY_PRESETS = sorted(p.name for p in PRESETS.glob("*.yaml") if "selfplay:" in p.read_text())
+
+
+def _small(config, **changes):
+    learner_config = {**config.learner_config, "rollout_steps": 128, "minibatch_size": 64, "num_epochs": 1}
+    values = dict(rounds=2, steps_per_round=200, num_envs=2, eval_episodes=2, uniform_eval_episodes=2,
+                  learner_config=learner_config)
+    values.update(changes)
+    return dataclasses.replace(config, **values)
+
+
+def _tic_tac_toe(**changes):
+    config = config_from_dict({"selfplay": {
+        "game": "openspiel/tic_tac_toe", "learner": "ppo",
+        "learners": [{"id": "main", "role": "main_agent"}, {"id": "exploiter", "role": "main_exploiter"}],
+        "snapshot": {"step_budget": 200}, "seed": 3,
+    }})
+    return _small(config, **changes)
+
+
+def _comparable(league):
+    history = [{k: v for k, v in e.items() if k != "wall_time"} for e in league.history]
+    members = [[{**m.metadata(), "created_at": None, "policy": m.policy} for m in p] for p in league.populations]
+    return {"history": history, "members": members, "payoffs": {k: v.tolist() for k, v in league.payoffs.to_arrays().items()},
+            "steps": league.learner_steps, "round": league.round}
+
+
+@pytest.mark.parametrize("preset", SELFPLAY_PRESETS)
+def test_every_selfplay_preset_runs_a_round(preset, tmp_path):
+    assert {"connect_four_alphastar.yaml", "simple_tag_pfsp.yaml"} <= set(SELFPLAY_PRESETS)
+    config = _small(config_from_dict(load_yaml(PRESETS / preset)), rounds=1)
+    league = SelfPlayLeague.create(config, tmp_path / "run").run()
+    assert league.finished and league.round == 1
+    entry = league.history[-1]
+    assert set(entry["learners"]) == {s.id for s in config.learners}
+    for record in entry["learners"].values():
+        assert 0.0 <= record["win_rate_vs_uniform"] <= 1.0 and record["steps"] >= config.steps_per_round
+        assert "snapshot" in record  # the last round snapshots every learner
+    assert SelfPlayLeague.load(tmp_path / "run").round == 1
+
+
+def test_resumed_league_ends_identical_to_an_uninterrupted_one(tmp_path):
+    torch.set_num_threads(1)
+    reference = SelfPlayLeague.create(_tic_tac_toe(), tmp_path / "whole").run()
+    first = SelfPlayLeague.create(_tic_tac_toe(), tmp_path / "killed")
+    first.step()  # the process "dies" after round 1; its state is on disk
+    resumed = SelfPlayLeague.load(tmp_path / "killed").run()
+    assert _comparable(resumed) == _comparable(reference)
+    # Snapshots are frozen members with their own files; the table covers every pair, both seat orders.
+    members = [m for p in reference.populations for m in p]
+    assert members[0].policy == {"uniform": True}
+    assert all((tmp_path / "whole" / m.policy["file"]).exists() for m in members[1:])
+    assert reference.payoffs.is_complete()
+
+
+def test_main_exploiter_is_reset_on_every_snapshot(tmp_path):
+    from marl.checkpoint import load_checkpoint
+
+    # 1200 moves a round: each seat's 600 give the learner ~300 of its own, enough for PPO updates.
+    league = SelfPlayLeague.create(_tic_tac_toe(rounds=1, steps_per_round=1200), tmp_path / "run").run()
+    record = league.history[-1]["learners"]
+    assert record["exploiter"].get("reset") is True and "reset" not in record["main"]
+    assert league.resets == {"main": 0, "exploiter": 1}
+    # The snapshot kept the trained parameters; the live exploiter starts again from scratch.
+    snapshot = next(m for m in league.populations[0] if m.id == record["exploiter"]["snapshot"])
+    saved = load_checkpoint(tmp_path / "run" / snapshot.policy["file"])[0]["learner"]
+    assert saved["num_updates"] > 0
+    assert league.learners["exploiter"].state_dict()["num_updates"] == 0
+    assert league.learners["main"].state_dict()["num_updates"] > 0
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"selfplay": {"game": "openspiel/tic_tac_toe", "learners": [{"id": "a", "role": "boss"}]}}, "unknown role"),
+    ({"selfplay": {"game": "openspiel/tic_tac_toe", "rounds": "many"}}, "selfplay.rounds"),
+    ({"selfplay": {"game": "openspiel/tic_tac_toe", "learner_config": {"lr": 1}}}, "selfplay.learner_config.lr"),
+    ({"selfplay": {"game": "mpe/simple_tag", "sides": {"a": ["adversary_0"], "b": ["agent_0"]},
+                   "learners": [{"id": "x", "role": "main_agent", "side": "a"}]}}, "team games"),
+])
+def test_config_errors_name_the_key(data, message):
+    with pytest.raises(LeagueConfigError, match=message):
+        config_from_dict(data)
+
+
+def test_a_game_with_unequal_seats_needs_sides():
+    with pytest.raises(LeagueConfigError, match="selfplay.sides"):
+        SelfPlayLeague(config_from_dict({"selfplay": {"game": "mpe/simple_tag"}}), None)
+
+
+def test_win_rates_feed_matchmaking(tmp_path):
+    league = SelfPlayLeague.create(_tic_tac_toe(rounds=2), tmp_path / "run").run()
+    rates = league._win_rates()
+    ids = [m.id for m in league.populations[0]]
+    assert list(rates.ids) == ids
+    matrix = np.asarray(rates.matrix)
+    off = ~np.eye(len(ids), dtype=bool)
+    assert np.all((matrix[off] >= 0) & (matrix[off] <= 1))
