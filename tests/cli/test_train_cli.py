@@ -63,34 +63,52 @@ CLIFF = "train:\n  game: gym/CliffWalking-v1\n  learner: tabular_q\n  num_envs: 
 # --- every preset --------------------------------------------------------------------------------
 
 
-def _quick_overrides(learner: str) -> list[str]:
-    """--set pairs that make the preset's learner update within a few hundred steps."""
-    from marl.learners.registry import resolve
+# Config fields that, where a learner or trainer has them, make it update within a few hundred env steps.
+_SMALL = {"learning_starts": 50, "batch_size": 32, "rollout_steps": 64, "minibatch_size": 32, "num_episodes": 1,
+          "update_every": 10, "batch_episodes": 4, "games_per_step": 1, "num_simulations": 4, "sgd_steps": 1}
 
-    _, config_class, _ = resolve(learner)
+
+def _quick_overrides(section: str, config_class: type) -> list[str]:
+    """--set pairs of `section` (learner_config / trainer_config) for the fields of `config_class` in _SMALL."""
     fields = {f.name for f in dataclasses.fields(config_class)}
-    small = {"learning_starts": 50, "batch_size": 32, "rollout_steps": 64, "minibatch_size": 32, "num_episodes": 1}
-    return [f"learner_config.{key}={value}" for key, value in small.items() if key in fields]
+    return [f"{section}.{key}={value}" for key, value in _SMALL.items() if key in fields]
+
+
+def _preset_case(data: dict) -> tuple[str, str, list[str]]:
+    """(``learner`` or ``trainer``, its name, quick overrides); skips while the preset's module is absent."""
+    train = data["train"]
+    if train.get("trainer") is not None:
+        from marl.ctde.registry import _TRAINERS, _resolve
+
+        name = train["trainer"]
+        entry = _TRAINERS[name]
+        if isinstance(entry[0], str):
+            pytest.importorskip(entry[0])  # a trainer still being written skips only while its module is absent
+        _, config_class = _resolve(name, "train")
+        return "trainer", name, _quick_overrides("trainer_config", config_class)
+    from marl.learners.registry import LearnerEntry, _LEARNERS, resolve
+
+    name = train["learner"]
+    entry: LearnerEntry = _LEARNERS[name]
+    pytest.importorskip(entry.module)
+    _, config_class, _ = resolve(name)
+    return "learner", name, _quick_overrides("learner_config", config_class)
 
 
 @pytest.mark.parametrize("preset", PRESETS, ids=lambda p: p.stem)
 def test_every_preset_runs_and_resumes_a_few_steps(preset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import yaml
 
-    from marl.learners.registry import LearnerEntry, _LEARNERS
-
     data = yaml.safe_load(preset.read_text(encoding="utf-8"))
-    learner = data["train"]["learner"]
-    entry: LearnerEntry = _LEARNERS[learner]
-    pytest.importorskip(entry.module)  # a learner still being written skips only while its module is absent
+    kind, name, overrides = _preset_case(data)
     out = tmp_path / "run"
     common = ["--set", "eval_episodes=1", "--set", "eval_every=100", "--set", "checkpoint_every=100", "--set", "log_every=50"]
-    quick = [arg for pair in _quick_overrides(learner) for arg in ("--set", pair)]
+    quick = [arg for pair in overrides for arg in ("--set", pair)]
     code, stdout, err = run(capsys, "train", str(preset), "--out", str(out), "--set", "num_env_steps=200", *common, *quick, "--json")
     assert code == 0, err
     summary = json.loads(stdout)
     assert summary["status"] == "finished" and summary["env_steps"] >= 200
-    assert summary["config"]["learner"] == learner
+    assert summary["config"][kind] == name
     entries = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert any(key.startswith("losses/") for row in entries for key in row), f"{preset.stem}: no update happened"
     assert any(key.startswith("eval/") for row in entries for key in row)
