@@ -76,9 +76,18 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
     config = train_config_from_dict(data)
     anchor = random_anchor(config)
     cpu0, wall0 = time.process_time(), time.perf_counter()
+    command = " ".join(["bench/ctde_mpe.py", *sys.argv[1:]])
     summary = train(config, out, progress=False)
+    # The file is rewritten after every chunk, so a run stopped from outside keeps what it reached.
+    path = _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, "running")
     while summary["env_steps"] < steps and time.process_time() - cpu0 < cpu_budget:
         summary = resume(out, [f"num_env_steps={min(summary['env_steps'] + chunk, steps)}"], progress=False)
+        path = _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, "running")
+    status = "finished" if summary["env_steps"] >= steps else "stopped at the CPU budget"
+    return _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, status)
+
+
+def _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, status) -> Path:
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     curve = []
     for line in (out / "metrics.jsonl").read_text().splitlines():
@@ -90,7 +99,7 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
     best = max(curve, key=lambda p: p["eval_mean_return"]) if curve else None
     first_hit = next((p["env_steps"] for p in curve if p["eval_mean_return"] >= target), None)
     result = {
-        "run": name, "preset": f"configs/train/{preset}", "game": game, "seed": seed,
+        "run": name, "preset": f"configs/train/{preset}", "game": game, "seed": seed, "status": status,
         "target_within_2M": target, "random_anchor": anchor,
         "env_steps": summary["env_steps"], "requested_steps": steps, "cpu_seconds": cpu, "wall_seconds": wall,
         "final_eval_mean_return": curve[-1]["eval_mean_return"] if curve else None,
@@ -98,7 +107,6 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
         "best_at_env_steps": best["env_steps"] if best else None,
         "target_reached_at_env_steps": first_hit, "curve": curve,
     }
-    command = " ".join(["bench/ctde_mpe.py", *sys.argv[1:]])
     return write_results(f"ctde_mpe_{name}_s{seed}", command, [seed], result)
 
 
