@@ -70,7 +70,7 @@ def test_centralized_critic_learns_the_exact_joint_payoffs_of_a_one_step_game(tm
         with torch.no_grad():
             q = maddpg.q_values(i, obs, joint).numpy()
         expected = np.array([payoffs[i][a, b] for a in range(2) for b in range(2)], dtype=np.float64)
-        np.testing.assert_allclose(q, expected, atol=0.35)
+        np.testing.assert_allclose(q, expected, atol=0.05)
 
 
 def _batch(maddpg: MADDPG, actions: list[np.ndarray], rng: np.random.Generator, terminated: np.ndarray) -> Transitions:
