@@ -1,0 +1,164 @@
+"""End-to-end PPO training throughput on mpe/simple_spread: marl's IPPO beside RLlib 2.60 PPO and the raw env.
+
+All three in one run, one after the other, with one torch thread:
+
+* raw: mpe2 ``simple_spread_v3.parallel_env(N=3, max_cycles=25)`` stepped with uniform random
+  actions (no learning): the ceiling.
+* marl: ``configs/train/ippo_simple_spread.yaml`` (one shared PPO policy, agent id appended,
+  8 env copies, 2400 agent transitions = 800 env steps per update, 5 epochs x 4 minibatches of 600,
+  64x64 tanh MLPs), run by `marl.train.Trainer` with evaluation and checkpoints off.
+* RLlib 2.60, new API stack: PPO with one shared module for the three agents
+  (``ParallelPettingZooEnv``), ``train_batch_size_per_learner=800`` (RLlib counts it in env steps:
+  2400 agent transitions, as marl's rollout), ``minibatch_size=600``,
+  ``num_epochs=5``, 64x64 tanh, local env runner and learner (``num_env_runners=0``,
+  ``num_learners=0``), on a local Ray with 2 CPUs.
+
+Env steps are parallel steps of one env copy (each moves all three agents), for all three.
+"First update" is the wall time from the start of building (marl: `Trainer.create`; RLlib:
+`build_algo`) to the end of the first training update. RLlib reports both env and agent steps;
+the JSON keeps both.
+
+    python bench/train_throughput.py [--marl-steps 40000] [--rllib-iterations 6] [--raw-seconds 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.common import write_results  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def raw(seconds: float, seed: int) -> dict:
+    """Random-action env steps per second of the raw mpe2 env."""
+    import numpy as np
+    from mpe2 import simple_spread_v3
+
+    env = simple_spread_v3.parallel_env(N=3, max_cycles=25)
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        actions = {a: int(rng.integers(5)) for a in env.agents}
+        _, _, terminations, truncations, _ = env.step(actions)
+        steps += 1
+        if not env.agents:
+            env.reset(seed=int(rng.integers(2**31)))
+    return {"env_steps": steps, "seconds": time.perf_counter() - start,
+            "env_steps_per_second": steps / (time.perf_counter() - start)}
+
+
+def ours(steps: int, seed: int) -> dict:
+    """marl's IPPO preset for `steps` env steps: throughput and time to the first update."""
+    from marl.config import apply_overrides, load_yaml, parse_overrides, train_config_from_dict
+    from marl.train import Trainer
+
+    data = load_yaml(ROOT / "configs/train/ippo_simple_spread.yaml")
+    overrides = [f"num_env_steps={steps}", "eval_every=0", "eval_episodes=0", "checkpoint_every=0",
+                 "log_every=800", f"seed={seed}"]
+    config = train_config_from_dict(apply_overrides(data, parse_overrides(overrides)))
+    with tempfile.TemporaryDirectory() as directory:
+        start = time.perf_counter()
+        trainer = Trainer.create(config, Path(directory) / "run")
+        built = time.perf_counter() - start
+        trainer.run(progress=False)
+        total = time.perf_counter() - start
+        rows = [json.loads(line) for line in (Path(directory) / "run" / "metrics.jsonl").read_text().splitlines()]
+    first = next(r for r in rows if any(k.startswith("losses/") for k in r))
+    return {"env_steps": trainer.env_steps, "seconds": total, "build_seconds": built,
+            "env_steps_per_second": trainer.env_steps / total,
+            "first_update_seconds": built + first["wall_time"], "first_update_env_steps": first["env_steps"]}
+
+
+def rllib(iterations: int, seed: int) -> dict:
+    """RLlib PPO, shared module, same batch sizes and network: throughput per iteration and time to the first."""
+    import ray
+    from mpe2 import simple_spread_v3
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+    from ray.tune.registry import register_env
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    try:
+        register_env("marl_bench_spread", lambda _: ParallelPettingZooEnv(simple_spread_v3.parallel_env(N=3, max_cycles=25)))
+        config = (
+            PPOConfig()
+            .environment("marl_bench_spread")
+            .framework("torch")
+            .env_runners(num_env_runners=0, num_envs_per_env_runner=1)
+            .learners(num_learners=0)
+            .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, *args, **kwargs: "shared")
+            # RLlib counts the train batch in env steps (800 x 3 agents = marl's 2400 agent transitions)
+            # and minibatches in agent steps.
+            .training(train_batch_size_per_learner=800, minibatch_size=600, num_epochs=5, lr=7e-4,
+                      entropy_coeff=0.01, gamma=0.99, lambda_=0.95)
+            .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=[64, 64], fcnet_activation="tanh"))
+            .debugging(seed=seed)
+        )
+        start = time.perf_counter()
+        algo = config.build_algo()
+        built = time.perf_counter() - start
+        marks = []
+        for _ in range(iterations):
+            result = algo.train()
+            runners = result.get("env_runners", {})
+            marks.append({"time": time.perf_counter() - start,
+                          "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
+                          "agent_steps": int(sum(runners.get("num_agent_steps_sampled_lifetime", {}).values())
+                                             if isinstance(runners.get("num_agent_steps_sampled_lifetime"), dict)
+                                             else runners.get("num_agent_steps_sampled_lifetime", 0))})
+        algo.stop()
+    finally:
+        ray.shutdown()
+    total = marks[-1]["time"]
+    # Steady state: iterations after the first (which includes warm-up) per second.
+    steady = [(b["env_steps"] - a["env_steps"]) / (b["time"] - a["time"]) for a, b in zip(marks, marks[1:])]
+    return {"iterations": marks, "build_seconds": built, "first_update_seconds": marks[0]["time"],
+            "env_steps": marks[-1]["env_steps"], "seconds": total,
+            "env_steps_per_second": marks[-1]["env_steps"] / total,
+            "steady_env_steps_per_second_median": statistics.median(steady) if steady else None}
+
+
+def main() -> None:
+    """Run the three sides and write bench/results/train_throughput.json."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--marl-steps", type=int, default=40_000)
+    parser.add_argument("--rllib-iterations", type=int, default=6)
+    parser.add_argument("--raw-seconds", type=float, default=10.0)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+    results = {"raw": raw(args.raw_seconds, args.seed)}
+    print("raw", results["raw"], flush=True)
+    results["marl"] = ours(args.marl_steps, args.seed)
+    print("marl", results["marl"], flush=True)
+    results["rllib"] = rllib(args.rllib_iterations, args.seed)
+    print("rllib", {k: v for k, v in results["rllib"].items() if k != "iterations"}, flush=True)
+    raw_sps = results["raw"]["env_steps_per_second"]
+    results["ratios"] = {
+        "marl_over_rllib": results["marl"]["env_steps_per_second"] / results["rllib"]["env_steps_per_second"],
+        "marl_over_rllib_steady": (results["marl"]["env_steps_per_second"] / results["rllib"]["steady_env_steps_per_second_median"]
+                                   if results["rllib"]["steady_env_steps_per_second_median"] else None),
+        "marl_over_raw": results["marl"]["env_steps_per_second"] / raw_sps,
+        "rllib_over_raw": results["rllib"]["env_steps_per_second"] / raw_sps,
+    }
+    path = write_results("train_throughput", "python " + " ".join(sys.argv), [args.seed], results)
+    print(json.dumps(results["ratios"], indent=2), f"\nwrote {path}")
+
+
+if __name__ == "__main__":
+    main()
