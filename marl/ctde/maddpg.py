@@ -22,8 +22,11 @@ x = (o_1..o_N) and every agent's action, each with a target copy. A13.263's step
 
 Defaults are the original recipe (ANCHORS.md): Adam lr 1e-2, γ 0.95, batch 1024, τ 0.01, 2×64
 ReLU MLPs, buffer 1e6, learning from 25,600 stored rows on, one gradient step per agent every
-100 env steps, gradient norm clipped at 0.5, policy regulariser 1e-3. Unlike the original the
-exploring policy is used from the first step (no uniform warm-up), as in the original code.
+100 env steps, gradient norm clipped at 0.5, policy regulariser 1e-3. The exploring policy acts
+from the first step (no uniform-random warm-up), as in the original code. One departure: the
+original's target actions are soft Gumbel-softmax samples of the target actors; here they are
+the target actors' greedy one-hot actions, the same kind of input (one-hot) the critic is
+trained on from the replay, since mpe2 takes integer actions and the replay stores one-hots.
 
 Variants. ``centralized_critic: false`` gives each critic Q_i(o_i, a_i) only — the paper's DDPG
 baseline (independent learners trained on the same data). ``shared_parameters: true`` gives all
