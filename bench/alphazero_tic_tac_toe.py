@@ -83,12 +83,15 @@ def play_vs_minimax(policy_for, solver: Minimax, game: pyspiel.Game, our_player:
     return tally
 
 
-def run_seed(seed: int, num_env_steps: int | None, out: Path, games_curve: int, games_final: int) -> dict:
+def run_seed(seed: int, num_env_steps: int | None, out: Path, games_curve: int, games_final: int,
+             eval_every: int | None = None) -> dict:
     """Train the preset with `seed`, evaluating against minimax along the way; the seed's results."""
     data = yaml.safe_load(PRESET.read_text())
     data["train"]["seed"] = seed
     if num_env_steps is not None:
         data["train"]["num_env_steps"] = num_env_steps
+    if eval_every is not None:
+        data["train"]["eval_every"] = eval_every
     config = train_config_from_dict(data)
     shutil.rmtree(out / f"seed{seed}", ignore_errors=True)  # this bench's own run directory
     trainer = Trainer.create(config, out / f"seed{seed}")
@@ -115,6 +118,7 @@ def run_seed(seed: int, num_env_steps: int | None, out: Path, games_curve: int, 
         print(json.dumps(point), flush=True)
 
     control = untrained_control(policy_for, solver, game, seed, games_final)
+    curve.append({"env_steps": 0, "train_seconds": 0.0, "games_played": 0, **control})
     summary = trainer.run(progress=False, on_eval=on_eval)
     train_seconds = time.perf_counter() - start - eval_seconds[0]
     final_first = play_vs_minimax(policy_for, solver, game, 0, games_final, seed + 77)
@@ -158,10 +162,11 @@ def plot(results: list[dict], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in results:
         xs = [p["train_seconds"] / 60 for p in r["curve"]]
-        losses = [p["vs_minimax_first"]["loss"] + p["vs_minimax_second"]["loss"] for p in r["curve"]]
+        losses = [(p["vs_minimax_first"]["loss"] + p["vs_minimax_second"]["loss"])
+                  / (sum(p["vs_minimax_first"].values()) + sum(p["vs_minimax_second"].values())) for p in r["curve"]]
         ax.plot(xs, losses, marker="o", label=f"seed {r['seed']}")
     ax.set_xlabel("training minutes (1 core, evaluation excluded)")
-    ax.set_ylabel("losses vs minimax (games as X + games as O)")
+    ax.set_ylabel("fraction of games lost vs minimax (X and O)")
     ax.set_title("AlphaZero tic-tac-toe vs perfect play")
     ax.legend()
     fig.tight_layout()
@@ -173,6 +178,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--num-env-steps", type=int, default=None, help="override the preset's num_env_steps")
+    parser.add_argument("--eval-every", type=int, default=None, help="override the preset's eval_every (curve points)")
     parser.add_argument("--curve-games", type=int, default=20)
     parser.add_argument("--final-games", type=int, default=100)
     parser.add_argument("--out", type=Path, default=Path("runs/bench/alphazero_tic_tac_toe"))
@@ -183,7 +189,7 @@ def main() -> None:
     if args.control_only:
         print(write_results("alphazero_tic_tac_toe_control", command, args.seeds, control_only(args.seeds, args.final_games)))
         return
-    results = [run_seed(s, args.num_env_steps, args.out, args.curve_games, args.final_games) for s in args.seeds]
+    results = [run_seed(s, args.num_env_steps, args.out, args.curve_games, args.final_games, args.eval_every) for s in args.seeds]
     path = write_results("alphazero_tic_tac_toe", command, args.seeds, {"preset": str(PRESET.name), "runs": results})
     plot(results, RESULTS / "alphazero_tic_tac_toe.png")
     print(path)

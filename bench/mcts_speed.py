@@ -3,7 +3,8 @@
 All three run UCT with c = 2, one uniformly random rollout per leaf, no solver, on the same
 positions (the opening and positions after 6, 12 and 18 random moves, from a fixed seed), with
 the same number of simulations per search; each (bot, position) is timed over `--repeats`
-searches and reported as simulations / second (every repeat's figure is kept). Ours runs with
+searches, interleaved with the other bots, and reported as simulations / second (every
+repeat's figure is kept). Ours runs with
 ``batch_size`` 1 (the sequential algorithm) and 8 (eight leaves per evaluator call, virtual loss).
 Also reported: how often each bot's most visited root move agrees with the C++ bot's.
 
@@ -83,20 +84,19 @@ def main() -> None:
     }
     results: dict = {"simulations_per_search": args.simulations, "uct_c": UCT_C, "positions": [str(s.history()) for s in states],
                      "bots": {}}
-    moves: dict[str, list[int]] = {}
-    for name, make in bots.items():
-        bot = make()
-        per_position = []
-        moves[name] = []
-        for state in states:
-            rates = []
-            for _ in range(args.repeats):
+    # Interleaved (repeat -> position -> bot) so that a change of machine load hits every bot alike.
+    made = {name: make() for name, make in bots.items()}
+    rates: dict[str, list[list[float]]] = {name: [[] for _ in states] for name in bots}
+    moves: dict[str, list[int]] = {name: [0] * len(states) for name in bots}
+    for _ in range(args.repeats):
+        for i, state in enumerate(states):
+            for name, bot in made.items():
                 start = time.perf_counter()
-                move = bot(state.clone())
-                rates.append(args.simulations / (time.perf_counter() - start))
-            moves[name].append(int(move))
-            per_position.append({"history": state.history(), "sims_per_second": rates})
-        mean = float(np.mean([r for p in per_position for r in p["sims_per_second"]]))
+                moves[name][i] = int(bot(state.clone()))
+                rates[name][i].append(args.simulations / (time.perf_counter() - start))
+    for name in bots:
+        per_position = [{"history": s.history(), "sims_per_second": rates[name][i]} for i, s in enumerate(states)]
+        mean = float(np.mean([r for row in rates[name] for r in row]))
         results["bots"][name] = {"mean_sims_per_second": mean, "per_position": per_position, "last_moves": moves[name]}
         print(f"{name:28s} {mean:10.0f} sims/s   moves {moves[name]}", flush=True)
     reference = moves["openspiel_cpp_MCTSBot"]
