@@ -211,7 +211,9 @@ class SelfPlayLeague:
         self.payoffs = PayoffTable(2, (0, 0))
         self.rng = np.random.default_rng(config.seed)
         rule = SnapshotRule(**dataclasses.asdict(config.snapshot))
-        specs = [LeagueLearner(s.id, s.role) for s in config.learners]
+        # Every learner starts from its population's generation-0 member (uniform play), so a role
+        # that plays "the latest main agent" has an opponent before the first snapshot.
+        specs = [LeagueLearner(s.id, s.role, initial_member=self._initial_member_id(s.side)) for s in config.learners]
         self.matchmaker = Matchmaker(specs, np.random.default_rng([config.seed, 1]),
                                      {s.id: _strategy(s.role, rule) for s in config.learners})
         self.learner_side = {s.id: (s.side if s.side is not None else "both") for s in config.learners}
@@ -224,6 +226,10 @@ class SelfPlayLeague:
         self.elapsed_before = 0.0
         self._session_start = time.perf_counter()
         self._policy_cache: dict[str, Any] = {}
+
+    def _initial_member_id(self, side: str | None) -> str:
+        population = 0 if side is None else list(self.config.sides or {}).index(side)
+        return Population(population, (population,)).next_id()  # the id the generation-0 member gets
 
     # --- learners and policies ----------------------------------------------------------------------
 

@@ -110,3 +110,13 @@ def test_win_rates_feed_matchmaking(tmp_path):
     matrix = np.asarray(rates.matrix)
     off = ~np.eye(len(ids), dtype=bool)
     assert np.all((matrix[off] >= 0) & (matrix[off] <= 1))
+
+
+def test_an_exploiter_before_the_main_agents_first_snapshot_plays_the_initial_member(tmp_path):
+    # Large step budget: nobody snapshots in round 1, so the exploiter's "latest main" is the start member.
+    config = _tic_tac_toe(rounds=2, snapshot=dataclasses.replace(_tic_tac_toe().snapshot, step_budget=10_000,
+                                                                  win_rate_threshold=1.0))
+    league = SelfPlayLeague.create(config, tmp_path / "run")
+    entry = league.step()
+    assert entry["learners"]["exploiter"]["opponent"] == "p0-0000"
+    assert "snapshot" not in entry["learners"]["main"]
