@@ -4,7 +4,9 @@
 # Env steps: one training step = 32 episode slots x T = 6 days = 192 env steps (marl/ctde/dial.py),
 # so num_env_steps 960000 = 5000 training steps; eval every 19200 = 100 steps, 1000 sampled
 # test episodes plus the exact value over all 729 schedules (eval/exact_normalized_return).
-# Measured: see bench/results/dial_switch.json (`bench/dial_switch.py train --which dial3`).
+# Measured (2-core dev machine, seeds 0/1/2, bench/results/dial_dial3.json): exact normalised test reward
+# >= 0.95 first at training step 400 / 600 / 700, above no-communication (0.711) at 300 / 500 / 600,
+# 1.0 (optimal) at 5000 for all three; 150-240 s per run. `python bench/dial_switch.py train --which dial3 --seed S`.
 train:
   game: switch_riddle?n=3
   trainer: dial

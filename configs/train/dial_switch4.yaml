@@ -4,7 +4,9 @@
 # Env steps: one training step = 32 episode slots x T = 10 days = 320 env steps (marl/ctde/dial.py),
 # so num_env_steps 16000000 = 50000 training steps; eval every 320000 = 1000 steps, 1000 sampled
 # test episodes (4^10 schedules are too many to enumerate at every evaluation).
-# Measured: see bench/results/dial_switch.json (`bench/dial_switch.py train --which dial4`).
+# Measured (seed 0 only, 15000 of the 50000 training steps, 19 min; bench/results/dial_dial4.json): normalised
+# test reward 0.87 at step 3000, 0.85-0.91 from 5000 on (0.906 once, at 9000, on 1000 episodes), 0.884 on
+# 10000 episodes at 15000 — the >= 0.90 target is not shown. `python bench/dial_switch.py train --which dial4 --train-steps 15000`.
 train:
   game: switch_riddle?n=4
   trainer: dial

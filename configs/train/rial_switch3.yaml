@@ -5,7 +5,9 @@
 # Env steps: one training step = 32 episode slots x T = 6 days = 192 env steps (marl/ctde/dial.py),
 # so num_env_steps 960000 = 5000 training steps; eval every 19200 = 100 steps, 1000 sampled
 # test episodes plus the exact value over all 729 schedules (eval/exact_normalized_return).
-# Measured: see bench/results/dial_switch.json (`bench/dial_switch.py train --which rial3`).
+# Measured (seeds 0/1/2, bench/results/dial_rial3.json): exact normalised test reward above no-communication
+# (0.711) first at training step 400 / 300 / 100, >= 0.95 at 1800 / 500 / 1200, 1.0 at 5000 for all three
+# (slower and noisier than DIAL early on). `python bench/dial_switch.py train --which rial3 --seed S`.
 train:
   game: switch_riddle?n=3
   trainer: rial
