@@ -182,6 +182,7 @@ def main() -> None:
     parser.add_argument("--curve-games", type=int, default=20)
     parser.add_argument("--final-games", type=int, default=100)
     parser.add_argument("--out", type=Path, default=Path("runs/bench/alphazero_tic_tac_toe"))
+    parser.add_argument("--name", default="alphazero_tic_tac_toe", help="results file bench/results/NAME.json/.png")
     parser.add_argument("--control-only", action="store_true", help="only the untrained-network control (JSON ..._control)")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -190,8 +191,8 @@ def main() -> None:
         print(write_results("alphazero_tic_tac_toe_control", command, args.seeds, control_only(args.seeds, args.final_games)))
         return
     results = [run_seed(s, args.num_env_steps, args.out, args.curve_games, args.final_games, args.eval_every) for s in args.seeds]
-    path = write_results("alphazero_tic_tac_toe", command, args.seeds, {"preset": str(PRESET.name), "runs": results})
-    plot(results, RESULTS / "alphazero_tic_tac_toe.png")
+    path = write_results(args.name, command, args.seeds, {"preset": str(PRESET.name), "runs": results})
+    plot(results, RESULTS / f"{args.name}.png")
     print(path)
 
 
