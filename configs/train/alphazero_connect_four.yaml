@@ -2,6 +2,9 @@
 # (marl.planning.mcts) and learns from (s, p_MCTS, z) replay; evaluation is greedy search against
 # uniform random play (eval/win_rate_vs_random). bench/alphazero_connect_four.py trains it and plays
 # the result against pyspiel's MCTSBot (200 simulations, random rollouts).
+# Measured (seed 0, 1 core of the 2-core dev machine): 197k self-play moves in 15 min (886 CPU-s);
+# win rate vs MCTSBot(200) 0.50 / 0.30 / 0.65 / 0.65 (20 games) at 3 / 6 / 9 / 12 min, 0.55 (40 games)
+# at 15 min: below the 0.8 target, which allows 2 hours of training.
 train:
   game: openspiel/connect_four
   trainer: alphazero
