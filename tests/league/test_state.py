@@ -312,6 +312,8 @@ def test_every_preset_loads_and_runs_two_generations(preset, tmp_path):
     if config.league.oracle == "rl_br":
         # The presets' RL budgets are sized for real runs; a smoke run needs only a few steps.
         overrides["rl.steps_per_generation"] = 500
+    if config.league.oracle == "rllib_ppo":
+        overrides.update({"rllib.iterations": 1, "rllib.train_batch_size": 200, "rllib.minibatch_size": 100})
     config = with_overrides(config, overrides)
     league = League.create(config, tmp_path / "run").run()
     assert league.generation <= 2 and league.finished
