@@ -2,7 +2,8 @@
 # by the agents (one-hot id appended), a centralised critic on all three observations, value
 # normalisation; lr 7e-4, 10 epochs, entropy 0.01 (MAPPOConfig defaults) with 8 envs.
 # Target (issue 5): >= -11 per agent within 2M env steps (random -28.2; IPPO preset -15.9 at 1M).
-# Measured: bench/results/ctde_mpe.json (bench/ctde_mpe.py).
+# Measured (bench/ctde_mpe.py, seed 0, 246 CPU-s, stopped at 500k steps, not 2M): -22.1 at 50k,
+# -20.2 at 250k, -18.1 at 500k, still improving (random -26.5); -11 not reached.
 train:
   game: mpe/simple_spread?N=3
   game_options:

@@ -5,6 +5,8 @@
 # 1 -> 0.05 over 50k env steps, hard target copies every 200 steps (QMIXConfig defaults).
 # `--set train.trainer_config.mixer=vdn` gives VDN. Target (issue 5): >= -11 per agent within
 # 2M env steps (random -28.2). Measured: bench/results/ctde_mpe.json (bench/ctde_mpe.py).
+# Measured (bench/ctde_mpe.py, seed 0, 244 CPU-s, stopped at 500k steps, not 2M): -26.7 at 50k,
+# best -19.5 at 250k, -21.5 at 500k (random -26.5); -11 not reached.
 train:
   game: mpe/simple_spread?N=3
   game_options:
