@@ -179,7 +179,7 @@ def test_rejects_games_it_cannot_search():
 
 
 @pytest.mark.parametrize("preset", ["alphazero_tic_tac_toe", "alphazero_connect_four"])
-def test_preset_trains_through_marl_train_and_resumes(preset, tmp_path):
+def test_preset_trains_through_marl_train(preset, tmp_path):
     data = yaml.safe_load((REPO / "configs" / "train" / f"{preset}.yaml").read_text())
     data["train"].update(num_env_steps=60, eval_every=0, eval_episodes=2, checkpoint_every=30, log_every=20)
     data["train"]["trainer_config"].update(num_simulations=4, eval_simulations=4, games_per_step=2, min_buffer=4,
