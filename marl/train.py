@@ -240,6 +240,10 @@ class Trainer:
                                 observation_spaces, dict(self.action_spaces), self.spec.kind)
             self.learners = build_trainer(config.trainer, config.trainer_config, handle,
                                           _seed_int(config.seed, _LEARNER_STREAM), "train")
+            if hasattr(self.learners, "executor") and config.executor.kind != "local":
+                from marl.executors import make_executor
+
+                self.learners.executor = make_executor(config.executor)  # e.g. AlphaZero's self-play games
             self.learner_names["joint"] = config.trainer
         else:
             self._build_learners(config, observation_spaces)
