@@ -48,10 +48,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _limit_torch_threads() -> None:
+    """One torch thread unless MARL_TORCH_THREADS says otherwise.
+
+    RL networks here are small: with torch's default (a thread per core) a DIAL step took 4 s
+    instead of 0.2 s on the 2-core machines while other work ran, and NFSP and MADDPG were several
+    times slower; one intra-op thread is never much slower on these sizes.
+    """
+    import os
+
+    import torch
+
+    torch.set_num_threads(max(1, int(os.environ.get("MARL_TORCH_THREADS", "1"))))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `marl` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in ("train", "league"):
+        _limit_torch_threads()
     from games.errors import GameError
 
     try:
