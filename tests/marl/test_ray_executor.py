@@ -105,15 +105,17 @@ def test_exceptions_are_retried_and_reraised_without_retries(tmp_path):
 
 
 def test_a_job_past_its_timeout_is_cancelled_and_retried(tmp_path):
+    # Timeouts of several seconds: a quick attempt must never pass them, even on a loaded 2-core
+    # machine where starting a worker takes a while (1-2 s timeouts failed there now and then).
     start = time.monotonic()
-    executor = RayExecutor(max_retries=1, timeout_s=2.0)
+    executor = RayExecutor(max_retries=1, timeout_s=8.0)
     assert executor.map(slow_once, [{"marker": str(tmp_path / "s")}]) == ["done"]
-    assert time.monotonic() - start < 30  # the first attempt (60 s) was cut off, not waited for
+    assert time.monotonic() - start < 45  # the first attempt (60 s) was cut off, not waited for
     # Job 0 is quick (its marker exists), job 1 sleeps on every attempt it gets: it is named.
     (tmp_path / "t0").write_text("attempted")
     jobs = [{"marker": str(tmp_path / "t0")}, {"marker": str(tmp_path / "t1")}]
-    with pytest.raises(MarlError, match=r"job 1 ran past executor.timeout_s=1 s on each of its 1 attempts"):
-        RayExecutor(max_retries=0, timeout_s=1.0).map(slow_once, jobs)
+    with pytest.raises(MarlError, match=r"job 1 ran past executor.timeout_s=8 s on each of its 1 attempts"):
+        RayExecutor(max_retries=0, timeout_s=8.0).map(slow_once, jobs)
 
 
 def test_from_config_and_make_executor():
