@@ -35,7 +35,6 @@ population, so only the pool-"league" roles (fictitious or prioritised fictitiou
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +55,7 @@ from league.matchmaking import (
     PrioritizedFictitiousSelfPlay,
     SnapshotRule,
     WinRates,
+    _jsonable,
     snapshot_info,
 )
 from league.matchmaking import Learner as LeagueLearner
@@ -631,15 +631,3 @@ def _renumbered(transitions: Any, offset: int, league: SelfPlayLeague, side: str
         out = dataclasses.replace(out, obs=append_agent_ids(out.obs, rows, len(agents)),
                                   next_obs=append_agent_ids(out.next_obs, rows, len(agents)))
     return out
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

@@ -503,12 +503,17 @@ class Trainer:
         self.env_steps += done
         bar.update(min(done, max(0, config.num_env_steps - bar.n)))
         self.learners.observe(self._renumber(batch))
-        metrics = {_learner_key(k): float(v) for k, v in self.learners.update().items()}
+        return self._after_update(self.learners.update(), collector.episode_stats(), done)
+
+    def _after_update(self, update: Mapping[str, float], episodes: Any, done: int) -> bool:
+        """Check and record one update's metrics and finished episodes; evaluate when due (True if it did)."""
+        config = self.config
+        metrics = {_learner_key(k): float(v) for k, v in update.items()}
         for key, value in metrics.items():
             if key.startswith("losses/") and not math.isfinite(value):
                 raise _Diverged(self._divergence_message(key, value))
         self._window.add_metrics(metrics)
-        self._window.add_episodes(collector.episode_stats(), self.learners.trained_agents)
+        self._window.add_episodes(episodes, self.learners.trained_agents)
         self._window.steps += done
         if self.next_eval is not None and self.env_steps >= self.next_eval and config.eval_episodes > 0:
             self.evaluate()
@@ -525,18 +530,7 @@ class Trainer:
             raise MarlError(f"{config.trainer}: train_step took no env step (env step {self.env_steps})")
         self.env_steps += done
         bar.update(min(done, max(0, config.num_env_steps - bar.n)))
-        metrics = {_learner_key(k): float(v) for k, v in step.metrics.items()}
-        for key, value in metrics.items():
-            if key.startswith("losses/") and not math.isfinite(value):
-                raise _Diverged(self._divergence_message(key, value))
-        self._window.add_metrics(metrics)
-        self._window.add_episodes(step, self.learners.trained_agents)
-        self._window.steps += done
-        if self.next_eval is not None and self.env_steps >= self.next_eval and config.eval_episodes > 0:
-            self.evaluate()
-            self.next_eval = self._after(self.env_steps, config.eval_every)
-            return True
-        return False
+        return self._after_update(step.metrics, step, done)
 
     def _renumber(self, batch: Mapping[AgentID, Transitions]) -> dict[AgentID, Transitions]:
         """Episode ids made unique across segments: each collector numbers its episodes from 0 again."""
