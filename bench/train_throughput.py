@@ -4,7 +4,7 @@ All three in one run, one after the other, with one torch thread:
 
 * raw: mpe2 ``simple_spread_v3.parallel_env(N=3, max_cycles=25)`` stepped with uniform random
   actions (no learning): the ceiling.
-* marl: ``configs/train/ippo_simple_spread.yaml`` (one shared PPO policy, agent id appended,
+* marl: ``configs/train/ippo_simple_spread.yaml`` with 5 epochs and 64x64 set here (one shared PPO policy, agent id appended,
   8 env copies, 2400 agent transitions = 800 env steps per update, 5 epochs x 4 minibatches of 600,
   64x64 tanh MLPs), run by `marl.train.Trainer` with evaluation and checkpoints off.
 * RLlib 2.60, new API stack: PPO with one shared module for the three agents
@@ -64,8 +64,9 @@ def ours(steps: int, seed: int) -> dict:
     from marl.train import Trainer
 
     data = load_yaml(ROOT / "configs/train/ippo_simple_spread.yaml")
+    # The batch and network RLlib gets below (the preset itself trains with 10 epochs and 128x128).
     overrides = [f"num_env_steps={steps}", "eval_every=0", "eval_episodes=0", "checkpoint_every=0",
-                 "log_every=800", f"seed={seed}"]
+                 "log_every=800", f"seed={seed}", "learner_config.num_epochs=5", "learner_config.hidden_sizes=[64, 64]"]
     config = train_config_from_dict(apply_overrides(data, parse_overrides(overrides)))
     with tempfile.TemporaryDirectory() as directory:
         start = time.perf_counter()
