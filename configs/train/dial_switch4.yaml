@@ -4,9 +4,11 @@
 # Env steps: one training step = 32 episode slots x T = 10 days = 320 env steps (marl/ctde/dial.py),
 # so num_env_steps 16000000 = 50000 training steps; eval every 320000 = 1000 steps, 1000 sampled
 # test episodes (4^10 schedules are too many to enumerate at every evaluation).
-# Measured (seed 0 only, 15000 of the 50000 training steps, 19 min; bench/results/dial_dial4.json): normalised
-# test reward 0.87 at step 3000, 0.85-0.91 from 5000 on (0.906 once, at 9000, on 1000 episodes), 0.884 on
-# 10000 episodes at 15000 — the >= 0.90 target is not shown. `python bench/dial_switch.py train --which dial4 --train-steps 15000`.
+# Measured (seed 0 only; bench/results/dial_dial4_50k_seed0.json): 15000 steps with
+# `python bench/dial_switch.py train --which dial4 --train-steps 15000`, then `marl train --resume` to
+# 50000: normalised test reward 0.87 at step 3000, 0.85-0.91 to 15000, >= 0.90 from 20000 on except
+# two evaluations (mean 0.914 over 20000-50000, 1000 episodes each), 0.922 on 10000 episodes at
+# 50000 — the >= 0.90 target within 50k steps is met on this seed; seeds 1 and 2 were not run.
 train:
   game: switch_riddle?n=4
   trainer: dial
