@@ -120,3 +120,29 @@ def test_an_exploiter_before_the_main_agents_first_snapshot_plays_the_initial_me
     entry = league.step()
     assert entry["learners"]["exploiter"]["opponent"] == "p0-0000"
     assert "snapshot" not in entry["learners"]["main"]
+
+
+def test_cli_runs_resumes_and_reports_a_selfplay_league(tmp_path, capsys):
+    import json
+
+    import yaml
+
+    from marl.cli import main
+
+    config = tmp_path / "sp.yaml"
+    config.write_text(yaml.safe_dump({"selfplay": {
+        "game": "openspiel/tic_tac_toe", "learner": "ppo",
+        "learner_config": {"rollout_steps": 128, "minibatch_size": 64, "num_epochs": 1},
+        "learners": [{"id": "main", "role": "main_agent"}], "rounds": 1, "steps_per_round": 200, "num_envs": 2,
+        "eval_episodes": 2, "uniform_eval_episodes": 2, "snapshot": {"step_budget": 200}}}))
+    out = tmp_path / "league"
+    assert main(["league", "run", str(config), "--out", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["round"] == 1
+    assert main(["league", "resume", str(out), "--generations", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["round"] == 2
+    assert main(["league", "status", str(out)]) == 0
+    assert "round 2/2" in capsys.readouterr().out
+    assert main(["league", "report", str(out), "--json"]) == 0
+    files = {p.split("/")[-1] for p in json.loads(capsys.readouterr().out)["files"]}
+    assert files == {"win_rate_vs_uniform.png", "elo.png", "snapshot_elo.png", "payoff_heatmap.png", "report.md"}
+    assert "| 2 | main |" in (out / "report" / "report.md").read_text()
