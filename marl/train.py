@@ -484,6 +484,8 @@ class Trainer:
                 self._collector.close()
                 self._collector = None
         summary = self._summary("finished", None)
+        if hasattr(self.learners, "describe_protocol"):  # DIAL / RIAL: the learned protocol in words
+            summary["protocol"] = self.learners.describe_protocol()
         atomic_write_text(self.out / SUMMARY_FILE, json.dumps(_clean(summary), indent=2) + "\n")
         return summary
 

@@ -72,6 +72,12 @@ def _summary_text(summary: dict[str, Any]) -> str:
     if rows:
         lines.append(f"evaluation at env step {summary['eval_env_steps']} ({summary['eval_opponent']} opponents):")
         lines.append(table(["agent", "metric", "value"], rows))
+    extra = [(key.split("/", 1)[1], value) for key, value in sorted(evaluation.items())
+             if key.count("/") == 1 and key not in ("eval/mean_return", "eval/mean_length")]
+    if extra:  # run-wide evaluation figures of joint trainers (DIAL's normalised reward, say)
+        lines.append("evaluation: " + ", ".join(f"{name} {value:.4g}" for name, value in extra))
+    if summary.get("protocol"):
+        lines.append(summary["protocol"])
     lines.append(f"run directory: {summary['out']}")
     return "\n".join(lines)
 

@@ -197,3 +197,15 @@ def test_bad_files_and_arguments_are_one_line_and_exit_2(tmp_path: Path, capsys:
 def test_usage_errors_are_argparse_one_liners(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run(capsys, "train", "--no-such-flag")
     assert code == 2 and err.count("\n") == 1 and "unrecognized arguments" in err
+
+
+def test_a_dial_run_reports_its_normalised_reward_and_protocol(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    preset = Path(__file__).resolve().parents[2] / "configs" / "train" / "dial_switch3.yaml"
+    out = tmp_path / "dial"
+    code, stdout, err = run(capsys, "train", str(preset), "--out", str(out), "--set", "num_env_steps=960",
+                            "--set", "eval_every=960", "--set", "eval_episodes=10")
+    assert code == 0, err
+    assert "evaluation: " in stdout and "normalized_return" in stdout
+    assert "test-time protocol, n = 3" in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["protocol"].startswith("DIAL test-time protocol") and 0.0 <= summary["eval"]["eval/normalized_return"] <= 1.0
