@@ -8,7 +8,10 @@
 # `python bench/dial_switch.py train --which dial4 --train-steps 15000`, then `marl train --resume` to
 # 50000: normalised test reward 0.87 at step 3000, 0.85-0.91 to 15000, >= 0.90 from 20000 on except
 # two evaluations (mean 0.914 over 20000-50000, 1000 episodes each), 0.922 on 10000 episodes at
-# 50000 — the >= 0.90 target within 50k steps is met on this seed; seeds 1 and 2 were not run.
+# 50000. Seeds 1 and 2, 25000 steps each (bench/results/dial_dial4_seeds12.json; 2000-episode
+# evaluations every 5000 steps): seed 1 0.833, 0.909, 0.904, 0.917, then 0.879 on 10000 episodes at
+# 25000; seed 2 0.908, 0.929, 0.927, 0.944, 0.926 (10000 episodes at 25000). Every seed reaches
+# >= 0.90 within 50k steps; seed 1 dips below it again at 25k.
 train:
   game: switch_riddle?n=4
   trainer: dial
