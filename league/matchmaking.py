@@ -54,6 +54,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from games.io import json_safe
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
 from league.payoffs import PayoffTable
 from league.population import Member, Population
@@ -692,7 +693,7 @@ class Matchmaker:
         """JSON-ready state: format, RNG state, learners (for checking), last snapshot steps, snapshot counts."""
         return {
             "format": MATCHMAKER_FORMAT,
-            "rng_state": _jsonable(self.rng.bit_generator.state),
+            "rng_state": json_safe(self.rng.bit_generator.state),
             "learners": [asdict(l) for l in self.learners.values()],
             "last_snapshot_step": dict(self.last_snapshot_step),
             "snapshots": dict(self.snapshots),
@@ -720,15 +721,3 @@ class Matchmaker:
 
 
 RoleSchedule = Matchmaker
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value

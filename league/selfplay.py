@@ -42,6 +42,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from games.io import json_safe
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
 from league.matchmaking import (
     FICTITIOUS_SELF_PLAY,
@@ -55,7 +56,6 @@ from league.matchmaking import (
     PrioritizedFictitiousSelfPlay,
     SnapshotRule,
     WinRates,
-    _jsonable,
     snapshot_info,
 )
 from league.matchmaking import Learner as LeagueLearner
@@ -529,7 +529,7 @@ class SelfPlayLeague:
             "learner_steps": self.learner_steps,
             "resets": self.resets,
             "segments": self.segments,
-            "rng": _jsonable(self.rng.bit_generator.state),
+            "rng": json_safe(self.rng.bit_generator.state),
             "matchmaker": self.matchmaker.state_dict(),
             "populations": [{"index": p.index, "seats": list(p.seats),
                              "members": [{**m.metadata(), "policy": m.policy} for m in p]} for p in self.populations],

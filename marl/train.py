@@ -63,7 +63,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from games.io import atomic_write_text
+from games.io import atomic_write_text, json_safe
 from marl.buffers import EPISODE_ID
 from marl.config import TrainConfig, apply_overrides, dump_train_config, load_yaml_text, parse_overrides
 from marl.config import train_config_from_dict, train_config_to_dict
@@ -100,19 +100,6 @@ def make_game(game_id: str, options: Mapping[str, Any]) -> Any:
 
 def _seed_int(*entropy: int) -> int:
     return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
-
-
-def _clean(value: Any) -> Any:
-    """JSON-safe: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, Mapping):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 # --- the run's joint learner ---------------------------------------------------------------------
@@ -473,7 +460,7 @@ class Trainer:
                 self._checkpoint(metrics_file)
         except _Diverged as diverged:
             summary = self._summary("diverged", str(diverged))
-            atomic_write_text(self.out / SUMMARY_FILE, json.dumps(_clean(summary), indent=2) + "\n")
+            atomic_write_text(self.out / SUMMARY_FILE, json.dumps(json_safe(summary), indent=2) + "\n")
             raise MarlError(str(diverged)) from None
         finally:
             bar.close()
@@ -486,7 +473,7 @@ class Trainer:
         summary = self._summary("finished", None)
         if hasattr(self.learners, "describe_protocol"):  # DIAL / RIAL: the learned protocol in words
             summary["protocol"] = self.learners.describe_protocol()
-        atomic_write_text(self.out / SUMMARY_FILE, json.dumps(_clean(summary), indent=2) + "\n")
+        atomic_write_text(self.out / SUMMARY_FILE, json.dumps(json_safe(summary), indent=2) + "\n")
         return summary
 
     def _iteration(self, bar: Any) -> bool:
@@ -624,7 +611,7 @@ class Trainer:
         if evaluated:
             row.update(self.last_eval)
         # One write per row: a kill leaves at most a partial last line, which resume cuts away.
-        file.write((json.dumps(_clean(row)) + "\n").encode("utf-8"))
+        file.write((json.dumps(json_safe(row)) + "\n").encode("utf-8"))
         file.flush()
         if writer is not None:
             for key, value in row.items():
@@ -664,7 +651,7 @@ class Trainer:
             "segment": self.segment + 1,
             "wall_time": self.wall_time,
             "metrics_bytes": self.metrics_bytes,
-            "last_eval": _clean(self.last_eval),
+            "last_eval": json_safe(self.last_eval),
             "last_eval_step": self.last_eval_step,
             "learners": dict(self.learner_names),
             "config_yaml": dump_train_config(self.config),

@@ -3,32 +3,16 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from typing import Any, Sequence
 
-
-def _clean(value: Any) -> Any:
-    """Make numpy scalars/arrays and non-finite floats JSON-safe."""
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
-    if isinstance(value, np.generic):
-        return _clean(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+from games.io import json_safe
 
 
 def emit(document: dict[str, Any], text: str, as_json: bool) -> None:
     """Print `document` as JSON when `as_json`, else the human-readable `text`."""
     if as_json:
-        sys.stdout.write(json.dumps(_clean(document), indent=2) + "\n")
+        sys.stdout.write(json.dumps(json_safe(document), indent=2) + "\n")
     else:
         sys.stdout.write(text.rstrip("\n") + "\n")
 
