@@ -56,8 +56,12 @@ def vs_mcts_bot(learner, games: int, seed: int) -> dict[str, int]:
     return tally
 
 
-def run_seed(seed: int, minutes: float, eval_minutes: float, eval_games: int, final_games: int) -> dict:
-    """Train the preset with `seed` for `minutes`; the curve against the bot."""
+def run_seed(seed: int, minutes: float, eval_minutes: float, eval_games: int, final_games: int,
+             on_point=None) -> dict:
+    """Train the preset with `seed` for `minutes`; the curve against the bot.
+
+    `on_point(curve)` is called after every evaluation, so a long run leaves its curve on disk
+    even if it is stopped before the end."""
     data = yaml.safe_load(PRESET.read_text())
     data["train"]["seed"] = seed
     config = train_config_from_dict(data)
@@ -76,6 +80,8 @@ def run_seed(seed: int, minutes: float, eval_minutes: float, eval_games: int, fi
                      "win_rate_vs_random": random_eval["eval/win_rate_vs_random"]}
             curve.append(point)
             print(json.dumps(point), flush=True)
+            if on_point is not None:
+                on_point(seed, curve)
             next_eval += eval_minutes * 60
             if train_seconds >= minutes * 60:
                 break
@@ -122,8 +128,14 @@ def main() -> None:
     parser.add_argument("--final-games", type=int, default=40)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    results = [run_seed(s, args.minutes, args.eval_minutes, args.eval_games, args.final_games) for s in args.seeds]
     command = "/tmp/marl_heavy .venv/bin/python " + " ".join(["bench/alphazero_connect_four.py", *sys.argv[1:]])
+
+    def partial(seed: int, curve: list[dict]) -> None:
+        write_results("alphazero_connect_four_partial", command, args.seeds,
+                      {"preset": PRESET.name, "seed": seed, "minutes_planned": args.minutes, "curve": curve})
+
+    results = [run_seed(s, args.minutes, args.eval_minutes, args.eval_games, args.final_games, partial)
+               for s in args.seeds]
     path = write_results("alphazero_connect_four", command, args.seeds,
                          {"preset": PRESET.name, "opponent": f"pyspiel.MCTSBot(uct_c=2, {BOT_SIMULATIONS} simulations, random rollouts, solve)",
                           "target": ">= 0.8 wins within 2 h of training", "runs": results})

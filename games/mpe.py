@@ -2,7 +2,8 @@
 
 `MPE_SCENARIOS` describes each scenario (its constructor options and defaults, the number of
 agents they give, and the payoff structure) and is what `games.catalog` registers as
-``mpe/<name>``. `make_mpe` builds the mpe2 ``parallel_env`` of a scenario.
+``mpe/<name>``. `make_mpe` builds a scenario's parallel env: mpe2's raw scenario behind
+`games.mpe_parallel.MPEParallelEnv` (mpe2's ``parallel_env`` without PettingZoo's wrappers).
 
 mpe2 is imported only inside `make_mpe`: the registry imports this module to list games, and
 listing must not pay for pygame and the physics engine.
@@ -167,7 +168,9 @@ def make_mpe(name: str, options: dict[str, Any]) -> Any:
         raise UnknownGameError(f"unknown MPE scenario {name!r} (valid: {valid})")
     kwargs = _checked_options(name, options)
     module = importlib.import_module(_MODULES[name])
-    return module.parallel_env(render_mode=None, **kwargs)
+    from games.mpe_parallel import MPEParallelEnv
+
+    return MPEParallelEnv(module.raw_env(render_mode=None, **kwargs))
 
 
 def _checked_options(name: str, options: dict[str, Any]) -> dict[str, Any]:
