@@ -30,6 +30,30 @@ seat; connect four) and a team game (``sides: {adversary: [...], agent: [...]}``
 per side, each learner controls one side with parameters shared by the side's agents and its
 agent-id one-hot appended; simple_tag). In team games the opponents come from the other side's
 population, so only the pool-"league" roles (fictitious or prioritised fictitious self-play) apply.
+
+Per-learner algorithms. Every learner is built from ``selfplay.learner`` / ``selfplay.learner_config``
+unless its entry of ``selfplay.learners`` names its own ``learner`` / ``learner_config`` (a learner
+that names another algorithm but no config gets that algorithm's defaults). Besides the per-agent
+learners of `marl.learners.registry`, a learner may be ``alphazero`` (seed A13.217,
+`marl.learners.alphazero`), a search learner of symmetric two-player OpenSpiel games:
+
+- Training. AlphaZero learns by self-play with PUCT search, so it spends its ``steps_per_round``
+  on its own `AlphaZero.train_step`s (self-play moves, both sides its best network). The
+  matchmaker still draws its opponent every round (recorded in the history, advancing the
+  matchmaker's state as for any learner), but that opponent is not used for its training: it
+  meets the population only in its payoff entries, its vs-uniform evaluation and its snapshot rule
+  (which reads the payoff table like every learner's). A per-agent learner that draws a search
+  member as its opponent trains against that member's policy head (the collector hands policies
+  observations, not states; `_head_for_player`).
+- Members. A snapshot freezes its best network (``members/<id>.pt`` holds only those weights);
+  the member plays with greedy search (``eval_simulations``) from the game state. The trainer
+  itself — both networks, Adam's state, the replay and its counters, from which AlphaZero derives
+  every random choice — is part of ``league.pt``, so a resumed league continues exactly.
+- Matches. A game with a search member on either side is played on the registry env itself
+  (`_play_with_search`): a search policy acts with ``act_state`` on the env's pyspiel state, any
+  other policy on the observation and action mask the env gives its player, which is exactly what
+  it trained on (`marl.play.split_observation`, as in `marl.play.play_episodes`). Matches without
+  a search member use the vectorised collector as before.
 """
 
 from __future__ import annotations
@@ -38,7 +62,7 @@ import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -66,15 +90,34 @@ STATE_FILE = "league.pt"
 CONFIG_FILE = "config.yaml"
 _KIND = "marl-selfplay-league"
 _SEGMENT_BITS = 32
+# Learners that are joint trainers of marl.ctde.registry playing their own games with search (A13.217).
+SEARCH_LEARNERS = ("alphazero",)
+
+
+@runtime_checkable
+class SearchPolicy(Protocol):
+    """A policy that decides from the game state itself (`marl.learners.alphazero.AlphaZeroPolicy`)."""
+
+    def act_state(self, state: Any, rng: np.random.Generator) -> int:
+        """The action a search from `state` (a pyspiel state) chooses."""
+        ...
 
 
 @dataclass
 class LearnerSpec:
-    """One learning agent of the league: its id, its role and (team games) the side it plays."""
+    """One learning agent of the league: its id, its role, (team games) the side it plays, its own algorithm.
+
+    `learner` / `learner_config` replace the league's ``selfplay.learner`` / ``selfplay.learner_config``
+    for this learner (None: the league's; a learner that names another algorithm than the league's
+    but no `learner_config` gets that algorithm's defaults). ``learner: alphazero`` makes it a
+    search learner (module docstring).
+    """
 
     id: str
     role: str = "self_play"
     side: str | None = None
+    learner: str | None = None
+    learner_config: dict[str, Any] | None = None
 
 
 @dataclass
@@ -117,15 +160,46 @@ def is_selfplay_config(data: Any) -> bool:
     return isinstance(data, Mapping) and "selfplay" in data
 
 
+def learner_choice(config: SelfPlayConfig, spec: LearnerSpec) -> tuple[str, dict[str, Any]]:
+    """The algorithm and config overrides of one league learner: its own where given, else the league's."""
+    name = spec.learner if spec.learner is not None else config.learner
+    if spec.learner_config is not None:
+        return name, dict(spec.learner_config)
+    return name, dict(config.learner_config) if name == config.learner else {}
+
+
+def _check_learner(name: str, overrides: dict[str, Any], key_path: str) -> None:
+    """Validate an algorithm name and its overrides (per-agent learner or search learner); ConfigError names the key."""
+    import difflib
+
+    from marl.config import from_dict
+    from marl.errors import ConfigError
+    from marl.learners.registry import learner_config, learner_names
+
+    if name in SEARCH_LEARNERS:
+        from marl.learners.alphazero import AlphaZeroConfig
+
+        from_dict(AlphaZeroConfig, overrides, f"{key_path}.learner_config")
+        return
+    choices = [*learner_names(), *SEARCH_LEARNERS]
+    if name not in choices:
+        close = difflib.get_close_matches(name, choices, n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"{key_path}.learner: unknown learner {name!r} (choose from {', '.join(choices)}){hint}")
+    learner_config(name, overrides, key_path)
+
+
 def config_from_dict(data: Any) -> SelfPlayConfig:
     """A validated SelfPlayConfig (errors name the key path, as LeagueConfigError)."""
     from marl.config import from_dict
     from marl.errors import ConfigError
-    from marl.learners.registry import learner_config
 
     try:
         config = from_dict(SelfPlayFile, data, "").selfplay
-        learner_config(config.learner, config.learner_config, "selfplay")
+        _check_learner(config.learner, config.learner_config, "selfplay")
+        for index, spec in enumerate(config.learners):
+            if spec.learner is not None or spec.learner_config is not None:
+                _check_learner(*learner_choice(config, spec), f"selfplay.learners[{index}]")
     except ConfigError as error:
         raise LeagueConfigError(str(error)) from None
     ids = [spec.id for spec in config.learners]
@@ -134,6 +208,11 @@ def config_from_dict(data: Any) -> SelfPlayConfig:
     for index, spec in enumerate(config.learners):
         LeagueLearner(spec.id, spec.role)  # checks the role
         where = f"selfplay.learners[{index}]"
+        name, _ = learner_choice(config, spec)
+        if name in SEARCH_LEARNERS and config.sides is not None:
+            key = f"{where}.learner" if spec.learner is not None else "selfplay.learner"
+            raise LeagueConfigError(f"{key}: {name} plays both seats of a symmetric two-player game; "
+                                    "a team league (selfplay.sides) cannot train it")
         if config.sides is None and spec.side is not None:
             raise LeagueConfigError(f"{where}.side: only team games (selfplay.sides) have sides")
         if config.sides is not None:
@@ -156,7 +235,11 @@ def dump_config(config: SelfPlayConfig) -> str:
 
     from marl.config import to_dict
 
-    return yaml.safe_dump({"selfplay": to_dict(config)}, sort_keys=False)
+    data = to_dict(config)
+    # Unset per-learner overrides are left out, so a league without them stores its config as before.
+    data["learners"] = [{k: v for k, v in spec.items() if not (k in ("learner", "learner_config") and v is None)}
+                        for spec in data["learners"]]
+    return yaml.safe_dump({"selfplay": data}, sort_keys=False)
 
 
 def _strategy(role: str, rule: SnapshotRule) -> Any:
@@ -186,6 +269,7 @@ class SelfPlayLeague:
             probe = games.make(bare, **self.game_options)
         except GameError as error:
             raise LeagueConfigError(f"selfplay.game: {error}") from None
+        self.game_kind = games.spec(bare).kind
         self.agents = list(probe.possible_agents)
         self.observation_spaces = {a: probe.observation_space(a) for a in self.agents}
         self.action_spaces = {a: probe.action_space(a) for a in self.agents}
@@ -217,6 +301,7 @@ class SelfPlayLeague:
         self.matchmaker = Matchmaker(specs, np.random.default_rng([config.seed, 1]),
                                      {s.id: _strategy(s.role, rule) for s in config.learners})
         self.learner_side = {s.id: (s.side if s.side is not None else "both") for s in config.learners}
+        self.algorithms = {s.id: learner_choice(config, s) for s in config.learners}
         self.learners = {s.id: self._new_learner(s.id, 0) for s in config.learners}
         self.learner_steps = {s.id: 0 for s in config.learners}
         self.resets = {s.id: 0 for s in config.learners}
@@ -246,14 +331,64 @@ class SelfPlayLeague:
         space = _flat_obs_space(self.observation_spaces[first], len(agents)) if append else self.observation_spaces[first]
         return space, self.action_spaces[first], append
 
+    def is_search(self, learner_id: str) -> bool:
+        """Whether the learner is a search learner (AlphaZero: trains on its own games, plays from states)."""
+        return self.algorithms[learner_id][0] in SEARCH_LEARNERS
+
     def _new_learner(self, learner_id: str, generation: int) -> Any:
         from marl.learners.registry import build_learner
 
-        side = self.learner_side[learner_id]
-        obs_space, act_space, _ = self._side_space(side)
+        name, overrides = self.algorithms[learner_id]
         seed = int(np.random.SeedSequence([self.config.seed, 7, len(learner_id), generation,
                                            *map(ord, learner_id)]).generate_state(1)[0])
-        return build_learner(self.config.learner, self.config.learner_config, obs_space, act_space, seed, "selfplay")
+        if name in SEARCH_LEARNERS:
+            return self._new_search_learner(learner_id, name, overrides, seed)
+        side = self.learner_side[learner_id]
+        obs_space, act_space, _ = self._side_space(side)
+        return build_learner(name, overrides, obs_space, act_space, seed, "selfplay")
+
+    def _new_search_learner(self, learner_id: str, name: str, overrides: dict[str, Any], seed: int) -> Any:
+        """A joint trainer of marl.ctde.registry (AlphaZero) for the league's game, built as `marl train` builds it."""
+        import functools
+
+        from marl.core import GameHandle
+        from marl.ctde.registry import build_trainer
+        from marl.errors import ConfigError
+        from marl.train import make_game
+
+        index = [s.id for s in self.config.learners].index(learner_id)
+        where = f"selfplay.learners[{index}].learner"
+        handle = GameHandle(self.game_id, dict(self.game_options), functools.partial(make_game, self.game_id, self.game_options),
+                            tuple(self.agents), dict(self.observation_spaces), dict(self.action_spaces), self.game_kind)
+        try:
+            return build_trainer(name, overrides, handle, seed, "selfplay")
+        except ConfigError as error:  # e.g. not an OpenSpiel game, not two-player zero-sum
+            raise LeagueConfigError(f"{where}: {str(error).removeprefix('train.trainer: ')}") from None
+
+    def greedy_policy(self, learner_id: str) -> Any:
+        """The learner's current test-time policy (AlphaZero: greedy search with ``eval_simulations``)."""
+        learner = self.learners[learner_id]
+        if self.is_search(learner_id):
+            # Searching from the state, the player-0 policy serves either seat (the mover is read off the state).
+            return learner.policies(explore=False)[self.agents[0]]
+        return learner.policy(explore=False)
+
+    def _search_member(self, learner_id: str, weights: Mapping[str, Any]) -> Any:
+        """A frozen AlphaZero network as a member: greedy search with its learner's ``eval_simulations``."""
+        import torch
+
+        from marl.learners.alphazero import AlphaZeroPolicy, PolicyValueNet
+
+        trainer = self.learners[learner_id]
+        config = trainer.config
+        with torch.random.fork_rng(devices=[]):  # building the module must not move the global torch RNG
+            net = PolicyValueNet(trainer.input_size, trainer.num_actions, config.hidden_sizes)
+        try:
+            net.load_state_dict(dict(weights))
+        except RuntimeError as error:
+            raise LeagueStateError(f"member network of {learner_id} does not fit its config ({error})") from None
+        return AlphaZeroPolicy(trainer.game, net, 0, config.search_config(config.eval_simulations), explore=False,
+                               temperature=config.temperature)
 
     def _side_policies(self, side: str, policy: Any) -> dict[str, Any]:
         """A side's policy for each of its agents (id-appended when the side shares parameters)."""
@@ -280,9 +415,13 @@ class SelfPlayLeague:
             if self.out is None:
                 raise LeagueError(f"member {member.id} has no file: the league has no directory")
             tensors, _ = load_checkpoint(self.out / member.policy["file"])
-            learner = self._new_learner(str(member.info.get("learner")), 0)
-            learner.load_state_dict(tensors["learner"])
-            policy = learner.policy(explore=False)
+            owner = str(member.info.get("learner"))
+            if owner in self.algorithms and self.is_search(owner):
+                policy = self._search_member(owner, tensors["network"])
+            else:
+                learner = self._new_learner(owner, 0)
+                learner.load_state_dict(tensors["learner"])
+                policy = learner.policy(explore=False)
         self._policy_cache[member.id] = policy
         return policy
 
@@ -313,6 +452,8 @@ class SelfPlayLeague:
 
     def play(self, first: Any, second: Any, episodes: int, seed: int, swap: bool = False) -> np.ndarray:
         """Returns [episodes, 2] of payoff seats 0 and 1 with `first` in seat 0 (`swap`: agents' seats exchanged)."""
+        if isinstance(first, SearchPolicy) or isinstance(second, SearchPolicy):
+            return self._play_with_search(first, second, episodes, seed, swap)
         collector = self._collector(seed)
         try:
             collector.collect_episodes(self._play_table(first, second, swap), episodes)
@@ -321,8 +462,84 @@ class SelfPlayLeague:
             collector.close()
         return np.stack([self._side_return(stats, 0, swap), self._side_return(stats, 1, swap)], axis=1)
 
+    def _play_with_search(self, first: Any, second: Any, episodes: int, seed: int, swap: bool) -> np.ndarray:
+        """`play` with a search policy on a side: whole games on one registry env, one move at a time.
+
+        A search policy (`SearchPolicy`) chooses with ``act_state`` on the env's pyspiel state, so an
+        AlphaZero member plays with its search (A13.217), not with its policy head alone; any other
+        policy acts on the observation and action mask the env gives its player
+        (`marl.play.split_observation`), the inputs it trained on through the collector. Episode k
+        resets the env with ``seed + k``; every action draws from one generator seeded with `seed`.
+        Returns are summed from ``env.last()`` as in `marl.play.play_episodes`.
+        """
+        from marl.play import split_observation
+        from marl.train import make_game
+
+        table = self._play_table(first, second, swap)
+        env = make_game(self.game_id, self.game_options)
+        rng = np.random.default_rng(seed)
+        out = np.zeros((episodes, 2), dtype=np.float64)
+        try:
+            if not hasattr(env, "agent_iter") or not hasattr(env, "state"):
+                raise LeagueError(f"{self.config.game}: a search member needs a turn-based OpenSpiel env (its state to search from)")
+            for episode in range(episodes):
+                env.reset(seed=seed + episode)
+                totals = {agent: 0.0 for agent in self.agents}
+                for agent in env.agent_iter():
+                    observation, reward, termination, truncation, info = env.last()
+                    totals[agent] += float(reward)
+                    if termination or truncation:
+                        env.step(None)
+                        continue
+                    policy = table[agent]
+                    if isinstance(policy, SearchPolicy):
+                        action = int(policy.act_state(env.state, rng))
+                    else:
+                        obs, mask = split_observation(observation, info)
+                        batch_mask = None if mask is None else np.asarray(mask)[None]
+                        action = int(np.asarray(policy.act(np.asarray(obs)[None], batch_mask, rng=rng))[0])
+                    env.step(action)
+                out[episode] = [totals[self.agents[int(swap)]], totals[self.agents[1 - int(swap)]]]
+        finally:
+            env.close()
+        return out
+
+    def _train_search(self, learner_id: str) -> dict[str, float]:
+        """``steps_per_round`` self-play moves of a search learner through its own `train_step`s (A13.217).
+
+        AlphaZero learns from games against itself with search; the matchmaker's opponent takes
+        no part (module docstring). The last train step may take up to one game's moves more.
+        """
+        trainer = self.learners[learner_id]
+        metrics: dict[str, list[float]] = {}
+        done = 0
+        while done < self.config.steps_per_round:
+            result = trainer.train_step(self.config.steps_per_round - done)
+            done += int(result.env_steps)
+            for key, value in result.metrics.items():
+                metrics.setdefault(key, []).append(float(value))
+        self.learner_steps[learner_id] += done
+        return {k: float(np.mean(v)) for k, v in metrics.items()}
+
+    def _head_for_player(self, policy: Any, player: int) -> Any:
+        """A search member as the collector meets it: its network's policy head for OpenSpiel player `player`.
+
+        The vectorised collector hands policies observations, not states, so a learner training
+        against a search member meets its policy head alone (its payoff entries and evaluations
+        play its search, `_play_with_search`); the head's input includes the player to move.
+        """
+        if not isinstance(policy, SearchPolicy) or getattr(policy, "player", player) == player:
+            return policy
+        from marl.learners.alphazero import AlphaZeroPolicy
+
+        return AlphaZeroPolicy(policy.game, policy.net, player, policy.search_config, explore=policy.explore,
+                               temperature=policy.temperature)
+
     def _train(self, learner_id: str, opponent: Any) -> dict[str, float]:
-        """``steps_per_round`` env steps of the learner against `opponent`, half in each seat (symmetric games)."""
+        """``steps_per_round`` env steps of the learner against `opponent`, half in each seat (symmetric games).
+
+        A search opponent plays with its policy head here (`_head_for_player`).
+        """
         learner = self.learners[learner_id]
         side = self.learner_side[learner_id]
         seats = [0, 1] if self.config.sides is None else [self.sides.index(side)]
@@ -335,9 +552,10 @@ class SelfPlayLeague:
             try:
                 done = 0
                 mine = learner.policy(explore=True)
+                against = self._head_for_player(opponent, 1 - seat) if self.config.sides is None else opponent
                 while done < steps:
                     if self.config.sides is None:
-                        table = {self.agents[seat]: mine, self.agents[1 - seat]: opponent}
+                        table = {self.agents[seat]: mine, self.agents[1 - seat]: against}
                         trained = [self.agents[seat]]
                     else:
                         other = self.sides[1 - seat]
@@ -427,8 +645,11 @@ class SelfPlayLeague:
             candidates = self._candidates(learner_id)
             rates = self._win_rates()
             match = self.matchmaker.next_matches(candidates, rates, [learner_id])[0]
-            opponent = self.member_policy(next(m for m in candidates if m.id == match.opponent))
-            metrics = self._train(learner_id, opponent)
+            if self.is_search(learner_id):
+                metrics = self._train_search(learner_id)  # its own self-play games; the opponent is not used
+            else:
+                opponent = self.member_policy(next(m for m in candidates if m.id == match.opponent))
+                metrics = self._train(learner_id, opponent)
             record = {"opponent": match.opponent, "branch": match.branch, "steps": self.learner_steps[learner_id],
                       "metrics": metrics}
             if self.config.uniform_eval_episodes > 0:
@@ -454,7 +675,7 @@ class SelfPlayLeague:
         from marl.core import UniformRandomPolicy
 
         side = self.learner_side[learner_id]
-        greedy = self.learners[learner_id].policy(explore=False)
+        greedy = self.greedy_policy(learner_id)
         half = max(1, self.config.uniform_eval_episodes // 2)
         wins, returns = [], []
         if self.config.sides is None:
@@ -484,12 +705,16 @@ class SelfPlayLeague:
         relative = f"members/{member_id}.pt"
         learner = self.learners[learner_id]
         if self.out is not None:
-            save_checkpoint(self.out / relative, {"learner": learner.state_dict()},
+            if self.is_search(learner_id):  # the frozen best network only; the trainer's state is in league.pt
+                frozen = {"network": {k: v.detach().clone() for k, v in learner.best.state_dict().items()}}
+            else:
+                frozen = {"learner": learner.state_dict()}
+            save_checkpoint(self.out / relative, frozen,
                             {"kind": "marl-selfplay-member", "member": member_id, "learner": learner_id})
         spec = next(s for s in self.config.learners if s.id == learner_id)
         info = {**snapshot_info(LeagueLearner(spec.id, spec.role)), "steps": self.learner_steps[learner_id]}
         if self.out is None:  # in-memory leagues keep the frozen policy object itself
-            self._policy_cache[member_id] = learner.policy(explore=False)
+            self._policy_cache[member_id] = self.greedy_policy(learner_id)
         return self._add_member(population, spec.role, {"file": relative}, info)
 
     def _elo(self) -> dict[str, float] | None:
@@ -597,10 +822,12 @@ class SelfPlayLeague:
     def summary(self) -> dict[str, Any]:
         """JSON-ready: game, rounds, learners' last results, population sizes, Elo."""
         last = self.history[-1] if self.history else {}
+        names = list(dict.fromkeys(name for name, _ in self.algorithms.values()))
         return {
             "kind": "selfplay",
             "game": self.config.game,
-            "learner": self.config.learner,
+            "learner": self.config.learner if names == [self.config.learner] else ", ".join(names),
+            "algorithms": {lid: name for lid, (name, _) in self.algorithms.items()},
             "roles": {s.id: s.role for s in self.config.learners},
             "round": self.round,
             "rounds": self.config.rounds,
