@@ -30,6 +30,11 @@ agent to act). Agents mapped to the same Policy object form a group, and each gr
 `marl.independent.AgentIdPolicy` around the same inner policy form one group too (the agent-id
 one-hot is appended per row), so parameter sharing costs one call.
 
+Memory. A `marl.core.RecurrentPolicy` gets, per row, the state it returned for that agent at
+its previous move in the same episode (None at the first move): the collector keeps one state
+per (copy, agent), empties it when the copy begins an episode, and keeps it across `collect`
+calls, also when the policy object changes (a learner's new weights) mid-episode.
+
 Seeding. Episode j of copy k resets with a seed drawn from ``SeedSequence([seed, k, j])`` and
 all actions come from one generator seeded from `seed`, so the same seed gives the same data.
 """
@@ -43,7 +48,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import AECEnv, ParallelEnv
 
-from marl.core import AgentID, Policy, Transitions, policy_table
+from marl.core import AgentID, Policy, RecurrentPolicy, Transitions, policy_table
 from marl.errors import ConfigError, MarlError
 from marl.independent import AgentIdPolicy, append_agent_ids
 from marl.play import EpisodeStats, split_observation
@@ -90,12 +95,13 @@ class _Store:
 class _Group:
     """Agents whose policies are batched into one call: the shared policy, and agent-id rows if wrapped."""
 
-    __slots__ = ("policy", "num_agents", "agent_index")
+    __slots__ = ("policy", "num_agents", "agent_index", "recurrent")
 
     def __init__(self, policy: Policy, num_agents: int | None) -> None:
         self.policy = policy
         self.num_agents = num_agents
         self.agent_index: dict[AgentID, int] = {}
+        self.recurrent = isinstance(policy, RecurrentPolicy)
 
 
 class VectorCollector:
@@ -133,6 +139,8 @@ class VectorCollector:
         self._step = [0] * K  # env steps (parallel) or moves (AEC) in the current episode
         self._returns: list[dict[AgentID, float]] = [{} for _ in range(K)]
         self._pending: list[dict[AgentID, _Pending]] = [{} for _ in range(K)]
+        # Recurrent policies' memory, per copy and agent; emptied when the copy begins an episode.
+        self._memory: list[dict[AgentID, Any]] = [{} for _ in range(K)]
         # Parallel: each live agent's current (obs, mask). AEC: the agent to move and its (obs, mask).
         self._current: list[dict[AgentID, tuple[Any, np.ndarray | None]]] = [{} for _ in range(K)]
         self._selected: list[tuple[AgentID, Any, np.ndarray | None] | None] = [None] * K
@@ -246,7 +254,16 @@ class VectorCollector:
             if group.num_agents is not None:
                 indices = np.fromiter((group.agent_index[rows[i][1]] for i in members), dtype=np.int64, count=len(members))
                 obs = append_agent_ids(obs, indices, group.num_agents)
-            actions = np.asarray(group.policy.act(obs, mask, rng=self._rng))
+            if group.recurrent:
+                states = [self._memory[rows[i][0]].get(rows[i][1]) for i in members]
+                actions, states = group.policy.act_recurrent(obs, mask, states, rng=self._rng)
+                if len(states) != len(members):
+                    raise MarlError(f"policy {type(group.policy).__name__} returned {len(states)} states for {len(members)} rows")
+                for i, state in zip(members, states):
+                    self._memory[rows[i][0]][rows[i][1]] = state
+                actions = np.asarray(actions)
+            else:
+                actions = np.asarray(group.policy.act(obs, mask, rng=self._rng))
             if actions.ndim == 0 or len(actions) != len(members):
                 raise MarlError(
                     f"policy {type(group.policy).__name__} returned {actions.shape} actions for {len(members)} observations"
@@ -284,6 +301,7 @@ class VectorCollector:
         self._step[k] = 0
         self._returns[k] = {}
         self._pending[k] = {}
+        self._memory[k] = {}
         self._current[k] = {}
         self._selected[k] = None
         env = self.envs[k]

@@ -27,6 +27,22 @@ class Policy(Protocol):
 
 
 @runtime_checkable
+class RecurrentPolicy(Policy, Protocol):
+    """A policy with memory (e.g. a recurrent Q-network): the caller keeps one state per (episode, agent).
+
+    `marl.collector.VectorCollector` hands every row the state its policy returned for that agent
+    at the previous step of the same episode, and None at an episode's first move, so the memory
+    restarts with every episode and survives a change of policy object (new weights) mid-episode.
+    """
+
+    def act_recurrent(
+        self, obs: np.ndarray, legal_mask: np.ndarray | None, states: list[Any], *, rng: np.random.Generator
+    ) -> tuple[np.ndarray, list[Any]]:
+        """Actions for a batch `[B, ...]` and each row's next state (`states[i]` None: an episode's first move)."""
+        ...
+
+
+@runtime_checkable
 class DiscretePolicy(Policy, Protocol):
     """A policy over a discrete action set that can say how likely each action is."""
 

@@ -24,14 +24,19 @@ without ending it (a run's checkpoint cuts episodes; the cut one is stored as tr
 Episodes are padded to ``max_episode_length`` (default: the game's ``max_cycles`` / ``rounds``)
 and a mask marks the real steps.
 
-Agent networks are feed-forward. A recurrent (GRU) agent network is not offered: the hidden
-state would have to restart at every episode start, and `marl.core.Policy.act` is never told
-where the evaluation collector's episodes start.
+Agent networks. Feed-forward by default (``hidden_sizes``). ``recurrent: true`` gives QMIX's
+own agent network: Linear → ReLU → GRU cell → Linear, ``rnn_hidden_dim`` wide, whose hidden
+state carries the agent's history within an episode. It acts as a `marl.core.RecurrentPolicy`:
+the collector keeps each agent's hidden state, restarts it (zeros) at every episode start and
+keeps it across weight updates. Training unrolls the online and target networks over each
+sampled episode from a zero state; the value of ``next_obs`` at step t is the network's output
+after one more cell step on it from the hidden state that followed ``obs`` at t.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping
 
@@ -44,12 +49,12 @@ from torch import nn
 from marl.buffers import ENV_INDEX, EPISODE_ID
 from marl.core import AgentID, GameHandle, Policy, Transitions
 from marl.ctde.maddpg import JointRows
-from marl.errors import CheckpointError, ConfigError
+from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.independent import AgentIdPolicy
 from marl.learners.ddpg import FrozenMLP, build_mlp, require_float, require_int, seeded_generators
 from marl.networks import encode_obs, obs_size
 
-__all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "VDNMixer"]
+__all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "RecurrentAgentNet", "RecurrentQMIXPolicy", "VDNMixer"]
 
 MIXERS = ("qmix", "vdn")
 TEAM_REWARDS = ("mean", "sum")
@@ -77,6 +82,8 @@ class QMIXConfig:
     max_grad_norm: float = 10.0
     team_reward: str = "mean"  # the team reward from the agents' rewards: their "mean" or "sum"
     max_episode_length: int | None = None  # None: the game's max_cycles (MPE) or rounds (matrix games)
+    recurrent: bool = False  # GRU agent network (hidden state per episode) instead of the MLP of hidden_sizes
+    rnn_hidden_dim: int = 64  # width of the recurrent network's layers
 
     def __post_init__(self) -> None:
         """Reject values QMIX cannot use, naming the field."""
@@ -99,6 +106,9 @@ class QMIXConfig:
             raise ConfigError(f"{s}.double_q must be true or false, got {self.double_q!r}")
         if self.max_episode_length is not None:
             self.max_episode_length = require_int(s, "max_episode_length", self.max_episode_length, 1)
+        if not isinstance(self.recurrent, bool):
+            raise ConfigError(f"{s}.recurrent must be true or false, got {self.recurrent!r}")
+        self.rnn_hidden_dim = require_int(s, "rnn_hidden_dim", self.rnn_hidden_dim, 1)
         sizes = self.hidden_sizes
         if isinstance(sizes, (str, bytes)) or not isinstance(sizes, (list, tuple)):
             raise ConfigError(f"{s}.hidden_sizes must be a list of positive ints, got {sizes!r}")
@@ -153,9 +163,7 @@ class QMIXPolicy:
         self.num_actions, self.start, self.epsilon = int(num_actions), int(start), float(epsilon)
 
     def _legal(self, legal_mask: np.ndarray | None, batch: int) -> np.ndarray:
-        if legal_mask is None:
-            return np.ones((batch, self.num_actions), dtype=bool)
-        return np.asarray(legal_mask).reshape(batch, self.num_actions).astype(bool)
+        return _legal(legal_mask, batch, self.num_actions)
 
     def _greedy(self, obs: np.ndarray, legal: np.ndarray) -> np.ndarray:
         q = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))).numpy()
@@ -170,14 +178,84 @@ class QMIXPolicy:
 
     def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
         """ε-greedy actions, randomness from `rng`."""
-        legal = self._legal(legal_mask, len(obs))
-        actions = self._greedy(obs, legal)
-        if self.epsilon > 0:
-            explore = rng.random(len(obs)) < self.epsilon
-            random = (rng.random((len(obs), 1)) * legal.sum(axis=1, keepdims=True)).astype(np.int64)
-            random_actions = (np.cumsum(legal, axis=1) > random).argmax(axis=1)
-            actions = np.where(explore, random_actions, actions)
-        return actions.astype(np.int64) + self.start
+        q = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))).numpy()
+        return _epsilon_greedy(q, self._legal(legal_mask, len(obs)), self.epsilon, rng) + self.start
+
+
+class RecurrentAgentNet(nn.Module):
+    """QMIX's recurrent agent network: Q(o_t, h_{t-1}) by Linear → ReLU → GRU cell → Linear."""
+
+    def __init__(self, input_dim: int, hidden_dim: int, num_actions: int, generator: torch.Generator) -> None:
+        """Layers initialised from `generator` with torch's default schemes (uniform ±1/√fan_in)."""
+        super().__init__()
+        self.hidden_dim = hidden_dim
+        with torch.random.fork_rng(devices=[]):
+            self.fc1 = nn.Linear(input_dim, hidden_dim)
+            self.cell = nn.GRUCell(hidden_dim, hidden_dim)
+            self.fc2 = nn.Linear(hidden_dim, num_actions)
+        with torch.no_grad():
+            for module in (self.fc1, self.cell, self.fc2):
+                bound = 1.0 / math.sqrt(module.weight_hh.shape[1] if isinstance(module, nn.GRUCell) else module.in_features)
+                for parameter in module.parameters():
+                    parameter.uniform_(-bound, bound, generator=generator)
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(Q `[..., A]`, next hidden `[..., H]`) of inputs `[..., in]` and hidden states `[..., H]`."""
+        lead = x.shape[:-1]
+        z = F.relu(self.fc1(x.reshape(-1, x.shape[-1])))
+        h = self.cell(z, h.reshape(-1, self.hidden_dim))
+        return self.fc2(h).view(*lead, -1), h.view(*lead, self.hidden_dim)
+
+    def unroll(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(Q `[B, T, N, A]`, hidden after each step `[B, T, N, H]`) over sequences `[B, T, N, in]` from zero state."""
+        h = x.new_zeros(*x.shape[:1], *x.shape[2:-1], self.hidden_dim)
+        qs, hs = [], []
+        for t in range(x.shape[1]):
+            q, h = self(x[:, t], h)
+            qs.append(q)
+            hs.append(h)
+        return torch.stack(qs, dim=1), torch.stack(hs, dim=1)
+
+
+class RecurrentQMIXPolicy:
+    """ε-greedy over a frozen copy of a `RecurrentAgentNet`; a `marl.core.RecurrentPolicy` (state: the GRU's hidden)."""
+
+    def __init__(self, net: RecurrentAgentNet, num_actions: int, start: int, epsilon: float) -> None:
+        """Snapshot `net` (input: id-augmented flat observations)."""
+        self.net = copy.deepcopy(net).requires_grad_(False)
+        self.num_actions, self.start, self.epsilon = int(num_actions), int(start), float(epsilon)
+        self._zeros = np.zeros(net.hidden_dim, dtype=np.float32)
+
+    def act_recurrent(self, obs: np.ndarray, legal_mask: np.ndarray | None, states: list[Any], *,
+                      rng: np.random.Generator) -> tuple[np.ndarray, list[Any]]:
+        """ε-greedy actions and each row's next hidden state (None in `states`: a zero state, an episode's start)."""
+        h = torch.from_numpy(np.stack([self._zeros if s is None else s for s in states]))
+        with torch.no_grad():
+            q, h = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)), h)
+        actions = _epsilon_greedy(q.numpy(), _legal(legal_mask, len(obs), self.num_actions), self.epsilon, rng)
+        return actions + self.start, list(h.numpy())
+
+    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
+        """Not defined without memory: play it through `marl.collector.VectorCollector`, which keeps the states."""
+        raise MarlError("a recurrent QMIX policy needs its per-episode memory: play it through "
+                        "marl.collector.VectorCollector (act_recurrent), not act()")
+
+
+def _legal(legal_mask: np.ndarray | None, batch: int, num_actions: int) -> np.ndarray:
+    if legal_mask is None:
+        return np.ones((batch, num_actions), dtype=bool)
+    return np.asarray(legal_mask).reshape(batch, num_actions).astype(bool)
+
+
+def _epsilon_greedy(q: np.ndarray, legal: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
+    """Greedy legal actions of `q` `[B, A]`, each replaced with probability ε by a uniform legal one."""
+    actions = np.where(legal, q, -np.inf).argmax(axis=1)
+    if epsilon > 0:
+        explore = rng.random(len(q)) < epsilon
+        random = (rng.random((len(q), 1)) * legal.sum(axis=1, keepdims=True)).astype(np.int64)
+        random_actions = (np.cumsum(legal, axis=1) > random).argmax(axis=1)
+        actions = np.where(explore, random_actions, actions)
+    return actions.astype(np.int64)
 
 
 # --- episode replay --------------------------------------------------------------------------------------
@@ -271,7 +349,8 @@ class QMIX:
                 raise ConfigError("train.trainer_config.max_episode_length: the game has no max_cycles / rounds; set it")
         self.length = int(length)
         init, self.generator, self.rng = seeded_generators(seed)
-        self.agent_net = build_mlp(self.obs_dim + n, self.num_actions, config.hidden_sizes, init)
+        self.agent_net: nn.Module = (RecurrentAgentNet(self.obs_dim + n, config.rnn_hidden_dim, self.num_actions, init)
+                                     if config.recurrent else build_mlp(self.obs_dim + n, self.num_actions, config.hidden_sizes, init))
         self.mixer: nn.Module = (QMixer(n, self.state_dim, config.mixing_embed_dim, config.hypernet_embed_dim, init)
                                  if config.mixer == "qmix" else VDNMixer())
         self.target_agent_net = copy.deepcopy(self.agent_net).requires_grad_(False)
@@ -304,7 +383,8 @@ class QMIX:
         epsilon = self.epsilon if explore else 0.0
         cached = self._policies.get(explore)
         if cached is None or next(iter(cached.values())).inner.epsilon != epsilon:
-            inner = QMIXPolicy(self.agent_net, self.num_actions, int(self.action_space.start), epsilon)
+            kind = RecurrentQMIXPolicy if self.config.recurrent else QMIXPolicy
+            inner = kind(self.agent_net, self.num_actions, int(self.action_space.start), epsilon)
             cached = {a: AgentIdPolicy(inner, i, len(self.agents)) for i, a in enumerate(self.agents)}
             self._policies[explore] = cached
         return dict(cached)
@@ -399,11 +479,25 @@ class QMIX:
         steps = self._open.pop(episode)
         self.replay.add({name: np.asarray(values) for name, values in steps.items()})
 
+    def _with_ids(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.cat([obs, self._ids.expand(*obs.shape[:-1], len(self.agents))], dim=-1)
+
     def agent_q(self, obs: torch.Tensor, target: bool = False) -> torch.Tensor:
-        """Q_i(o_i, id_i) `[..., N, A]` of observations `[..., N, obs_dim]`."""
+        """Q_i(o_i, id_i) `[..., N, A]` of observations `[..., N, obs_dim]` (the feed-forward network)."""
         net = self.target_agent_net if target else self.agent_net
-        ids = self._ids.expand(*obs.shape[:-1], len(self.agents))
-        return net(torch.cat([obs, ids], dim=-1))
+        return net(self._with_ids(obs))
+
+    def episode_q(self, obs: torch.Tensor, next_obs: torch.Tensor, target: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q of every step's obs and next_obs `[B, T, N, A]` for episodes `[B, T, N, obs_dim]`.
+
+        Recurrent: the network unrolled over obs from a zero state; next_obs at t is one more cell
+        step from the hidden state after obs at t. Feed-forward: each observation on its own."""
+        net = self.target_agent_net if target else self.agent_net
+        if not self.config.recurrent:
+            return self.agent_q(obs, target), self.agent_q(next_obs, target)
+        q, hidden = net.unroll(self._with_ids(obs))
+        next_q, _ = net(self._with_ids(next_obs), hidden)
+        return q, next_q
 
     def mix(self, q: torch.Tensor, state: torch.Tensor, target: bool = False) -> torch.Tensor:
         """Q_tot of chosen agent values `[..., N]` at states `[..., state_dim]`."""
@@ -415,13 +509,13 @@ class QMIX:
         obs, next_obs = batch["obs"], batch["next_obs"]  # [B, T, N, D]
         state = obs.flatten(start_dim=-2)
         next_state = next_obs.flatten(start_dim=-2)
-        q_all = self.agent_q(obs)
+        q_all, online_next = self.episode_q(obs, next_obs)
         q_taken = q_all.gather(-1, batch["actions"].unsqueeze(-1)).squeeze(-1)  # [B, T, N]
         q_tot = self.mix(q_taken, state)
         with torch.no_grad():
-            target_all = self.agent_q(next_obs, target=True)
+            _, target_all = self.episode_q(obs, next_obs, target=True)
             avail = batch["next_avail"]
-            chooser = self.agent_q(next_obs) if c.double_q else target_all
+            chooser = online_next.detach() if c.double_q else target_all
             best = chooser.masked_fill(~avail, -torch.inf).argmax(dim=-1, keepdim=True)
             target_q = target_all.gather(-1, best).squeeze(-1)
             target_tot = self.mix(target_q, next_state, target=True)

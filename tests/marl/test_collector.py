@@ -242,3 +242,33 @@ def test_bad_input_is_rejected() -> None:
         collector.collect(Wrong(), 1)
     with pytest.raises(ConfigError, match="player_1"):
         collector.collect({"player_0": Wrong()}, 1)
+
+
+class _CountingMemory:
+    """A RecurrentPolicy whose state counts the agent's moves in the episode; it plays the count (mod 5)."""
+
+    def __init__(self) -> None:
+        self.starts = 0
+
+    def act_recurrent(self, obs, legal_mask, states, *, rng):
+        counts = [0 if s is None else s + 1 for s in states]
+        self.starts += sum(s is None for s in states)
+        return np.asarray([c % 5 for c in counts], dtype=np.int64), counts
+
+    def act(self, obs, legal_mask=None, *, rng):
+        raise AssertionError("the collector must call act_recurrent")
+
+
+def test_recurrent_memory_restarts_per_episode_and_survives_a_new_policy_object() -> None:
+    make = lambda: games.make("mpe/simple_spread", max_cycles=4)  # noqa: E731
+    collector = VectorCollector(make, 2, 0)
+    first = _CountingMemory()
+    out = collector.collect(first, 3)
+    second = _CountingMemory()  # new weights mid-episode: the carried counts go on
+    out2 = collector.collect(second, 5)
+    assert first.starts == 2 * 3  # 2 copies x 3 agents begin an episode
+    assert second.starts == 2 * 3  # the second episode of each copy begins inside the second call
+    for batch in (out, out2):
+        for agent, t in batch.items():
+            # the action is the move number within the episode: memory restarted at every episode start
+            np.testing.assert_array_equal(t.actions, t.info["episode_step"] % 5)

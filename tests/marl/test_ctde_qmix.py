@@ -92,3 +92,64 @@ def test_state_dict_round_trip_and_seeds(tmp_path) -> None:
         assert learner.update()
     assert all(torch.equal(x, y) for x, y in zip(params(a), params(copy)))
     assert len(a.replay) == len(copy.replay)
+
+
+def test_recurrent_learns_a_one_step_coordination_game(tmp_path) -> None:
+    trainer = run(tmp_path, "matrix/coordination", {"recurrent": True, "rnn_hidden_dim": 32, "batch_size": 32,
+                                                    "learning_starts": 32, "train_frequency": 4,
+                                                    "epsilon_anneal_steps": 500, "target_update_interval": 20,
+                                                    "learning_rate": 5e-3}, 1500, eval_episodes=10)
+    assert trainer.last_eval["eval/mean_return"] == 1.0
+
+
+def test_recurrent_acting_matches_the_training_unroll(tmp_path) -> None:
+    """The Q-values the acting policy computes step by step (the collector carrying its hidden states)
+    are those of the training unroll over the stored episode; a policy that restarted its state at
+    every step, or never at an episode's start, would differ."""
+    from marl.ctde.qmix import RecurrentQMIXPolicy
+
+    trainer = run(tmp_path, "mpe/simple_spread", {"recurrent": True, "learning_starts": 10**6}, 4 * 50)
+    qmix: QMIX = trainer.learners
+    policy = qmix.policies(explore=False)["agent_0"].inner
+    assert isinstance(policy, RecurrentQMIXPolicy)
+    seen: list[tuple[np.ndarray, list]] = []
+    original = policy.act_recurrent
+
+    def recording(obs, legal_mask, states, *, rng):
+        actions, new_states = original(obs, legal_mask, states, rng=rng)
+        seen.append((obs.copy(), [None if s is None else s.copy() for s in states], actions))
+        return actions, new_states
+
+    policy.act_recurrent = recording
+    collector = VectorCollector(qmix.game.make_env, 2, 5)
+    policies = qmix.policies(explore=False)
+    collector.collect(policies, 30)  # one whole 25-step episode per copy and 5 steps of the next
+    assert all(s is None for s in seen[0][1]) and all(s is None for s in seen[25][1])  # fresh at both starts
+    assert all(s is not None for s in seen[1][1]) and all(s is not None for s in seen[26][1])
+    # Replay copy 0's first episode through the training unroll: same greedy actions at every step.
+    n = len(qmix.agents)
+    obs = torch.from_numpy(np.stack([seen[t][0][:n, : qmix.obs_dim] for t in range(25)]))[None]  # [1, T, N, D]
+    with torch.no_grad():
+        q, _ = qmix.episode_q(obs, obs)
+    unrolled = q[0].argmax(dim=-1).numpy()  # [T, N]
+    acted = np.stack([seen[t][2][:n] for t in range(25)])  # rows of copy 0 come first in each call
+    np.testing.assert_array_equal(unrolled, acted)
+    # A new policy object mid-episode (new weights) keeps the carried states.
+    collector.collect(qmix.policies(explore=False), 1)
+
+
+def test_recurrent_policy_refuses_stateless_act_and_round_trips(tmp_path) -> None:
+    from marl.errors import MarlError
+
+    small = {"recurrent": True, "rnn_hidden_dim": 16, "batch_size": 4, "learning_starts": 4, "train_frequency": 20}
+    a = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="a").learners
+    b = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="b").learners
+    assert a.num_gradient_steps > 0
+    assert all(torch.equal(x, y) for x, y in zip(params(a), params(b)))
+    copy = QMIX(QMIXConfig(**small), a.game, seed=9)
+    copy.load_state_dict(a.state_dict())
+    assert all(torch.equal(x, y) for x, y in zip(params(a), params(copy)))
+    with pytest.raises(MarlError, match="memory"):
+        a.policies()["agent_0"].inner.act(np.zeros((1, a.obs_dim + 3), np.float32), rng=np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="qmix.recurrent"):
+        QMIXConfig(recurrent="yes")
