@@ -144,7 +144,8 @@ def write_report(league: Any, out: Path) -> list[Path]:
     from marl.cli.league_cmd import _save
 
     history = league.history
-    title = f"{league.config.game} - self-play league ({league.config.learner})"
+    algorithms = sorted({name for name, _ in league.algorithms.values()})
+    title = f"{league.config.game} - self-play league ({', '.join(algorithms)})"
     written: list[Path] = []
 
     figure, axis = plt.subplots(figsize=(6.4, 4.0))
@@ -200,7 +201,7 @@ def write_report(league: Any, out: Path) -> list[Path]:
 
     summary = league.summary()
     lines = [f"# Self-play league report: {league.config.game}", "",
-             f"- learner `{league.config.learner}`; roles: " + ", ".join(f"{k} `{v}`" for k, v in summary["roles"].items()),
+             "- learners: " + ", ".join(f"{k} `{league.algorithms[k][0]}` ({v})" for k, v in summary["roles"].items()),
              f"- status: {summary['status']}, round {summary['round']}/{summary['rounds']}, {summary['wall_time']:.1f} s",
              f"- members per population: {', '.join(map(str, summary['population_sizes']))}; payoffs sampled, "
              f"{league.config.eval_episodes} episodes per pair (both seat orders)", "",
