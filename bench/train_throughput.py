@@ -3,7 +3,8 @@
 All three in one run, one after the other, with one torch thread:
 
 * raw: mpe2 ``simple_spread_v3.parallel_env(N=3, max_cycles=25)`` stepped with uniform random
-  actions (no learning): the ceiling.
+  actions (no learning); and ``raw_marl_env``, the same scenario as marl's registry serves it
+  (`games.mpe_parallel.MPEParallelEnv`: mpe2's raw env without PettingZoo's wrappers).
 * marl: ``configs/train/ippo_simple_spread.yaml`` with 5 epochs and 64x64 set here (one shared PPO policy, agent id appended,
   8 env copies, 2400 agent transitions = 800 env steps per update, 5 epochs x 4 minibatches of 600,
   64x64 tanh MLPs), run by `marl.train.Trainer` with evaluation and checkpoints off.
@@ -11,14 +12,16 @@ All three in one run, one after the other, with one torch thread:
   (``ParallelPettingZooEnv``), ``train_batch_size_per_learner=800`` (RLlib counts it in env steps:
   2400 agent transitions, as marl's rollout), ``minibatch_size=600``,
   ``num_epochs=5``, 64x64 tanh, local env runner and learner (``num_env_runners=0``,
-  ``num_learners=0``), on a local Ray with 2 CPUs.
+  ``num_learners=0``), on a local Ray with 2 CPUs; once on mpe2's env (what an RLlib user runs)
+  and once (``rllib_marl_env``) on marl's wrapper-free env; and ``rllib_default_runners``: PPO's
+  default two remote env runners instead of the local one, on mpe2's env.
 
 Env steps are parallel steps of one env copy (each moves all three agents), for all three.
 "First update" is the wall time from the start of building (marl: `Trainer.create`; RLlib:
 `build_algo`) to the end of the first training update. RLlib reports both env and agent steps;
 the JSON keeps both.
 
-    python bench/train_throughput.py [--marl-steps 40000] [--rllib-iterations 6] [--raw-seconds 10]
+    python bench/train_throughput.py [--marl-steps 40000] [--rllib-iterations 6] [--raw-seconds 10] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -39,12 +42,23 @@ from bench.common import write_results  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def raw(seconds: float, seed: int) -> dict:
-    """Random-action env steps per second of the raw mpe2 env."""
-    import numpy as np
-    from mpe2 import simple_spread_v3
+def make_env(kind: str):
+    """simple_spread as mpe2 serves it (``"mpe2"``) or as marl's game registry does (``"marl"``:
+    the same raw scenario behind `games.mpe_parallel.MPEParallelEnv`, without PettingZoo's wrappers)."""
+    if kind == "mpe2":
+        from mpe2 import simple_spread_v3
 
-    env = simple_spread_v3.parallel_env(N=3, max_cycles=25)
+        return simple_spread_v3.parallel_env(N=3, max_cycles=25)
+    from games.mpe import make_mpe
+
+    return make_mpe("simple_spread", {"N": 3, "max_cycles": 25})
+
+
+def raw(seconds: float, seed: int, kind: str = "mpe2") -> dict:
+    """Random-action env steps per second of the env without learning."""
+    import numpy as np
+
+    env = make_env(kind)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     steps, start = 0, time.perf_counter()
@@ -81,10 +95,12 @@ def ours(steps: int, seed: int) -> dict:
             "first_update_seconds": built + first["wall_time"], "first_update_env_steps": first["env_steps"]}
 
 
-def rllib(iterations: int, seed: int) -> dict:
-    """RLlib PPO, shared module, same batch sizes and network: throughput per iteration and time to the first."""
+def rllib(iterations: int, seed: int, kind: str = "mpe2", env_runners: int = 0) -> dict:
+    """RLlib PPO, shared module, same batch sizes and network: throughput per iteration and time to the first.
+
+    `kind` picks the env RLlib wraps (see `make_env`); `env_runners` 0 samples in the driver
+    (the fastest set-up on 2 cores), 2 is PPO's default (two remote env-runner actors)."""
     import ray
-    from mpe2 import simple_spread_v3
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
@@ -92,12 +108,12 @@ def rllib(iterations: int, seed: int) -> dict:
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     try:
-        register_env("marl_bench_spread", lambda _: ParallelPettingZooEnv(simple_spread_v3.parallel_env(N=3, max_cycles=25)))
+        register_env("marl_bench_spread", lambda _: ParallelPettingZooEnv(make_env(kind)))
         config = (
             PPOConfig()
             .environment("marl_bench_spread")
             .framework("torch")
-            .env_runners(num_env_runners=0, num_envs_per_env_runner=1)
+            .env_runners(num_env_runners=env_runners, num_envs_per_env_runner=1)
             .learners(num_learners=0)
             .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, *args, **kwargs: "shared")
             # RLlib counts the train batch in env steps (800 x 3 agents = marl's 2400 agent transitions)
@@ -138,24 +154,48 @@ def main() -> None:
     parser.add_argument("--rllib-iterations", type=int, default=6)
     parser.add_argument("--raw-seconds", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
     torch.set_num_threads(1)
-    results = {"raw": raw(args.raw_seconds, args.seed)}
-    print("raw", results["raw"], flush=True)
-    results["marl"] = ours(args.marl_steps, args.seed)
-    print("marl", results["marl"], flush=True)
-    results["rllib"] = rllib(args.rllib_iterations, args.seed)
-    print("rllib", {k: v for k, v in results["rllib"].items() if k != "iterations"}, flush=True)
-    raw_sps = results["raw"]["env_steps_per_second"]
+    # Every side runs `--repeats` times, interleaved (raw, marl, RLlib, raw, marl, ...), so that a
+    # slow patch of the shared machine hits all of them; the ratios are of the medians.
+    sides = {
+        "raw": lambda: raw(args.raw_seconds, args.seed),
+        "marl": lambda: ours(args.marl_steps, args.seed),
+        "rllib": lambda: rllib(args.rllib_iterations, args.seed),
+        # The same measurements with marl's wrapper-free env under RLlib too, so that the ratio
+        # is not read as the env adapter's doing alone.
+        "raw_marl_env": lambda: raw(args.raw_seconds, args.seed, "marl"),
+        "rllib_marl_env": lambda: rllib(args.rllib_iterations, args.seed, "marl"),
+        # PPO's default sampling set-up: two remote env runners (the set-up of ANCHORS.md's
+        # 170-200 env-steps/s, there with RLlib's default batch and network as well).
+        "rllib_default_runners": lambda: rllib(args.rllib_iterations, args.seed, "mpe2", env_runners=2),
+    }
+    runs: dict[str, list[dict]] = {name: [] for name in sides}
+    for repeat in range(args.repeats):
+        for name, side in sides.items():
+            runs[name].append(side())
+            print(repeat, name, {k: v for k, v in runs[name][-1].items() if k != "iterations"}, flush=True)
+    results: dict = {"repeats": args.repeats, "runs": runs}
+    median = {name: statistics.median(r["env_steps_per_second"] for r in rs) for name, rs in runs.items()}
+    steady = statistics.median(r["steady_env_steps_per_second_median"] for r in runs["rllib"])
+    results["median_env_steps_per_second"] = median
+    results["median_first_update_seconds"] = {
+        name: statistics.median(r["first_update_seconds"] for r in runs[name])
+        for name in ("marl", "rllib", "rllib_marl_env", "rllib_default_runners")}
     results["ratios"] = {
-        "marl_over_rllib": results["marl"]["env_steps_per_second"] / results["rllib"]["env_steps_per_second"],
-        "marl_over_rllib_steady": (results["marl"]["env_steps_per_second"] / results["rllib"]["steady_env_steps_per_second_median"]
-                                   if results["rllib"]["steady_env_steps_per_second_median"] else None),
-        "marl_over_raw": results["marl"]["env_steps_per_second"] / raw_sps,
-        "rllib_over_raw": results["rllib"]["env_steps_per_second"] / raw_sps,
+        "marl_over_rllib": median["marl"] / median["rllib"],
+        "marl_over_rllib_steady": median["marl"] / steady,
+        "marl_over_raw": median["marl"] / median["raw"],
+        "rllib_over_raw": median["rllib"] / median["raw"],
+        "marl_over_rllib_marl_env": median["marl"] / median["rllib_marl_env"],
+        "marl_over_raw_marl_env": median["marl"] / median["raw_marl_env"],
+        "marl_over_rllib_default_runners": median["marl"] / median["rllib_default_runners"],
+        "per_repeat_marl_over_rllib": [m["env_steps_per_second"] / r["env_steps_per_second"]
+                                       for m, r in zip(runs["marl"], runs["rllib"])],
     }
     path = write_results("train_throughput", "python " + " ".join(sys.argv), [args.seed], results)
     print(json.dumps(results["ratios"], indent=2), f"\nwrote {path}")
