@@ -4,7 +4,10 @@
 # the result against pyspiel's MCTSBot (200 simulations, random rollouts).
 # Measured (seed 0, 1 core of the 2-core dev machine): 197k self-play moves in 15 min (886 CPU-s);
 # win rate vs MCTSBot(200) 0.50 / 0.30 / 0.65 / 0.65 (20 games) at 3 / 6 / 9 / 12 min, 0.55 (40 games)
-# at 15 min: below the 0.8 target, which allows 2 hours of training.
+# at 15 min: below the 0.8 target, which allows 2 hours of training. A second run meant for 2 hours
+# (`bench/alphazero_connect_four.py --minutes 120 --eval-minutes 15 --eval-games 40`, seed 0; it shared
+# the machine, 1,845 CPU-s in its first 45 min) was stopped at 45 min because its curve was flat:
+# 0.60 / 0.45 / 0.575 at 15 / 30 / 45 min (40 games each; bench/results/alphazero_connect_four_partial.json).
 train:
   game: openspiel/connect_four
   trainer: alphazero
