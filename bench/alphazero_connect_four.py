@@ -97,6 +97,30 @@ def run_seed(seed: int, minutes: float, eval_minutes: float, eval_games: int, fi
             "final_games": final_games, "curve": curve}
 
 
+def evaluate_checkpoints(paths: list[Path], simulations: list[int], games: int, seed: int) -> list[dict]:
+    """Each `marl train` checkpoint of the preset against MCTSBot(200), our search at each simulation count.
+
+    The network is the checkpoint's best network; only ``eval_simulations`` (our search at decision
+    time) is set per row. ``env_steps`` and ``train_seconds`` come from the checkpoint."""
+    from marl.checkpoint import load_checkpoint
+    from marl.config import load_yaml_text
+
+    rows = []
+    for path in paths:
+        tensors, meta = load_checkpoint(path)
+        data = load_yaml_text(meta["config_yaml"], str(path))
+        for count in simulations:
+            data["train"]["trainer_config"]["eval_simulations"] = count
+            learner = Trainer(train_config_from_dict(data), path.parent).learners
+            learner.load_state_dict(tensors["learners"])
+            tally = vs_mcts_bot(learner, games, seed)
+            rows.append({"checkpoint": str(path), "env_steps": int(meta["env_steps"]),
+                         "wall_time": float(meta.get("wall_time", float("nan"))), "eval_simulations": count,
+                         "vs_mcts200": tally, "win_rate_vs_mcts200": tally["win"] / games})
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
 def plot(results: list[dict], path: Path) -> None:
     """Win rate against MCTSBot(200) over training minutes, one line per seed."""
     import matplotlib
@@ -126,8 +150,18 @@ def main() -> None:
     parser.add_argument("--eval-minutes", type=float, default=3.0)
     parser.add_argument("--eval-games", type=int, default=20)
     parser.add_argument("--final-games", type=int, default=40)
+    parser.add_argument("--checkpoints", nargs="+", type=Path,
+                        help="evaluate these `marl train` checkpoints of the preset instead of training")
+    parser.add_argument("--eval-simulations", type=int, nargs="+", default=[100])
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if args.checkpoints:
+        rows = evaluate_checkpoints(args.checkpoints, args.eval_simulations, args.eval_games, args.seeds[0])
+        command = "python " + " ".join(["bench/alphazero_connect_four.py", *sys.argv[1:]])
+        print(write_results("alphazero_connect_four_checkpoints", command, args.seeds,
+                            {"preset": PRESET.name, "opponent": f"pyspiel.MCTSBot(uct_c=2, {BOT_SIMULATIONS} simulations, "
+                             "random rollouts, solve)", "target": ">= 0.8 wins within 2 h of training", "rows": rows}))
+        return
     command = "/tmp/marl_heavy .venv/bin/python " + " ".join(["bench/alphazero_connect_four.py", *sys.argv[1:]])
 
     def partial(seed: int, curve: list[dict]) -> None:

@@ -78,9 +78,11 @@ def ours(steps: int, seed: int) -> dict:
     from marl.train import Trainer
 
     data = load_yaml(ROOT / "configs/train/ippo_simple_spread.yaml")
-    # The batch and network RLlib gets below (the preset itself trains with 10 epochs and 128x128).
+    # The batch and network RLlib gets below (the preset itself trains with 10 epochs, 128x128, gamma 0.95, annealing).
     overrides = [f"num_env_steps={steps}", "eval_every=0", "eval_episodes=0", "checkpoint_every=0",
-                 "log_every=800", f"seed={seed}", "learner_config.num_epochs=5", "learner_config.hidden_sizes=[64, 64]"]
+                 "log_every=800", f"seed={seed}", "learner_config.num_epochs=5", "learner_config.hidden_sizes=[64, 64]",
+                 # RLlib's gamma and a constant learning rate, as the RLlib side below runs.
+                 "learner_config.gamma=0.99", "learner_config.lr_anneal_steps=null"]
     config = train_config_from_dict(apply_overrides(data, parse_overrides(overrides)))
     with tempfile.TemporaryDirectory() as directory:
         start = time.perf_counter()

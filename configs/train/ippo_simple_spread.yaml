@@ -1,12 +1,12 @@
 # Independent PPO with parameter sharing on MPE simple_spread (3 agents, 3 landmarks, 25-step
 # episodes, which end by truncation): one actor-critic for all agents, each agent's one-hot id
 # appended to its observation; settings after MAPPO's (lr 7e-4, value normalisation, 8 envs), with
-# 10 epochs over each 2400-transition rollout and 128x128 networks.
-# Measured (seed 0, 2-core dev machine, 20 greedy evaluation episodes every 200k steps; the run was
-# resumed once from its 200k checkpoint; bench/results/ippo_simple_spread.json): -18.2 at 200k,
-# -16.0 at 400k, -14.8 at 600k, -13.4 at 1M, -13.5 at 1.4M, -13.2 at 1.8M, -13.1 at 2M.
-# Target -12 within 2M: NOT reached (random -28.2, scripted assignment -7.7). The earlier preset
-# (5 epochs, 64x64) was at -21.2 at 400k and -15.9 at 1M.
+# 10 epochs over each 2400-transition rollout, 128x128 networks, the learning rate annealed to 0
+# over the run and gamma 0.95. Target (issue 4): >= -12 per agent within 2M env steps (random
+# -28.2, scripted assignment -7.7). Measured: bench/results/ippo_simple_spread.json
+# (bench/ippo_simple_spread.py; curves of 100 greedy episodes every 200k steps, and each final
+# policy on 1000 fresh episodes). With gamma 0.99 (seed 0) the run plateaued: -13.6 at 1.4M,
+# -12.2 at 2M, final policy -12.49 on 1000 episodes.
 train:
   game: mpe/simple_spread?N=3
   game_options:
@@ -19,12 +19,14 @@ train:
     num_epochs: 10
     minibatch_size: 600
     learning_rate: 7.0e-4
+    lr_anneal_steps: 6000000     # agent transitions: linear decay to 0 over the 2M env steps (3 agents)
+    gamma: 0.95                  # the 25-step episodes' horizon (0.99 plateaued near -12.5)
     entropy_coef: 0.01
     normalize_values: true
     hidden_sizes: [128, 128]
   num_envs: 8
   num_env_steps: 2000000
   eval_every: 200000
-  eval_episodes: 20
+  eval_episodes: 100
   checkpoint_every: 100000
   out: runs/train/ippo_simple_spread
