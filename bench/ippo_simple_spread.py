@@ -92,7 +92,7 @@ def plot(runs: list[dict], path: Path) -> None:
     figure, axis = plt.subplots(figsize=(6.4, 4.0))
     for run in runs:
         axis.plot([p["env_steps"] for p in run["curve"]], [p["eval_mean_return"] for p in run["curve"]], marker="o",
-                  label=f"seed {run['seed']} (final {run['final']['mean_return']:.2f})")
+                  label=f"seed {run['seed']}, γ {run['gamma']} (final {run['final']['mean_return']:.2f})")
     axis.axhline(TARGET, color="grey", linestyle="--", label="target −12")
     axis.axhline(-7.7, color="green", linestyle=":", label="scripted assignment −7.7")
     axis.set_xlabel("env steps")

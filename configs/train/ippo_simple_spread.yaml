@@ -5,8 +5,9 @@
 # over the run and gamma 0.95. Target (issue 4): >= -12 per agent within 2M env steps (random
 # -28.2, scripted assignment -7.7). Measured: bench/results/ippo_simple_spread.json
 # (bench/ippo_simple_spread.py; curves of 100 greedy episodes every 200k steps, and each final
-# policy on 1000 fresh episodes). With gamma 0.99 (seed 0) the run plateaued: -13.6 at 1.4M,
-# -12.2 at 2M, final policy -12.49 on 1000 episodes.
+# policy on 1000 fresh episodes): >= -12 from 600k steps on seeds 0, 1, 2; final policies -8.58 /
+# -8.66 / -8.66 (+-0.12). With gamma 0.99 (seed 0) the run plateaued: -13.6 at 1.4M, -12.2 at 2M,
+# final policy -12.15 on 1000 episodes.
 train:
   game: mpe/simple_spread?N=3
   game_options:
