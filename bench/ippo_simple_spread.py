@@ -1,14 +1,17 @@
-"""Independent PPO with shared parameters on mpe/simple_spread: the preset's learning curve and its final policy.
+"""Learners on mpe/simple_spread (IPPO by default; MAPPO, QMIX with ``--preset``): learning curves and final policies.
 
-Train (one run per seed, `marl train` of ``configs/train/ippo_simple_spread.yaml``), or record runs
-already made with that preset (``--runs DIR ...``: their ``metrics.jsonl`` and last checkpoint).
+Train (one run per seed, `marl train` of ``configs/train/ippo_simple_spread.yaml`` or ``--preset``), or
+record runs already made with that preset (``--runs DIR ...``: their ``metrics.jsonl`` and last checkpoint).
 Either way every run's evaluation curve (greedy mean per-agent return, the preset's 100 episodes
 every 200k env steps) is kept, and its final checkpoint is evaluated once more on
 ``--final-episodes`` fresh greedy episodes (seeds 10**6 + k, none of them seen in training), the
-figure compared with the target: ≥ −12 within 2M env steps (random −28.2, scripted assignment −7.7).
+figure compared with the target: ≥ −12 within 2M env steps for IPPO, ≥ −11 for MAPPO and QMIX
+(issue 5) (random −28.2, scripted assignment −7.7). Results go to ``bench/results/<name>.json``,
+``<name>`` the preset's stem.
 
     python bench/ippo_simple_spread.py --seeds 0 1            # trains, then records
     python bench/ippo_simple_spread.py --runs runs/a runs/b    # records finished runs
+    python bench/ippo_simple_spread.py --preset configs/train/mappo_simple_spread.yaml --runs runs/m
 """
 
 from __future__ import annotations
@@ -27,11 +30,12 @@ from bench.common import RESULTS, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PRESET = ROOT / "configs" / "train" / "ippo_simple_spread.yaml"
-TARGET = -12.0
+TARGETS = {"ippo_simple_spread": -12.0, "mappo_simple_spread": -11.0, "qmix_simple_spread": -11.0}
+TARGET = -12.0  # set from the preset in main()
 
 
 def train(seed: int, out: Path) -> Path:
-    """One `marl train` run of the preset with `seed` into `out`."""
+    """One `marl train` run of the preset (`PRESET`) with `seed` into `out`."""
     from marl.config import apply_overrides, load_yaml, parse_overrides, train_config_from_dict
     from marl.train import Trainer
 
@@ -73,11 +77,16 @@ def record(run: Path, episodes: int) -> dict:
     config = yaml.safe_load((run / "config.yaml").read_text())
     final = final_evaluation(run, episodes)
     first = next((p["env_steps"] for p in curve if p["eval_mean_return"] >= TARGET), None)
+    from marl.ctde.mappo import MAPPOConfig
+    from marl.ctde.qmix import QMIXConfig
     from marl.learners.ppo import PPOConfig
 
-    learner_config = config["train"]["learner_config"]
-    return {"run": str(run), "seed": config["train"]["seed"], "learner_config": learner_config,
-            "gamma": learner_config.get("gamma", PPOConfig().gamma),
+    section = config["train"]
+    algorithm = section.get("trainer") or section.get("learner")
+    learner_config = section.get("trainer_config") or section.get("learner_config") or {}
+    default = {"ppo": PPOConfig, "mappo": MAPPOConfig, "qmix": QMIXConfig}[algorithm]().gamma
+    return {"run": str(run), "seed": section["seed"], "algorithm": algorithm, "learner_config": learner_config,
+            "gamma": learner_config.get("gamma", default),
             "curve": curve, "first_eval_at_target": first, "final": final,
             "target_reached_by_final_policy": final["mean_return"] >= TARGET}
 
@@ -93,25 +102,29 @@ def plot(runs: list[dict], path: Path) -> None:
     for run in runs:
         axis.plot([p["env_steps"] for p in run["curve"]], [p["eval_mean_return"] for p in run["curve"]], marker="o",
                   label=f"seed {run['seed']}, γ {run['gamma']} (final {run['final']['mean_return']:.2f})")
-    axis.axhline(TARGET, color="grey", linestyle="--", label="target −12")
+    axis.axhline(TARGET, color="grey", linestyle="--", label=f"target {TARGET:g}")
     axis.axhline(-7.7, color="green", linestyle=":", label="scripted assignment −7.7")
     axis.set_xlabel("env steps")
     axis.set_ylabel("greedy mean return per agent")
-    axis.set_title("IPPO (shared PPO) on mpe/simple_spread")
+    axis.set_title(f"{PRESET.stem} (mpe/simple_spread)")
     axis.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=100)
 
 
 def main() -> None:
-    """Train or record, then write bench/results/ippo_simple_spread.json and .png."""
+    """Train or record, then write bench/results/<preset stem>.json and .png."""
+    global PRESET, TARGET
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+")
     parser.add_argument("--runs", nargs="+", type=Path)
     parser.add_argument("--out-root", type=Path, default=ROOT / "runs" / "bench" / "ippo_simple_spread")
     parser.add_argument("--final-episodes", type=int, default=1000)
     parser.add_argument("--note", default="")
+    parser.add_argument("--preset", type=Path, default=PRESET)
     args = parser.parse_args()
+    PRESET = args.preset.resolve()
+    TARGET = TARGETS.get(PRESET.stem, TARGET)
     if not args.seeds and not args.runs:
         parser.error("give --seeds to train or --runs to record")
     torch.set_num_threads(1)
@@ -122,11 +135,11 @@ def main() -> None:
     for r in recorded:
         print(json.dumps({k: v for k, v in r.items() if k != "curve"}), flush=True)
     command = "python " + " ".join(["bench/ippo_simple_spread.py", *sys.argv[1:]])
-    path = write_results("ippo_simple_spread", command, [r["seed"] for r in recorded],
+    path = write_results(PRESET.stem, command, [r["seed"] for r in recorded],
                          {"preset": str(PRESET.relative_to(ROOT)), "target": TARGET,
                           "reference_points": {"random": -28.2, "scripted_assignment": -7.7},
                           "note": args.note, "runs": recorded})
-    plot(recorded, RESULTS / "ippo_simple_spread.png")
+    plot(recorded, RESULTS / f"{PRESET.stem}.png")
     print(path)
 
 
