@@ -1,9 +1,13 @@
 # MAPPO on MPE simple_spread (3 agents, 25-step episodes ending by truncation): one actor shared
 # by the agents (one-hot id appended), a centralised critic on all three observations, value
 # normalisation; lr 7e-4, 10 epochs, entropy 0.01 (MAPPOConfig defaults) with 8 envs.
-# Target (issue 5): >= -11 per agent within 2M env steps (random -28.2; IPPO preset -15.9 at 1M).
-# Measured (bench/ctde_mpe.py, seed 0, 246 CPU-s, stopped at 500k steps, not 2M): -22.1 at 50k,
-# -20.2 at 250k, -18.1 at 500k, still improving (random -26.5); -11 not reached.
+# Target (issue 5): >= -11 per agent within 2M env steps (random -28.2).
+# gamma 0.95 (the 25-step episodes' horizon; 0.99 is MAPPOConfig's default).
+# Measured with gamma 0.95 (seed 0 only; `marl train ... --set trainer_config.gamma=0.95 --set
+# eval_every=200000 --set eval_episodes=100`, recorded by bench/ippo_simple_spread.py --preset,
+# bench/results/mappo_simple_spread.json): -14.4 at 400k, -11.5 at 1M, >= -11 from 1.4M, -9.6 at 2M;
+# final policy -9.45 on 1000 episodes. With gamma 0.99 (bench/ctde_mpe.py, seed 0, stopped at 500k):
+# -22.1 at 50k, -20.2 at 250k, -18.1 at 500k.
 train:
   game: mpe/simple_spread?N=3
   game_options:
@@ -12,6 +16,7 @@ train:
   trainer_config:
     rollout_steps: 1600          # env steps: 8 envs x 200 steps (8 episodes per env), 4800 agent rows
     minibatch_size: 1600         # agent rows: 3 minibatches per epoch
+    gamma: 0.95
   num_envs: 8
   num_env_steps: 2000000
   eval_every: 50000
