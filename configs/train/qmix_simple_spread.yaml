@@ -7,7 +7,9 @@
 # QMIX's GRU agent network (rnn_hidden_dim 64; no learning run of it on this scenario yet). Target (issue 5): >= -11 per agent within
 # 2M env steps (random -28.2). Measured: bench/results/ctde_mpe.json (bench/ctde_mpe.py).
 # Measured (bench/ctde_mpe.py, seed 0, 244 CPU-s, stopped at 500k steps, not 2M): -26.7 at 50k,
-# best -19.5 at 250k, -21.5 at 500k (random -26.5); -11 not reached.
+# best -19.5 at 250k, -21.5 at 500k (random -26.5); -11 not reached. With gamma 0.95 (seed 0, 2M steps,
+# bench/results/qmix_simple_spread.json): -20.6 at 200k, -17.0 at 1M, -16.2 at 2M; final policy
+# -15.87 on 1000 episodes: -11 not reached either.
 train:
   game: mpe/simple_spread?N=3
   game_options:
