@@ -121,6 +121,27 @@ def evaluate_checkpoints(paths: list[Path], simulations: list[int], games: int, 
     return rows
 
 
+def plot_checkpoints(rows: list[dict], path: Path) -> None:
+    """Win rate against MCTSBot(200) over training minutes (the checkpoints' wall time), one line per search size."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for count in sorted({r["eval_simulations"] for r in rows}):
+        points = sorted((r["wall_time"] / 60, r["win_rate_vs_mcts200"]) for r in rows if r["eval_simulations"] == count)
+        ax.plot(*zip(*points), marker="o", label=f"our search: {count} simulations")
+    ax.axhline(0.8, color="grey", linestyle="--", label="target 0.8")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("training minutes (wall time of `marl train`, 1 core)")
+    ax.set_ylabel("win rate vs MCTSBot(200 sims)")
+    ax.set_title("AlphaZero connect four, saved checkpoints")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
 def plot(results: list[dict], path: Path) -> None:
     """Win rate against MCTSBot(200) over training minutes, one line per seed."""
     import matplotlib
@@ -161,6 +182,7 @@ def main() -> None:
         print(write_results("alphazero_connect_four_checkpoints", command, args.seeds,
                             {"preset": PRESET.name, "opponent": f"pyspiel.MCTSBot(uct_c=2, {BOT_SIMULATIONS} simulations, "
                              "random rollouts, solve)", "target": ">= 0.8 wins within 2 h of training", "rows": rows}))
+        plot_checkpoints(rows, RESULTS / "alphazero_connect_four_checkpoints.png")
         return
     command = "/tmp/marl_heavy .venv/bin/python " + " ".join(["bench/alphazero_connect_four.py", *sys.argv[1:]])
 

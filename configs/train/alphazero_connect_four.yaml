@@ -8,6 +8,12 @@
 # (`bench/alphazero_connect_four.py --minutes 120 --eval-minutes 15 --eval-games 40`, seed 0; it shared
 # the machine, 1,845 CPU-s in its first 45 min) was stopped at 45 min because its curve was flat:
 # 0.60 / 0.45 / 0.575 at 15 / 30 / 45 min (40 games each; bench/results/alphazero_connect_four_partial.json).
+# A third run, `marl train` of this preset with checkpoints (seed 0, 1 core, machine shared), its
+# checkpoints evaluated with `bench/alphazero_connect_four.py --checkpoints ... --eval-simulations 100 400`
+# (40 games each; bench/results/alphazero_connect_four_checkpoints.json, .png): at 12 / 27 / 41 / 57 /
+# 72 min, our search with 100 simulations 0.525 / 0.525 / 0.55 / 0.65 / 0.70, with 400 simulations
+# 0.65 / 0.675 / 0.60 / 0.70 / 0.85. The 72-min network on 100 more games (other seeds;
+# alphazero_connect_four_checkpoint_final.json): 0.80 with 400 simulations, 0.74 with 200 (the bot's).
 train:
   game: openspiel/connect_four
   trainer: alphazero
