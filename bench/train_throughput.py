@@ -1,6 +1,6 @@
 """End-to-end PPO training throughput on mpe/simple_spread: marl's IPPO beside RLlib 2.60 PPO and the raw env.
 
-All three in one run, one after the other, with one torch thread:
+Every side in one run, interleaved over `--repeats` rounds, with one torch thread:
 
 * raw: mpe2 ``simple_spread_v3.parallel_env(N=3, max_cycles=25)`` stepped with uniform random
   actions (no learning); and ``raw_marl_env``, the same scenario as marl's registry serves it
@@ -150,7 +150,7 @@ def rllib(iterations: int, seed: int, kind: str = "mpe2", env_runners: int = 0) 
 
 
 def main() -> None:
-    """Run the three sides and write bench/results/train_throughput.json."""
+    """Run every side `--repeats` times and write bench/results/train_throughput.json."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--marl-steps", type=int, default=40_000)
     parser.add_argument("--rllib-iterations", type=int, default=6)
