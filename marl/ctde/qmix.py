@@ -487,17 +487,27 @@ class QMIX:
         net = self.target_agent_net if target else self.agent_net
         return net(self._with_ids(obs))
 
-    def episode_q(self, obs: torch.Tensor, next_obs: torch.Tensor, target: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Q of every step's obs and next_obs `[B, T, N, A]` for episodes `[B, T, N, obs_dim]`.
+    def unroll_q(self, obs: torch.Tensor, target: bool = False) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(Q `[B, T, N, A]`, hidden after each step or None) for episodes of observations `[B, T, N, obs_dim]`.
 
-        Recurrent: the network unrolled over obs from a zero state; next_obs at t is one more cell
-        step from the hidden state after obs at t. Feed-forward: each observation on its own."""
-        net = self.target_agent_net if target else self.agent_net
+        Recurrent: the network unrolled over the episode from a zero state. Feed-forward: each
+        observation on its own (no hidden state)."""
         if not self.config.recurrent:
-            return self.agent_q(obs, target), self.agent_q(next_obs, target)
-        q, hidden = net.unroll(self._with_ids(obs))
-        next_q, _ = net(self._with_ids(next_obs), hidden)
-        return q, next_q
+            return self.agent_q(obs, target), None
+        return (self.target_agent_net if target else self.agent_net).unroll(self._with_ids(obs))
+
+    def next_q(self, next_obs: torch.Tensor, hidden: torch.Tensor | None, target: bool = False) -> torch.Tensor:
+        """Q of every step's next_obs `[B, T, N, A]`: recurrent, one more cell step from `hidden`
+        (the state after obs at t, from `unroll_q`); feed-forward, on its own."""
+        if not self.config.recurrent:
+            return self.agent_q(next_obs, target)
+        net = self.target_agent_net if target else self.agent_net
+        return net(self._with_ids(next_obs), hidden)[0]
+
+    def episode_q(self, obs: torch.Tensor, next_obs: torch.Tensor, target: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q of every step's obs and next_obs `[B, T, N, A]` (`unroll_q`, then `next_q`)."""
+        q, hidden = self.unroll_q(obs, target)
+        return q, self.next_q(next_obs, hidden, target)
 
     def mix(self, q: torch.Tensor, state: torch.Tensor, target: bool = False) -> torch.Tensor:
         """Q_tot of chosen agent values `[..., N]` at states `[..., state_dim]`."""
@@ -509,13 +519,16 @@ class QMIX:
         obs, next_obs = batch["obs"], batch["next_obs"]  # [B, T, N, D]
         state = obs.flatten(start_dim=-2)
         next_state = next_obs.flatten(start_dim=-2)
-        q_all, online_next = self.episode_q(obs, next_obs)
+        q_all, hidden = self.unroll_q(obs)
         q_taken = q_all.gather(-1, batch["actions"].unsqueeze(-1)).squeeze(-1)  # [B, T, N]
         q_tot = self.mix(q_taken, state)
         with torch.no_grad():
-            _, target_all = self.episode_q(obs, next_obs, target=True)
+            # Next-step values only enter the target: no graph for them; the target network's own
+            # unroll over obs is needed only for its recurrent hidden state.
+            target_hidden = self.unroll_q(obs, target=True)[1] if c.recurrent else None
+            target_all = self.next_q(next_obs, target_hidden, target=True)
             avail = batch["next_avail"]
-            chooser = online_next.detach() if c.double_q else target_all
+            chooser = self.next_q(next_obs, hidden) if c.double_q else target_all
             best = chooser.masked_fill(~avail, -torch.inf).argmax(dim=-1, keepdim=True)
             target_q = target_all.gather(-1, best).squeeze(-1)
             target_tot = self.mix(target_q, next_state, target=True)
