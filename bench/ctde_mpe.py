@@ -76,11 +76,12 @@ def _apply_sets(train: dict, assignments: list[str]) -> None:
 
 
 def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_root: Path,
-        sets: list[str] | None = None, tag: str | None = None) -> Path:
+        sets: list[str] | None = None, tag: str | None = None, final_episodes: int = 0) -> Path:
     """Train run `name` with `seed` in chunks to `steps` or `cpu_budget` CPU seconds; write its JSON.
 
     `sets` override keys of the preset's train section (recorded in the JSON); `tag` names the
-    variant (results file ctde_mpe_<name>-<tag>_s<seed>.json).
+    variant (results file ctde_mpe_<name>-<tag>_s<seed>.json). With `final_episodes`, the last
+    checkpoint is evaluated greedily once more on that many fresh episodes (``final_policy``).
     """
     import yaml
 
@@ -108,6 +109,10 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
         summary = resume(out, [f"num_env_steps={min(summary['env_steps'] + chunk, steps)}"], progress=False)
         path = _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, "running", extra)
     status = "finished" if summary["env_steps"] >= steps else "stopped at the CPU budget"
+    if final_episodes:
+        from bench.ippo_simple_spread import final_evaluation
+
+        extra["final_policy"] = final_evaluation(out, final_episodes)
     return _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, status, extra)
 
 
@@ -187,10 +192,12 @@ def main() -> None:
     r.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key of the preset's train section, e.g. trainer_config.gamma=0.95")
     r.add_argument("--tag", help="variant name for the results file (with --set)")
+    r.add_argument("--final-episodes", type=int, default=500,
+                   help="evaluate the last checkpoint on this many fresh greedy episodes (0: skip)")
     sub.add_parser("combine")
     args = parser.parse_args()
     if args.command == "run":
-        print(run(args.name, args.seed, args.steps, args.cpu_budget, args.chunk, args.out, args.sets, args.tag))
+        print(run(args.name, args.seed, args.steps, args.cpu_budget, args.chunk, args.out, args.sets, args.tag, args.final_episodes))
     else:
         print(combine())
 

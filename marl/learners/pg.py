@@ -81,6 +81,8 @@ class ReinforceConfig:
     activation: str = "tanh"  # "tanh" or "relu"
     shared_network: bool = False  # one trunk for actor and baseline instead of two networks
     initial_log_std: float = 0.0  # Box actions: the Gaussian's initial log standard deviation
+    conv_channels: tuple[int, ...] = ()  # 3×3 convolutions (padding 1) before the MLP; () = MLP only
+    conv_input_shape: tuple[int, ...] | None = None  # (C, H, W) of the leading observation features
 
     def __post_init__(self) -> None:
         """Reject values REINFORCE cannot use, naming the field."""
@@ -304,6 +306,8 @@ class A2CConfig:
     activation: str = "tanh"  # "tanh" or "relu"
     shared_network: bool = False  # one trunk for actor and critic instead of two networks
     initial_log_std: float = 0.0  # Box actions: the Gaussian's initial log standard deviation
+    conv_channels: tuple[int, ...] = ()  # 3×3 convolutions (padding 1) before the MLP; () = MLP only
+    conv_input_shape: tuple[int, ...] | None = None  # (C, H, W) of the leading observation features
 
     def __post_init__(self) -> None:
         """Reject values A2C cannot use, naming the field."""

@@ -47,6 +47,7 @@ plumbing (`ActorCriticLearner`) are reused by A2C and REINFORCE in `marl.learner
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
@@ -112,6 +113,8 @@ class PPOConfig:
     activation: str = "tanh"  # "tanh" or "relu"
     shared_network: bool = False  # one trunk for actor and critic instead of two networks
     initial_log_std: float = 0.0  # Box actions: the Gaussian's initial log standard deviation
+    conv_channels: tuple[int, ...] = ()  # 3×3 convolutions (padding 1) before the MLP; () = MLP only
+    conv_input_shape: tuple[int, ...] | None = None  # (C, H, W) of the leading observation features, with conv_channels
 
     def __post_init__(self) -> None:
         """Reject values PPO cannot use, naming the field."""
@@ -179,6 +182,19 @@ def check_network(section: str, config: Any) -> tuple[int, ...]:
     if config.shared_network and not hidden:
         raise ConfigError(f"{section}.hidden_sizes must name at least one layer when shared_network is true")
     check_number(section, "initial_log_std", config.initial_log_std)
+    channels = config.conv_channels
+    shape = config.conv_input_shape
+    if channels or shape is not None:
+        if isinstance(channels, (str, bytes)) or not isinstance(channels, (tuple, list)) or not channels or any(
+            isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 1 for c in channels
+        ):
+            raise ConfigError(f"{section}.conv_channels must be a non-empty list of positive ints, got {channels!r}")
+        if isinstance(shape, (str, bytes)) or not isinstance(shape, (tuple, list)) or len(shape) != 3 or any(
+            isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1 for d in shape
+        ):
+            raise ConfigError(f"{section}.conv_input_shape must be [C, H, W] (positive ints) with conv_channels, got {shape!r}")
+        config.conv_channels = tuple(int(c) for c in channels)
+        config.conv_input_shape = tuple(int(d) for d in shape)
     return tuple(int(h) for h in hidden)
 
 
@@ -207,8 +223,45 @@ class DiagonalGaussian:
         return self.mean
 
 
+class ConvTorso(nn.Module):
+    """3×3 convolutions (padding 1, activation after each) over the leading C·H·W observation features.
+
+    The first ``C·H·W`` features of a flat observation are read as a (C, H, W) image (board
+    games: one plane per piece kind); the convolution output is flattened and any remaining
+    features (e.g. a seat one-hot) are appended unchanged, so an MLP can follow. Orthogonal
+    initialisation with gain √2 and zero biases, as the MLPs.
+    """
+
+    def __init__(self, obs_dim: int, shape: tuple[int, int, int], channels: tuple[int, ...], activation: str) -> None:
+        """Convolutions `channels` over inputs of `shape` taken from observations of size `obs_dim`."""
+        super().__init__()
+        self.shape = tuple(int(d) for d in shape)
+        self.image_size = int(np.prod(self.shape))
+        if self.image_size > obs_dim:
+            raise ConfigError(f"conv_input_shape {list(self.shape)} needs {self.image_size} observation features, there are {obs_dim}")
+        self.extra = obs_dim - self.image_size
+        layers: list[nn.Module] = []
+        fan_in = self.shape[0]
+        for width in channels:
+            conv = nn.Conv2d(fan_in, int(width), kernel_size=3, padding=1)
+            nn.init.orthogonal_(conv.weight, gain=math.sqrt(2.0))
+            nn.init.zeros_(conv.bias)
+            layers += [conv, ACTIVATIONS[activation]()]
+            fan_in = int(width)
+        self.conv = nn.Sequential(*layers)
+        self.out_dim = fan_in * self.shape[1] * self.shape[2] + self.extra
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Features `[B, out_dim]` of observations `[B, obs_dim]`."""
+        features = self.conv(obs[:, : self.image_size].reshape(-1, *self.shape)).flatten(1)
+        return torch.cat([features, obs[:, self.image_size :]], dim=1) if self.extra else features
+
+
 class ActorCritic(nn.Module):
-    """π_θ(a|s) and V_φ(s): separate actor and critic MLPs, or one trunk with two heads (``shared``)."""
+    """π_θ(a|s) and V_φ(s): separate actor and critic MLPs, or one trunk with two heads (``shared``).
+
+    With ``conv_channels``, each network (or the shared trunk) starts with a `ConvTorso`.
+    """
 
     def __init__(
         self,
@@ -218,6 +271,8 @@ class ActorCritic(nn.Module):
         activation: str,
         shared: bool,
         initial_log_std: float,
+        conv_channels: tuple[int, ...] = (),
+        conv_input_shape: tuple[int, int, int] | None = None,
     ) -> None:
         """Networks for flattened observations of size `obs_dim` and a Discrete or Box `action_space`."""
         super().__init__()
@@ -225,17 +280,31 @@ class ActorCritic(nn.Module):
         self.action_dim = int(action_space.n) if self.discrete else int(np.prod(action_space.shape))
         self.activation = activation
         self.shared = bool(shared)
+        self.convolutional = bool(conv_channels)
         act = ACTIVATIONS[activation]
         hidden = list(hidden_sizes)
+
+        def torso() -> tuple[list[nn.Module], int]:
+            if not self.convolutional:
+                return [], obs_dim
+            module = ConvTorso(obs_dim, conv_input_shape, conv_channels, activation)  # type: ignore[arg-type]
+            return [module], module.out_dim
+
         # Small policy-output gain: initial action distributions near uniform / near the mean 0.
         if self.shared:
-            self.trunk: nn.Module = mlp([obs_dim, *hidden], act, output_activation=act, output_gain=math.sqrt(2.0))
+            front, width = torso()
+            body = mlp([width, *hidden], act, output_activation=act, output_gain=math.sqrt(2.0))
+            self.trunk: nn.Module = nn.Sequential(*front, *body) if front else body
             self.actor = mlp([hidden[-1], self.action_dim], output_gain=0.01)
             self.critic = mlp([hidden[-1], 1], output_gain=1.0)
         else:
             self.trunk = nn.Identity()
-            self.actor = mlp([obs_dim, *hidden, self.action_dim], act, output_gain=0.01)
-            self.critic = mlp([obs_dim, *hidden, 1], act, output_gain=1.0)
+            front, width = torso()
+            head = mlp([width, *hidden, self.action_dim], act, output_gain=0.01)
+            self.actor = nn.Sequential(*front, *head) if front else head
+            front, width = torso()
+            head = mlp([width, *hidden, 1], act, output_gain=1.0)
+            self.critic = nn.Sequential(*front, *head) if front else head
         if not self.discrete:
             self.log_std = nn.Parameter(torch.full((self.action_dim,), float(initial_log_std)))
 
@@ -260,8 +329,16 @@ class ActorCritic(nn.Module):
         dist = self._distribution(self.actor(features), mask)
         return dist.log_prob(actions), dist.entropy(), self.critic(features).squeeze(-1)
 
+    def actor_module(self) -> nn.Module:
+        """A frozen copy (no gradients) of the whole path from observation to policy output."""
+        module = copy.deepcopy(nn.Sequential(self.trunk, self.actor) if self.shared else self.actor)
+        module.requires_grad_(False)
+        return module.eval()
+
     def actor_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Copies of the (weight, bias) of every linear layer from observation to policy output, in order."""
+        """Copies of the (weight, bias) of every linear layer from observation to policy output, in order (MLPs only)."""
+        if self.convolutional:
+            raise TypeError("actor_layers describes MLP actors; a convolutional actor is copied with actor_module")
         modules = (list(self.trunk) if self.shared else []) + list(self.actor)  # type: ignore[arg-type]
         return [
             (m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in modules if isinstance(m, nn.Linear)
@@ -284,9 +361,15 @@ class ActorCriticPolicy:
         action_space: spaces.Space,
         log_std: np.ndarray | None,
         explore: bool,
+        module: nn.Module | None = None,
     ) -> None:
-        """A policy computing `layers` (activation between them) on encoded observations; arrays are not copied."""
+        """A policy computing `layers` (activation between them) on encoded observations; arrays are not copied.
+
+        With `module` (a frozen torch copy of a convolutional actor, `ActorCritic.actor_module`), the
+        outputs come from it instead and `layers` is unused.
+        """
         self.layers = layers
+        self.module = module
         self.activation = activation
         self.observation_space = observation_space
         self.action_space = action_space
@@ -301,6 +384,10 @@ class ActorCriticPolicy:
             self.high = np.asarray(action_space.high, dtype=np.float64).reshape(-1)
 
     def _outputs(self, obs: np.ndarray) -> np.ndarray:
+        if self.module is not None:
+            x = np.ascontiguousarray(encode_obs(obs, self.observation_space), dtype=np.float32)
+            with torch.no_grad():
+                return self.module(torch.from_numpy(x)).double().numpy()
         x = encode_obs(obs, self.observation_space).astype(np.float64)
         activation = _NUMPY_ACTIVATIONS[self.activation]
         for i, (weight, bias) in enumerate(self.layers):
@@ -526,6 +613,7 @@ class ActorCriticLearner:
             self.network = ActorCritic(
                 self.obs_dim, action_space, config.hidden_sizes, config.activation,
                 config.shared_network, config.initial_log_std,
+                config.conv_channels, config.conv_input_shape,
             )
         self._parameters = list(self.network.parameters())
         # foreach: one fused kernel per step over all tensors; with these small networks the
@@ -542,6 +630,11 @@ class ActorCriticLearner:
     def policy(self, explore: bool = True) -> ActorCriticPolicy:
         """A frozen numpy snapshot of the current actor: sampling (explore) or the mode / clipped mean."""
         log_std = None if self.discrete else self.network.log_std.detach().numpy().copy()
+        if self.network.convolutional:
+            return ActorCriticPolicy(
+                [], self.network.activation, self.observation_space, self.action_space, log_std, explore,
+                module=self.network.actor_module(),
+            )
         return ActorCriticPolicy(
             self.network.actor_layers(), self.network.activation, self.observation_space, self.action_space,
             log_std, explore,

@@ -375,3 +375,93 @@ def test_ppo_learns_cartpole_within_30k_env_steps() -> None:
         learner.update()
     assert learner.num_transitions == collector.num_env_steps == 58 * 512
     assert greedy_return(learner, "gym/CartPole-v1", episodes=10, seed=123) >= 200.0
+
+
+# --- the convolutional torso -------------------------------------------------------------------
+
+
+def test_conv_torso_correlates_the_leading_features_as_an_image_and_appends_the_rest() -> None:
+    from scipy.signal import correlate2d
+
+    from marl.learners.ppo import ConvTorso
+
+    torso = ConvTorso(obs_dim=2 * 3 * 4 + 2, shape=(2, 3, 4), channels=(2,), activation="relu")
+    rng = np.random.default_rng(0)
+    kernel = rng.normal(size=(2, 2, 3, 3))
+    bias = np.array([0.3, -0.2])
+    with torch.no_grad():
+        torso.conv[0].weight.copy_(torch.from_numpy(kernel))
+        torso.conv[0].bias.copy_(torch.from_numpy(bias))
+    obs = rng.normal(size=(5, 26)).astype(np.float32)
+    out = torso(torch.from_numpy(obs)).detach().numpy()
+    assert torso.out_dim == 2 * 12 + 2 and out.shape == (5, 26)
+    for row in range(5):
+        image = obs[row, :24].reshape(2, 3, 4)
+        for channel in range(2):
+            # 'same' cross-correlation with zero padding, summed over input planes, then ReLU
+            expected = sum(correlate2d(image[c], kernel[channel, c], mode="same") for c in range(2)) + bias[channel]
+            np.testing.assert_allclose(out[row, channel * 12 : (channel + 1) * 12], np.maximum(expected, 0).ravel(), atol=1e-5)
+        np.testing.assert_array_equal(out[row, 24:], obs[row, 24:])  # the features after the image, unchanged
+
+
+def connect_four_spaces():
+    """OpenSpiel connect four's observation (a Dict with the action mask) and action spaces."""
+    env = games.make("openspiel/connect_four")
+    agent = env.possible_agents[0]
+    return env.observation_space(agent), env.action_space(agent)
+
+
+def test_convolutional_snapshot_matches_the_torch_network_and_survives_a_checkpoint(tmp_path) -> None:
+    obs_space, action_space = connect_four_spaces()
+    rng = np.random.default_rng(1)
+    obs = (rng.random((12, 126)) < 0.3).astype(np.float32)
+    masks = (rng.random((12, 7)) < 0.7).astype(np.int8)
+    masks[:, 3] = 1
+    for shared in (False, True):
+        config = PPOConfig(conv_channels=(4, 4), conv_input_shape=(3, 6, 7), hidden_sizes=(16,), shared_network=shared,
+                           rollout_steps=64, minibatch_size=32, num_epochs=1)
+        learner = PPO(config, obs_space, action_space, seed=2)
+        with torch.no_grad():
+            for p in learner.network.actor.parameters():
+                p.mul_(30.0)  # far from uniform, so that a wrong forward pass shows
+            torch_probs = learner.network.distribution(torch.from_numpy(obs), torch.from_numpy(masks.astype(bool))).probs.numpy()
+        policy = learner.policy(True)
+        np.testing.assert_allclose(policy.action_probabilities(obs, masks), torch_probs, atol=1e-5)
+        # The snapshot is frozen: changing the learner's network afterwards leaves it alone.
+        with torch.no_grad():
+            for p in learner.network.parameters():
+                p.zero_()
+        np.testing.assert_allclose(policy.action_probabilities(obs, masks), torch_probs, atol=1e-5)
+        with pytest.raises(TypeError, match="actor_module"):
+            learner.network.actor_layers()
+    # Checkpoint round trip of a convolutional learner.
+    config = PPOConfig(conv_channels=(4,), conv_input_shape=(3, 6, 7), hidden_sizes=(16,))
+    original = PPO(config, obs_space, action_space, seed=3)
+    save_checkpoint(tmp_path / "conv.ckpt", {"learner": original.state_dict()})
+    tensors, _ = load_checkpoint(tmp_path / "conv.ckpt")
+    restored = PPO(config, obs_space, action_space, seed=4)
+    restored.load_state_dict(tensors["learner"])
+    np.testing.assert_array_equal(original.policy(True).action_probabilities(obs, masks),
+                                  restored.policy(True).action_probabilities(obs, masks))
+    with pytest.raises(CheckpointError):
+        PPO(PPOConfig(hidden_sizes=(16,)), obs_space, action_space, seed=0).load_state_dict(tensors["learner"])
+
+
+@pytest.mark.parametrize(
+    "overrides, field",
+    [
+        ({"conv_channels": (8,)}, "conv_input_shape"),
+        ({"conv_channels": (8,), "conv_input_shape": (6, 7)}, "conv_input_shape"),
+        ({"conv_channels": (0,), "conv_input_shape": (3, 6, 7)}, "conv_channels"),
+        ({"conv_input_shape": (3, 6, 7)}, "conv_channels"),
+    ],
+)
+def test_bad_conv_config_raises_config_error_naming_the_field(overrides, field) -> None:
+    with pytest.raises(ConfigError, match=rf"ppo\.{field}"):
+        PPOConfig(**overrides)
+
+
+def test_a_conv_input_larger_than_the_observation_is_a_config_error() -> None:
+    obs_space, action_space = connect_four_spaces()
+    with pytest.raises(ConfigError, match="conv_input_shape"):
+        PPO(PPOConfig(conv_channels=(4,), conv_input_shape=(4, 6, 7)), obs_space, action_space, seed=0)
