@@ -64,7 +64,7 @@ import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Protocol, runtime_checkable
+from typing import Any, Callable, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -147,6 +147,12 @@ class SelfPlayConfig:
     # Symmetric games: append the seat's one-hot id to the observation of the learner that plays
     # both seats (team sides always append it when a side has several agents).
     agent_id: bool = False
+    # Symmetric games: [start_a, start_b, length] -- for the player in seat 1, observation features
+    # [start_a, start_a + length) and [start_b, start_b + length) trade places, so a learner that
+    # plays both seats sees every board from the mover's side (connect four: [0, 42, 42] exchanges
+    # the two players' piece planes). Applied wherever the league feeds a seat-1 policy or stores a
+    # seat-1 transition (`_seat_policy`, `_renumbered`); None: observations as the game gives them.
+    perspective_swap: list[int] | None = None
     rounds: int = field(default=10, metadata={"min": 1})
     steps_per_round: int = field(default=20_000, metadata={"min": 2})
     num_envs: int = field(default=8, metadata={"min": 1})
@@ -293,11 +299,16 @@ class SelfPlayLeague:
                                             "give selfplay.sides to train one learner per seat")
             self.side_agents = {"both": list(self.agents)}
         else:
+            if config.perspective_swap is not None:
+                raise LeagueConfigError("selfplay.perspective_swap: only symmetric two-player leagues (no selfplay.sides) "
+                                        "have a seat-1 perspective to swap")
             listed = [a for agents in config.sides.values() for a in agents]
             if sorted(listed) != sorted(self.agents):
                 raise LeagueConfigError(f"selfplay.sides: must split the agents {self.agents} into two sides, got {config.sides}")
             self.side_agents = {side: list(agents) for side, agents in config.sides.items()}
         self.sides = list(self.side_agents)
+        if config.perspective_swap is not None:
+            _check_perspective_swap(config.perspective_swap, self.observation_spaces[self.agents[0]])
         # Seat s of the payoff table is side s (symmetric: both seats are the one population "both").
         self.seat_population = [0, 0] if config.sides is None else [0, 1]
         self.populations = [Population(i, (i,) if config.sides else (0, 1)) for i in range(len(self.sides))]
@@ -444,15 +455,20 @@ class SelfPlayLeague:
         return {**self._side_policies(self.sides[0], a), **self._side_policies(self.sides[1], b)}
 
     def _seat_policy(self, policy: Any, seat: int) -> Any:
-        """`policy` in seat `seat` of a symmetric game: with `agent_id`, it sees the seat's one-hot id.
+        """`policy` in seat `seat` of a symmetric game: with `agent_id`, it sees the seat's one-hot id;
+        with `perspective_swap`, seat 1 sees its observation swapped (`PerspectivePolicy`).
 
         Search policies choose from the env's state (or their own head's input) and are left alone.
         """
-        if not self.config.agent_id or isinstance(policy, SearchPolicy):
+        if isinstance(policy, SearchPolicy):
             return policy
-        from marl.independent import AgentIdPolicy
+        if self.config.agent_id:
+            from marl.independent import AgentIdPolicy
 
-        return AgentIdPolicy(policy, seat, len(self.agents))
+            policy = AgentIdPolicy(policy, seat, len(self.agents))
+        if seat == 1 and self.config.perspective_swap is not None:
+            policy = PerspectivePolicy(policy, self.config.perspective_swap)
+        return policy
 
     def _collector(self, seed: int) -> Any:
         import functools
@@ -871,6 +887,56 @@ class SelfPlayLeague:
         }
 
 
+def swap_features(obs: Any, swap: Sequence[int]) -> np.ndarray:
+    """A copy of the batch `obs` [batch, ...] with the two ranges of `swap` of its flattened features exchanged."""
+    start_a, start_b, length = (int(v) for v in swap)
+    obs = np.asarray(obs)
+    flat = obs.reshape(len(obs), -1)
+    out = flat.copy()
+    out[:, start_a:start_a + length] = flat[:, start_b:start_b + length]
+    out[:, start_b:start_b + length] = flat[:, start_a:start_a + length]
+    return out.reshape(obs.shape)
+
+
+def _check_perspective_swap(swap: Sequence[int], space: Any) -> None:
+    """LeagueConfigError unless `swap` is [start_a, start_b, length]: two disjoint ranges of the observation's features."""
+    inner = getattr(space, "spaces", {}).get("observation", space)  # a Dict space: its observation part
+    if getattr(inner, "shape", None) is None:
+        raise LeagueConfigError(f"selfplay.perspective_swap: needs an array observation, the game's is {space}")
+    size = int(np.prod(inner.shape))
+    if len(swap) != 3:
+        raise LeagueConfigError(f"selfplay.perspective_swap: expected [start_a, start_b, length], got {list(swap)}")
+    start_a, start_b, length = swap
+    if min(swap) < 0 or length < 1:
+        raise LeagueConfigError(f"selfplay.perspective_swap: starts must be >= 0 and the length >= 1, got {list(swap)}")
+    if max(start_a, start_b) + length > size:
+        raise LeagueConfigError(f"selfplay.perspective_swap: {list(swap)} reaches past the {size} observation features")
+    if abs(start_a - start_b) < length:
+        raise LeagueConfigError(f"selfplay.perspective_swap: the ranges of {list(swap)} overlap")
+
+
+class PerspectivePolicy:
+    """A policy seen from seat 1 of a symmetric game: swaps the `perspective_swap` feature ranges before acting.
+
+    Outside the agent-id wrapper, so the ranges index the game's own observation features.
+    """
+
+    def __init__(self, inner: Any, swap: Sequence[int]) -> None:
+        self.inner = inner
+        self.swap = tuple(int(v) for v in swap)
+
+    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
+        """The inner policy's actions on the swapped observations."""
+        return self.inner.act(swap_features(np.asarray(obs), self.swap), legal_mask, rng=rng)
+
+    def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
+        """The inner policy's action probabilities on the swapped observations (discrete inner policies)."""
+        probabilities = getattr(self.inner, "action_probabilities", None)
+        if probabilities is None:
+            raise TypeError(f"{type(self.inner).__name__} gives no action probabilities")
+        return probabilities(swap_features(np.asarray(obs), self.swap), legal_mask)
+
+
 def _renumbered(transitions: Any, offset: int, league: SelfPlayLeague, side: str, agent: str) -> Any:
     """Episode ids made unique across the league's collectors; agent id appended for a sharing side."""
     from marl.buffers import EPISODE_ID
@@ -880,6 +946,9 @@ def _renumbered(transitions: Any, offset: int, league: SelfPlayLeague, side: str
     if EPISODE_ID in info:
         info[EPISODE_ID] = np.asarray(info[EPISODE_ID], dtype=np.int64) + offset
     out = dataclasses.replace(transitions, info=info)
+    swap = league.config.perspective_swap
+    if swap is not None and league.config.sides is None and agent == league.agents[1]:
+        out = dataclasses.replace(out, obs=swap_features(out.obs, swap), next_obs=swap_features(out.next_obs, swap))
     _, _, append = league._side_space(side)
     if append:
         agents = league.side_agents[side]

@@ -187,3 +187,61 @@ def test_matches_per_round_split_the_round_between_fresh_opponents(tmp_path):
     first = SelfPlayLeague.create(config, tmp_path / "killed")
     first.step()
     assert _comparable(SelfPlayLeague.load(tmp_path / "killed").run()) == _comparable(league)
+
+
+def test_perspective_swap_shows_seat_one_the_board_from_its_side(tmp_path):
+    # OpenSpiel tic-tac-toe observes three absolute planes of 9 cells: empty, nought (player 1),
+    # cross (player 0). With [9, 18, 9], seat 1 sees its own noughts where seat 0 sees its crosses.
+    torch.set_num_threads(1)
+    league = SelfPlayLeague.create(_tic_tac_toe(perspective_swap=[9, 18, 9], rounds=1), tmp_path / "run")
+    seen = {0: [], 1: []}
+
+    class Probe:
+        def __init__(self, seat):
+            self.seat = seat
+
+        def act(self, obs, legal_mask=None, rng=None):
+            seen[self.seat].extend(np.asarray(obs).tolist())
+            return np.asarray([int(np.flatnonzero(m)[0]) for m in legal_mask])
+
+    league.play(Probe(0), Probe(1), 1, seed=0)
+    first_reply = np.asarray(seen[1][0])  # seat 0 has put a cross in cell 0
+    assert first_reply[9] == 1.0 and first_reply[18] == 0.0  # ... which seat 1 sees in the "own pieces" plane
+    assert np.asarray(seen[0][1])[18] == 1.0 and np.asarray(seen[0][1])[9 + 1] == 1.0  # seat 0: absolute planes
+
+    # Stored seat-1 transitions are swapped the same way; seat 0's are left as the game gives them.
+    from marl.core import Transitions
+    from league.selfplay import _renumbered
+
+    obs = np.arange(2 * 27, dtype=np.float32).reshape(2, 27)
+    batch = Transitions(obs=obs, actions=np.zeros(2, dtype=np.int64), rewards=np.zeros(2), next_obs=obs + 100,
+                        terminated=np.zeros(2, dtype=bool), truncated=np.zeros(2, dtype=bool))
+    mine = _renumbered(batch, 0, league, "both", league.agents[1])
+    expected = np.concatenate([obs[:, :9], obs[:, 18:27], obs[:, 9:18]], axis=1)
+    np.testing.assert_array_equal(mine.obs, expected)
+    np.testing.assert_array_equal(mine.next_obs, expected + 100)
+    np.testing.assert_array_equal(_renumbered(batch, 0, league, "both", league.agents[0]).obs, obs)
+    league.run()
+    assert league.finished and SelfPlayLeague.load(tmp_path / "run").config.perspective_swap == [9, 18, 9]
+
+
+@pytest.mark.parametrize("swap, message", [
+    ([9, 18], "expected \\[start_a, start_b, length\\]"),
+    ([9, 14, 9], "overlap"),
+    ([9, 20, 9], "reaches past the 27"),
+    ([-1, 18, 9], "starts must be >= 0"),
+])
+def test_perspective_swap_errors_name_the_key(swap, message):
+    with pytest.raises(LeagueConfigError, match=f"selfplay.perspective_swap: .*{message}"):
+        SelfPlayLeague(_tic_tac_toe(perspective_swap=swap), None)
+
+
+def test_perspective_swap_needs_a_symmetric_league():
+    config = config_from_dict({"selfplay": {
+        "game": "mpe/simple_tag", "sides": {"adversary": ["adversary_0", "adversary_1", "adversary_2"],
+                                            "agent": ["agent_0"]},
+        "learners": [{"id": "a", "role": "fictitious_self_play", "side": "adversary"},
+                     {"id": "b", "role": "fictitious_self_play", "side": "agent"}],
+        "perspective_swap": [0, 2, 2]}})
+    with pytest.raises(LeagueConfigError, match="selfplay.perspective_swap: only symmetric"):
+        SelfPlayLeague(config, None)
