@@ -15,7 +15,9 @@ and NashConv.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Any, Sequence
 
 import numpy as np
@@ -151,6 +153,23 @@ def _expected_values(payoffs: np.ndarray, strategies: Sequence[np.ndarray]) -> n
     for p in reversed(range(len(strategies))):
         values = np.tensordot(values, strategies[p], axes=([p + 1], [0]))
     return np.asarray(values, dtype=np.float64)
+
+
+def _rational_expected_values(payoffs: np.ndarray, strategies: Sequence[Sequence[Fraction]]) -> list[float]:
+    """Every player's expected payoff in exact rationals (payoff floats converted exactly), as floats.
+
+    A sum over the profile's support; used for gambit's rational profiles, whose games are small.
+    """
+    support = [[(a, x) for a, x in enumerate(row) if x != 0] for row in strategies]
+    totals = [Fraction(0)] * len(strategies)
+    for joint in itertools.product(*support):
+        actions = tuple(a for a, _ in joint)
+        weight = Fraction(1)
+        for _, x in joint:
+            weight *= x
+        for p in range(len(totals)):
+            totals[p] += weight * Fraction(float(payoffs[(p, *actions)]))
+    return [float(v) + 0.0 for v in totals]
 
 
 def _uniform(game: NormalFormGame) -> list[np.ndarray]:
@@ -293,8 +312,13 @@ def _from_gambit(game: NormalFormGame, gambit_game: Any, profiles: Sequence[Any]
     out: list[Equilibrium] = []
     seen: set[tuple[float, ...]] = set()
     for profile in profiles:
-        strategies = [np.array([float(profile[s]) for s in player.strategies]) for player in players]
+        exact = [[profile[s] for s in player.strategies] for player in players]
+        strategies = [np.array([float(x) for x in row]) for row in exact]
         equilibrium = _equilibrium(game, strategies)
+        if all(isinstance(x, Fraction) for row in exact for x in row):
+            # A rational profile's payoffs are computed in rationals too, so an exact equilibrium
+            # reports exact values (battle of the sexes: 6/5 -> 1.2, not float round-off's 1.2000000000000002).
+            equilibrium.payoffs = _rational_expected_values(game.payoffs, exact)
         key = tuple(np.round(np.concatenate(equilibrium.strategies), 9))
         if key not in seen:
             seen.add(key)
