@@ -245,3 +245,10 @@ def test_perspective_swap_needs_a_symmetric_league():
         "perspective_swap": [0, 2, 2]}})
     with pytest.raises(LeagueConfigError, match="selfplay.perspective_swap: only symmetric"):
         SelfPlayLeague(config, None)
+
+
+def test_perspective_swap_is_read_from_the_config_file():
+    data = {"selfplay": {"game": "openspiel/connect_four", "perspective_swap": [0, 42, 42]}}
+    assert config_from_dict(data).perspective_swap == [0, 42, 42]
+    with pytest.raises(LeagueConfigError, match="selfplay.perspective_swap"):
+        config_from_dict({"selfplay": {"game": "openspiel/connect_four", "perspective_swap": "planes"}})
