@@ -2,8 +2,8 @@
 # each critic seeing only its own observation and action (centralized_critic: false), so the
 # speaker's critic never sees where the listener is or what it does. Compare with
 # maddpg_speaker_listener.yaml; measured in bench/results/ctde_mpe.json.
-# Measured (bench/ctde_mpe.py, seed 0, 210 CPU-s, 650k steps): -14.3 at 100k, best -12.5 at 400k,
-# -13.2 at 650k, median of its 13 evaluations -14.3; MADDPG (seed 0): best -10.3, median -11.6.
+# Measured (bench/ctde_mpe.py run ddpg_speaker_listener --seed S --steps 2000000, 3 seeds): final
+# policies on 500 episodes -16.51 / -16.45 / -16.23, below MADDPG's -9.99 / -9.69 / -12.76.
 train:
   game: mpe/simple_speaker_listener
   game_options:

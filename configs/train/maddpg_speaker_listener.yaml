@@ -2,8 +2,9 @@
 # speaks, the listener only moves; both receive the same reward. Original recipe (MADDPGConfig
 # defaults). Target (issue 5): >= -13 per agent (random -42.5; no communication -16.9), and the
 # DDPG baseline (ddpg_speaker_listener.yaml) lower. Measured: bench/results/ctde_mpe.json.
-# Measured (bench/ctde_mpe.py, seed 0, 204 CPU-s, 550k steps): -12.0 at 50k, best -10.3 at 250k,
-# -12.0 at 550k (random -34.7): >= -13 reached. DDPG baseline: best -12.5, -13.2 at 650k.
+# Measured (bench/ctde_mpe.py run maddpg_speaker_listener --seed S --steps 2000000, 3 seeds):
+# final policies on 500 episodes -9.99 / -9.69 / -12.76 (random -34.7 / -37.9 / -38.6): >= -13 on
+# every seed. The DDPG baseline, same runs: -16.51 / -16.45 / -16.23.
 train:
   game: mpe/simple_speaker_listener
   game_options:
