@@ -938,7 +938,8 @@ class PerspectivePolicy:
 
 
 def _renumbered(transitions: Any, offset: int, league: SelfPlayLeague, side: str, agent: str) -> Any:
-    """Episode ids made unique across the league's collectors; agent id appended for a sharing side."""
+    """Episode ids made unique across the league's collectors; seat 1's observations swapped under
+    `perspective_swap`; agent id appended for a sharing side."""
     from marl.buffers import EPISODE_ID
     from marl.independent import append_agent_ids
 
