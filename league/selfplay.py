@@ -927,14 +927,14 @@ class PerspectivePolicy:
 
     def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
         """The inner policy's actions on the swapped observations."""
-        return self.inner.act(swap_features(np.asarray(obs), self.swap), legal_mask, rng=rng)
+        return self.inner.act(swap_features(obs, self.swap), legal_mask, rng=rng)
 
     def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
         """The inner policy's action probabilities on the swapped observations (discrete inner policies)."""
         probabilities = getattr(self.inner, "action_probabilities", None)
         if probabilities is None:
             raise TypeError(f"{type(self.inner).__name__} gives no action probabilities")
-        return probabilities(swap_features(np.asarray(obs), self.swap), legal_mask)
+        return probabilities(swap_features(obs, self.swap), legal_mask)
 
 
 def _renumbered(transitions: Any, offset: int, league: SelfPlayLeague, side: str, agent: str) -> Any:
@@ -948,7 +948,7 @@ def _renumbered(transitions: Any, offset: int, league: SelfPlayLeague, side: str
         info[EPISODE_ID] = np.asarray(info[EPISODE_ID], dtype=np.int64) + offset
     out = dataclasses.replace(transitions, info=info)
     swap = league.config.perspective_swap
-    if swap is not None and league.config.sides is None and agent == league.agents[1]:
+    if swap is not None and agent == league.agents[1]:  # only symmetric leagues accept a swap (__init__)
         out = dataclasses.replace(out, obs=swap_features(out.obs, swap), next_obs=swap_features(out.next_obs, swap))
     _, _, append = league._side_space(side)
     if append:
