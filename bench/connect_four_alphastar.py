@@ -5,7 +5,10 @@ in a temporary directory and records, per round, every learner's greedy win rate
 random play (both seats, the preset's episodes), and at the end the Elo of every member fitted to
 the sampled payoff table, with the main agent's successive snapshots listed in order. The anchor
 is the issue's bar (>= 95% against uniform; successive main snapshots rising in Elo); RLlib's
-league example keeps no payoff table to compare with. ``--rounds`` / ``--steps-per-round`` shorten
+league example keeps no payoff table to compare with. For scale, the same run measures a one-ply
+tactical player against uniform play in each seat (``one_ply_reference``): it takes an immediate
+win, else plays a uniformly drawn move that hands the opponent no immediate win (else any move),
+optionally preferring the centre; a learner at the 95% bar must do at least that well. ``--rounds`` / ``--steps-per-round`` shorten
 the run (recorded in the JSON).
 
     python bench/connect_four_alphastar.py [--rounds 12] [--steps-per-round 30000] [--seed 0]
@@ -24,12 +27,67 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.common import write_results  # noqa: E402
 
 
+def one_ply_reference(games: int, seed: int) -> dict:
+    """Win rates against uniform play of the one-ply tactical player (module docstring), per seat.
+
+    Written here on pyspiel states because OpenSpiel ships no such bot (its bots are uniform
+    random, MCTS and full-depth search); "centre" breaks ties towards column 3.
+    """
+    import numpy as np
+    import pyspiel
+
+    game = pyspiel.load_game("connect_four")
+    rng = np.random.default_rng(seed)
+
+    def winning(state, player):
+        moves = []
+        for action in state.legal_actions():
+            child = state.clone()
+            child.apply_action(action)
+            if child.is_terminal() and child.returns()[player] > 0:
+                moves.append(action)
+        return moves
+
+    def move(state, player, centre):
+        wins = winning(state, player)
+        if wins:
+            return wins[0]
+        safe = []
+        for action in state.legal_actions():
+            child = state.clone()
+            child.apply_action(action)
+            if not winning(child, 1 - player):
+                safe.append(action)
+        candidates = safe or state.legal_actions()
+        if centre:
+            best = min(abs(a - 3) for a in candidates)
+            candidates = [a for a in candidates if abs(a - 3) == best]
+        return int(rng.choice(candidates))
+
+    result = {}
+    for centre in (False, True):
+        rates = []
+        for seat in (0, 1):
+            won = 0
+            for _ in range(games):
+                state = game.new_initial_state()
+                while not state.is_terminal():
+                    player = state.current_player()
+                    state.apply_action(move(state, player, centre) if player == seat
+                                       else int(rng.choice(state.legal_actions())))
+                won += state.returns()[seat] > 0
+            rates.append(won / games)
+        result["one_ply_centre" if centre else "one_ply"] = {"by_seat": rates, "mean": sum(rates) / 2, "games_per_seat": games}
+    return result
+
+
 def main() -> None:
     """Run the league and write bench/results/connect_four_alphastar.json."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=None)
     parser.add_argument("--steps-per-round", type=int, default=None)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reference-games", type=int, default=1000, help="games per seat of the one-ply reference")
     args = parser.parse_args()
 
     import torch
@@ -49,7 +107,8 @@ def main() -> None:
     config = dataclasses.replace(config, **changes)
 
     def show(_, entry):
-        rates = {k: round(v.get("win_rate_vs_uniform", float("nan")), 3) for k, v in entry["learners"].items()}
+        rates = {k: (round(v.get("win_rate_vs_uniform", float("nan")), 3), v.get("win_rate_vs_uniform_by_seat"))
+                 for k, v in entry["learners"].items()}
         print(f"round {entry['round']}: win rate vs uniform {rates}, members {entry['population_sizes']}, "
               f"{entry['wall_time']:.0f} s", flush=True)
 
@@ -65,6 +124,7 @@ def main() -> None:
         }
         rounds = [{"round": e["round"], "wall_time": e["wall_time"],
                    "win_rate_vs_uniform": {k: v.get("win_rate_vs_uniform") for k, v in e["learners"].items()},
+                   "win_rate_vs_uniform_by_seat": {k: v.get("win_rate_vs_uniform_by_seat") for k, v in e["learners"].items()},
                    "opponents": {k: v["opponent"] for k, v in e["learners"].items()}} for e in league.history]
         main_elo = [s["elo"] for s in snapshots.get("main", [])]
         results = {
@@ -72,6 +132,8 @@ def main() -> None:
                        "eval_episodes": config.eval_episodes, "uniform_eval_episodes": config.uniform_eval_episodes},
             "rounds": rounds,
             "final_main_win_rate_vs_uniform": rounds[-1]["win_rate_vs_uniform"].get("main"),
+            "final_main_win_rate_vs_uniform_by_seat": rounds[-1]["win_rate_vs_uniform_by_seat"].get("main"),
+            "reference_vs_uniform": one_ply_reference(args.reference_games, args.seed),
             "main_snapshot_elo": main_elo,
             "main_snapshot_elo_increasing_steps": sum(b > a for a, b in zip(main_elo, main_elo[1:])),
             "main_snapshot_elo_pairs": max(0, len(main_elo) - 1),

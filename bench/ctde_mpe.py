@@ -10,7 +10,12 @@ measured in the same run with the Trainer's own evaluation collector.
 
     bench/ctde_mpe.py run maddpg_spread --seed 0 --steps 2000000 --cpu-budget 600
     bench/ctde_mpe.py run qmix_spread --set trainer_config.gamma=0.95 --tag g095   # a variant
+    bench/ctde_mpe.py run maddpg_spread --seed 1 --steps 2000000 --continue   # go on from the run's last chunk
     bench/ctde_mpe.py combine        # bench/results/ctde_mpe.json and ctde_mpe.png from the runs
+
+`--continue` resumes the run directory a stopped run left under ``--out`` (its checkpoint) instead
+of starting over; the CPU budget and the recorded CPU / wall seconds count both parts, and the
+results file lists every command that made it.
 
 `run` writes bench/results/ctde_mpe_<run>_s<seed>.json; `combine` gathers every such file.
 """
@@ -76,12 +81,14 @@ def _apply_sets(train: dict, assignments: list[str]) -> None:
 
 
 def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_root: Path,
-        sets: list[str] | None = None, tag: str | None = None, final_episodes: int = 0) -> Path:
+        sets: list[str] | None = None, tag: str | None = None, final_episodes: int = 0,
+        continue_run: bool = False) -> Path:
     """Train run `name` with `seed` in chunks to `steps` or `cpu_budget` CPU seconds; write its JSON.
 
     `sets` override keys of the preset's train section (recorded in the JSON); `tag` names the
     variant (results file ctde_mpe_<name>-<tag>_s<seed>.json). With `final_episodes`, the last
     checkpoint is evaluated greedily once more on that many fresh episodes (``final_policy``).
+    `continue_run` resumes the run directory and results file an earlier (stopped) call left.
     """
     import yaml
 
@@ -95,15 +102,31 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
     _apply_sets(data["train"], sets or [])
     label = name if tag is None else f"{name}-{tag}"
     out = out_root / f"{label}_s{seed}"
-    if out.exists():
-        shutil.rmtree(out)
-    config = train_config_from_dict(data)
-    anchor = random_anchor(config)
-    cpu0, wall0 = time.process_time(), time.perf_counter()
     command = " ".join(["bench/ctde_mpe.py", *sys.argv[1:]])
-    summary = train(config, out, progress=False)
-    # The file is rewritten after every chunk, so a run stopped from outside keeps what it reached.
     extra = {"label": label, "overrides": list(sets or [])}
+    if continue_run:
+        previous_file = RESULTS / f"ctde_mpe_{label}_s{seed}.json"
+        if not (out / "checkpoint.pt").is_file() or not previous_file.is_file():
+            raise SystemExit(f"--continue: need {out}/checkpoint.pt and {previous_file} from an earlier run")
+        previous = json.loads(previous_file.read_text())
+        if previous["results"].get("overrides", []) != extra["overrides"]:
+            raise SystemExit(f"--continue: the earlier run used --set {previous['results'].get('overrides')}, "
+                             f"not {extra['overrides']}")
+        anchor = previous["results"]["random_anchor"]
+        # Clocks start as far back as the earlier part ran, so budget and totals cover both parts.
+        cpu0 = time.process_time() - previous["results"]["cpu_seconds"]
+        wall0 = time.perf_counter() - previous["results"]["wall_seconds"]
+        extra["commands"] = [*previous["results"].get("commands", [previous["command"]]), command]
+        command = " && ".join(extra["commands"])
+        summary = json.loads((out / "summary.json").read_text())
+    else:
+        if out.exists():
+            shutil.rmtree(out)
+        config = train_config_from_dict(data)
+        anchor = random_anchor(config)
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        summary = train(config, out, progress=False)
+    # The file is rewritten after every chunk, so a run stopped from outside keeps what it reached.
     path = _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, "running", extra)
     while summary["env_steps"] < steps and time.process_time() - cpu0 < cpu_budget:
         summary = resume(out, [f"num_env_steps={min(summary['env_steps'] + chunk, steps)}"], progress=False)
@@ -194,10 +217,13 @@ def main() -> None:
     r.add_argument("--tag", help="variant name for the results file (with --set)")
     r.add_argument("--final-episodes", type=int, default=500,
                    help="evaluate the last checkpoint on this many fresh greedy episodes (0: skip)")
+    r.add_argument("--continue", dest="continue_run", action="store_true",
+                   help="resume the run directory an earlier, stopped run left under --out")
     sub.add_parser("combine")
     args = parser.parse_args()
     if args.command == "run":
-        print(run(args.name, args.seed, args.steps, args.cpu_budget, args.chunk, args.out, args.sets, args.tag, args.final_episodes))
+        print(run(args.name, args.seed, args.steps, args.cpu_budget, args.chunk, args.out, args.sets, args.tag, args.final_episodes,
+                  args.continue_run))
     else:
         print(combine())
 

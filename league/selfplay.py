@@ -717,20 +717,23 @@ class SelfPlayLeague:
         return entry
 
     def _vs_uniform(self, learner_id: str) -> dict[str, float]:
-        """The learner's greedy win rate and mean return against uniform play, half the episodes in each seat."""
+        """The learner's greedy win rate and mean return against uniform play, half the episodes in each seat
+        (symmetric games: also the win rate in each seat)."""
         from marl.core import UniformRandomPolicy
 
         side = self.learner_side[learner_id]
         greedy = self.greedy_policy(learner_id)
         half = max(1, self.config.uniform_eval_episodes // 2)
-        wins, returns = [], []
+        wins, returns, by_seat = [], [], []
         if self.config.sides is None:
             uniform = UniformRandomPolicy(self.action_spaces[self.agents[0]])
             for seat in (0, 1):
                 table = (greedy, uniform) if seat == 0 else (uniform, greedy)
                 played = self.play(*table, half, int(self.rng.integers(2**31 - 1)))
-                wins.extend(played[:, seat] > played[:, 1 - seat])
+                won = played[:, seat] > played[:, 1 - seat]
+                wins.extend(won)
                 returns.extend(played[:, seat])
+                by_seat.append(float(np.mean(won)))
         else:
             seat = self.sides.index(side)
             other = self.sides[1 - seat]
@@ -739,7 +742,10 @@ class SelfPlayLeague:
             played = self.play(*table, 2 * half, int(self.rng.integers(2**31 - 1)))
             wins.extend(played[:, seat] > played[:, 1 - seat])
             returns.extend(played[:, seat])
-        return {"win_rate_vs_uniform": float(np.mean(wins)), "return_vs_uniform": float(np.mean(returns))}
+        result = {"win_rate_vs_uniform": float(np.mean(wins)), "return_vs_uniform": float(np.mean(returns))}
+        if by_seat:
+            result["win_rate_vs_uniform_by_seat"] = by_seat  # [as player 0, as player 1]
+        return result
 
     def _snapshot(self, learner_id: str) -> Member:
         from marl.checkpoint import save_checkpoint

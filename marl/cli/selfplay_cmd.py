@@ -22,12 +22,20 @@ def is_selfplay_directory(directory: str) -> bool:
     return (Path(directory) / STATE_FILE).exists()
 
 
+def _by_seat(record: dict[str, Any], digits: int) -> str:
+    """" (as player 0 a, as player 1 b)" where the record has per-seat win rates (symmetric games), else ""."""
+    seats = record.get("win_rate_vs_uniform_by_seat")
+    if not seats:
+        return ""
+    return " (" + ", ".join(f"as player {i} {rate:.{digits}f}" for i, rate in enumerate(seats)) + ")"
+
+
 def _line(entry: dict[str, Any], rounds: int) -> str:
     parts = [f"round {entry['round']:>{len(str(rounds))}}/{rounds}"]
     for learner, record in entry["learners"].items():
         text = f"{learner}: vs {record['opponent']}"
         if "win_rate_vs_uniform" in record:
-            text += f", win rate vs uniform {record['win_rate_vs_uniform']:.2f}"
+            text += f", win rate vs uniform {record['win_rate_vs_uniform']:.2f}{_by_seat(record, 2)}"
         if "snapshot" in record:
             text += f", snapshot {record['snapshot']}"
         parts.append(text)
@@ -65,7 +73,8 @@ def _summary_text(summary: dict[str, Any]) -> str:
              f"members per population: {', '.join(map(str, summary['population_sizes']))}"]
     for learner, record in summary["last"].items():
         if "win_rate_vs_uniform" in record:
-            lines.append(f"{learner}: win rate vs uniform {record['win_rate_vs_uniform']:.3f} after {record['steps']} env steps")
+            lines.append(f"{learner}: win rate vs uniform {record['win_rate_vs_uniform']:.3f}{_by_seat(record, 3)} "
+                         f"after {record['steps']} env steps")
     if summary["out"]:
         lines.append(f"league directory: {summary['out']}")
     return "\n".join(lines)
@@ -224,12 +233,15 @@ def write_report(league: Any, out: Path) -> list[Path]:
     if elo is not None:
         lines += ["![member Elo](elo.png)", "", "![snapshot Elo](snapshot_elo.png)", "",
                   "Elo: Bradley-Terry fit to the sampled payoff table's expected scores (`league.elo`).", ""]
-    lines += ["![payoff table](payoff_heatmap.png)", "", "| round | learner | opponent | win rate vs uniform | snapshot |",
-              "|---:|---|---|---:|---|"]
+    lines += ["![payoff table](payoff_heatmap.png)", "",
+              "| round | learner | opponent | win rate vs uniform | as player 0 / 1 | snapshot |",
+              "|---:|---|---|---:|---:|---|"]
     for e in history:
         for learner, r in e["learners"].items():
-            rate = r.get("win_rate_vs_uniform")
-            lines.append(f"| {e['round']} | {learner} | {r['opponent']} | {'' if rate is None else f'{rate:.3f}'} | {r.get('snapshot', '')} |")
+            rate, seats = r.get("win_rate_vs_uniform"), r.get("win_rate_vs_uniform_by_seat")
+            seat_text = "" if not seats else " / ".join(f"{x:.3f}" for x in seats)
+            lines.append(f"| {e['round']} | {learner} | {r['opponent']} | {'' if rate is None else f'{rate:.3f}'} | "
+                         f"{seat_text} | {r.get('snapshot', '')} |")
     for learner, points in snapshots.items():
         lines += ["", f"Snapshots of {learner} (round, Elo): " + ", ".join(f"{p[2]} ({p[0]}, {p[1]:.0f})" for p in points)]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")

@@ -51,6 +51,11 @@ def test_every_selfplay_preset_runs_a_round(preset, tmp_path):
     assert set(entry["learners"]) == {s.id for s in config.learners}
     for record in entry["learners"].values():
         assert 0.0 <= record["win_rate_vs_uniform"] <= 1.0 and record["steps"] >= config.steps_per_round
+        if config.sides is None:  # symmetric: the overall rate is the mean of the two seats' (equal halves)
+            seats = record["win_rate_vs_uniform_by_seat"]
+            assert len(seats) == 2 and record["win_rate_vs_uniform"] == pytest.approx(sum(seats) / 2)
+        else:
+            assert "win_rate_vs_uniform_by_seat" not in record
         assert "snapshot" in record  # the last round snapshots every learner
     assert SelfPlayLeague.load(tmp_path / "run").round == 1
 
@@ -141,11 +146,15 @@ def test_cli_runs_resumes_and_reports_a_selfplay_league(tmp_path, capsys):
     assert main(["league", "resume", str(out), "--generations", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["round"] == 2
     assert main(["league", "status", str(out)]) == 0
-    assert "round 2/2" in capsys.readouterr().out
+    status = capsys.readouterr().out
+    assert "round 2/2" in status
+    seats = SelfPlayLeague.load(out).history[-1]["learners"]["main"]["win_rate_vs_uniform_by_seat"]
+    assert f"(as player 0 {seats[0]:.3f}, as player 1 {seats[1]:.3f})" in status
     assert main(["league", "report", str(out), "--json"]) == 0
     files = {p.split("/")[-1] for p in json.loads(capsys.readouterr().out)["files"]}
     assert files == {"win_rate_vs_uniform.png", "elo.png", "snapshot_elo.png", "payoff_heatmap.png", "report.md"}
-    assert "| 2 | main |" in (out / "report" / "report.md").read_text()
+    report = (out / "report" / "report.md").read_text()
+    assert "| 2 | main |" in report and f"| {seats[0]:.3f} / {seats[1]:.3f} |" in report
 
 
 def test_agent_id_gives_the_shared_learner_its_seat(tmp_path):
