@@ -4,7 +4,7 @@
 # over the league; reset with probability 0.25). Each learner plays both seats, half of its steps in
 # each. Snapshots join when a learner beats its opponents 70% of the time or after 60k of its moves;
 # every new pair is sampled over 40 episodes. Each round reports every learner's greedy win rate
-# against uniform random play (both seats), and the member Elo from the payoff table.
+# against uniform random play (both seats, and each seat), and the member Elo from the payoff table.
 # Measured: see bench/results/connect_four_alphastar.json.
 selfplay:
   game: openspiel/connect_four

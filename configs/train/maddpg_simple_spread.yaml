@@ -5,7 +5,9 @@
 # Target (issue 5): >= -12 mean return per agent within 2M env steps (random -28.2).
 # Measured (bench/ctde_mpe.py run maddpg_spread --seed 0 --steps 2000000, 1357 CPU-s; greedy eval
 # over 20 episodes): -25.7 at 50k, -15.6 at 250k, -14.2 at 850k, -13.2 at 1.45M, best -12.3 at
-# 1.85M, -13.0 at 2M (random -26.5); -12 not reached (one seed).
+# 1.85M, -13.0 at 2M (random -26.5); -12 not reached on seed 0. Seeds 1 / 2 to 2M (--continue after a
+# CPU-budget stop at 1.3M): >= -12 first at 1.8M / 1.1M, best -11.4 / -10.4; final policies on 500
+# fresh episodes -12.31 / -10.97 (+-0.17). bench/results/ctde_mpe_maddpg_spread_s{0,1,2}.json.
 train:
   game: mpe/simple_spread?N=3
   game_options:
