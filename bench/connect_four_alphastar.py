@@ -8,8 +8,9 @@ is the issue's bar (>= 95% against uniform; successive main snapshots rising in 
 league example keeps no payoff table to compare with. For scale, the same run measures a one-ply
 tactical player against uniform play in each seat (``one_ply_reference``): it takes an immediate
 win, else plays a uniformly drawn move that hands the opponent no immediate win (else any move),
-optionally preferring the centre; a learner at the 95% bar must do at least that well. ``--rounds`` / ``--steps-per-round`` shorten
-the run (recorded in the JSON).
+optionally preferring the centre. It scores about the issue's 95% bar, so a learner that meets the
+bar plays at least one-ply tactics in both seats. ``--rounds`` / ``--steps-per-round`` shorten the
+run (recorded in the JSON).
 
     python bench/connect_four_alphastar.py [--rounds 12] [--steps-per-round 30000] [--seed 0]
 """

@@ -716,7 +716,7 @@ class SelfPlayLeague:
         self._save()
         return entry
 
-    def _vs_uniform(self, learner_id: str) -> dict[str, float]:
+    def _vs_uniform(self, learner_id: str) -> dict[str, Any]:
         """The learner's greedy win rate and mean return against uniform play, half the episodes in each seat
         (symmetric games: also the win rate in each seat)."""
         from marl.core import UniformRandomPolicy

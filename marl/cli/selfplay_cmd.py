@@ -23,7 +23,7 @@ def is_selfplay_directory(directory: str) -> bool:
 
 
 def _by_seat(record: dict[str, Any], digits: int) -> str:
-    """" (as player 0 a, as player 1 b)" where the record has per-seat win rates (symmetric games), else ""."""
+    """The per-seat win rates of a record as ' (as player 0 a, as player 1 b)'; empty without them (team games)."""
     seats = record.get("win_rate_vs_uniform_by_seat")
     if not seats:
         return ""
