@@ -12,6 +12,9 @@
 #     -14.6 at 1.8M; final -14.56 +- 0.14 (still improving at 2M);
 #   train_frequency 100, gamma 0.95: -17.0 at 1M, -16.2 at 2M; final -15.87 +- 0.14;
 #   train_frequency 100, gamma 0.99 (bench/ctde_mpe.py, 500k): best -19.5 at 250k, -21.5 at 500k.
+# VDN (this preset with trainer_config.mixer=vdn; bench/ctde_mpe.py run qmix_spread --tag vdn, 3 seeds,
+# 2M steps, bench/results/ctde_mpe_qmix_spread-vdn_s{0,1,2}.json): final policies on 500 fresh episodes
+# -11.25 / -11.41 / -10.90 (+-0.18); 20-episode evaluations >= -11 on seed 0 only (first at 1.75M).
 train:
   game: mpe/simple_spread?N=3
   game_options:
