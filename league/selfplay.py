@@ -339,7 +339,17 @@ class SelfPlayLeague:
     # --- learners and policies ----------------------------------------------------------------------
 
     def _side_space(self, side: str) -> tuple[Any, Any, bool]:
-        """(observation space, action space, append agent id) of a side's shared learner."""
+        """(observation space, action space, append agent id) of a side's shared learner.
+
+        Computed once per side: every batch of transitions asks for it, and comparing the agents'
+        Box spaces element-wise each time cost about a sixth of a connect four league's time.
+        """
+        cache = self.__dict__.setdefault("_side_spaces", {})
+        if side not in cache:
+            cache[side] = self._compute_side_space(side)
+        return cache[side]
+
+    def _compute_side_space(self, side: str) -> tuple[Any, Any, bool]:
         from marl.train import _flat_obs_space
 
         agents = self.side_agents[side]

@@ -338,7 +338,7 @@ class A2C(ActorCriticLearner):
         super().__init__(config, observation_space, action_space, seed)
 
     def _ready(self) -> bool:
-        return sum(len(t) for t in self._data) >= self.config.rollout_steps
+        return self._stored_rows >= self.config.rollout_steps
 
     def _learn(self) -> dict[str, float]:
         config = self.config

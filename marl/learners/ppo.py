@@ -621,7 +621,7 @@ class ActorCriticLearner:
         self.optimizer = torch.optim.Adam(self._parameters, lr=config.learning_rate, eps=config.adam_eps, foreach=True)
         self.rng = np.random.default_rng(np.random.SeedSequence([self.seed]))
         self.value_normalizer = ValueNormalizer() if config.normalize_values else None
-        self._data: list[Transitions] = []
+        self._data = []  # the rollout not yet learned from (the property keeps its row count)
         self.num_updates = 0  # learning steps taken (`update` calls that learned)
         self.num_transitions = 0  # transitions learned from
 
@@ -661,7 +661,8 @@ class ActorCriticLearner:
             shape = np.shape(getattr(transitions, name))
             if len(shape) == 0 or shape[0] != n or int(np.prod(shape[1:], dtype=np.int64)) != width:
                 raise ConfigError(f"transitions {name} has shape {shape}; the observation space is {self.observation_space}")
-        self._data.append(transitions)
+        self._rollout.append(transitions)
+        self._stored_rows += n
 
     def update(self) -> dict[str, float]:
         """Learn if there is enough data (then drop it); metrics, or {} when there was not enough."""
@@ -717,6 +718,17 @@ class ActorCriticLearner:
         raise NotImplementedError
 
     # --- helpers -----------------------------------------------------------------------------
+
+    @property
+    def _data(self) -> list[Transitions]:
+        """The stored rollout. Appending goes through `observe`, which counts its rows, so that
+        `_ready` (asked after every collector step) does not walk the whole list each time."""
+        return self._rollout
+
+    @_data.setter
+    def _data(self, parts: list[Transitions]) -> None:
+        self._rollout = list(parts)
+        self._stored_rows = sum(len(t) for t in self._rollout)
 
     def _obs_space(self) -> spaces.Space:
         space = self.observation_space
@@ -817,7 +829,7 @@ class PPO(ActorCriticLearner):
         super().__init__(config, observation_space, action_space, seed)
 
     def _ready(self) -> bool:
-        return sum(len(t) for t in self._data) >= self.config.rollout_steps
+        return self._stored_rows >= self.config.rollout_steps
 
     def _learn(self) -> dict[str, float]:
         config = self.config
