@@ -14,7 +14,13 @@ One gradient step: a minibatch of whole episodes from the episode replay; per st
 y_t = r_t + γ (1 − terminated_t) Q'_tot(s_{t+1}, q'_1(o_{i,t+1}, a*_i)..), with a*_i the online
 networks' greedy (legal) action (double Q) and Q' the target agent network and target mixer;
 the squared TD error averaged over the valid (unpadded) steps, one Adam step with the gradient
-norm clipped. Targets are copied every ``target_update_interval`` gradient steps. ε decays
+norm clipped. Targets are copied every ``target_update_interval`` gradient steps, or, with
+``target_tau`` set, moved θ' ← (1 − τ) θ' + τ θ after every gradient step (soft updates, as
+EPyMARL's ``target_update_interval_or_tau`` below 1). ``standardize_rewards`` divides the team
+reward in the TD target by the running standard deviation of every team reward stored so far
+and subtracts its running mean (EPyMARL's ``standardise_rewards``); the statistics are updated
+as episodes enter the replay. MPE episodes only truncate, so the shift changes every value by
+the same constant and leaves the greedy policy alone. ε decays
 linearly from ``epsilon_start`` to ``epsilon_finish`` over ``epsilon_anneal_steps`` env steps.
 
 Episodes. `observe` aligns the agents' rows by (env_index, episode_id, episode_step) and
@@ -51,7 +57,8 @@ from marl.core import AgentID, GameHandle, Policy, Transitions
 from marl.ctde.maddpg import JointRows
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.independent import AgentIdPolicy
-from marl.learners.ddpg import FrozenMLP, build_mlp, require_float, require_int, seeded_generators
+from marl.learners.ddpg import FrozenMLP, build_mlp, polyak_update, require_float, require_int, seeded_generators
+from marl.learners.ppo import ValueNormalizer
 from marl.networks import encode_obs, obs_size
 
 __all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "RecurrentAgentNet", "RecurrentQMIXPolicy", "VDNMixer"]
@@ -72,6 +79,8 @@ class QMIXConfig:
     learning_rate: float = 5e-4
     gamma: float = 0.99
     target_update_interval: int = 200  # gradient steps between hard target copies
+    target_tau: float | None = None  # soft target update rate per gradient step (replaces the hard copies)
+    standardize_rewards: bool = False  # team reward standardised by its running mean and std in the TD target
     epsilon_start: float = 1.0
     epsilon_finish: float = 0.05
     epsilon_anneal_steps: int = 50_000  # env steps
@@ -102,6 +111,10 @@ class QMIXConfig:
         self.epsilon_start = require_float(s, "epsilon_start", self.epsilon_start, 0.0, 1.0)
         self.epsilon_finish = require_float(s, "epsilon_finish", self.epsilon_finish, 0.0, 1.0)
         self.max_grad_norm = require_float(s, "max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
+        if self.target_tau is not None:
+            self.target_tau = require_float(s, "target_tau", self.target_tau, 0.0, 1.0, low_open=True)
+        if not isinstance(self.standardize_rewards, bool):
+            raise ConfigError(f"{s}.standardize_rewards must be true or false, got {self.standardize_rewards!r}")
         if not isinstance(self.double_q, bool):
             raise ConfigError(f"{s}.double_q must be true or false, got {self.double_q!r}")
         if self.max_episode_length is not None:
@@ -366,6 +379,7 @@ class QMIX:
         self.num_gradient_steps = 0
         self._policies: dict[bool, dict[AgentID, Policy]] = {}
         self._ids = torch.eye(n)
+        self.reward_stats = ValueNormalizer()  # running team-reward mean and std (standardize_rewards)
 
     # --- JointLearner protocol -----------------------------------------------------------------------
 
@@ -448,6 +462,7 @@ class QMIX:
             "env_episode": {str(k): v for k, v in self._env_episode.items()},
             "pending": self.rows.state_dict(),
             "counters": {"env_steps": self.env_steps, "credit": self._credit, "num_gradient_steps": self.num_gradient_steps},
+            "reward_stats": self.reward_stats.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -467,6 +482,7 @@ class QMIX:
             self.rows.load_state_dict(state["pending"])
             c = state["counters"]
             self.env_steps, self._credit, self.num_gradient_steps = int(c["env_steps"]), int(c["credit"]), int(c["num_gradient_steps"])
+            self.reward_stats.load_state_dict(state["reward_stats"])
         except CheckpointError:
             raise
         except (KeyError, TypeError, ValueError, RuntimeError) as error:
@@ -477,6 +493,7 @@ class QMIX:
 
     def _close(self, episode: int) -> None:
         steps = self._open.pop(episode)
+        self.reward_stats.update(np.asarray(steps["reward"]))
         self.replay.add({name: np.asarray(values) for name, values in steps.items()})
 
     def _with_ids(self, obs: torch.Tensor) -> torch.Tensor:
@@ -532,7 +549,8 @@ class QMIX:
             best = chooser.masked_fill(~avail, -torch.inf).argmax(dim=-1, keepdim=True)
             target_q = target_all.gather(-1, best).squeeze(-1)
             target_tot = self.mix(target_q, next_state, target=True)
-            y = batch["reward"] + c.gamma * (1.0 - batch["terminated"]) * target_tot
+            reward = self.reward_stats.normalize(batch["reward"]) if c.standardize_rewards else batch["reward"]
+            y = reward + c.gamma * (1.0 - batch["terminated"]) * target_tot
         valid = batch["valid"]
         td = (q_tot - y) * valid
         loss = td.pow(2).sum() / valid.sum().clamp_min(1.0)
@@ -541,7 +559,11 @@ class QMIX:
         norm = float(nn.utils.clip_grad_norm_(self._parameters, c.max_grad_norm))
         self.optimizer.step()
         self.num_gradient_steps += 1
-        if self.num_gradient_steps % c.target_update_interval == 0:
+        if c.target_tau is not None:
+            polyak_update(self.agent_net, self.target_agent_net, c.target_tau)
+            if c.mixer == "qmix":  # VDN's sum has no parameters
+                polyak_update(self.mixer, self.target_mixer, c.target_tau)
+        elif self.num_gradient_steps % c.target_update_interval == 0:
             self.target_agent_net.load_state_dict(self.agent_net.state_dict())
             self.target_mixer.load_state_dict(self.mixer.state_dict())
         return {"losses/td": float(loss.detach()), "charts/q_tot": float((q_tot.detach() * valid).sum() / valid.sum().clamp_min(1.0)),

@@ -153,3 +153,54 @@ def test_recurrent_policy_refuses_stateless_act_and_round_trips(tmp_path) -> Non
         a.policies()["agent_0"].inner.act(np.zeros((1, a.obs_dim + 3), np.float32), rng=np.random.default_rng(0))
     with pytest.raises(ConfigError, match="qmix.recurrent"):
         QMIXConfig(recurrent="yes")
+
+
+def _spread_batch(q: QMIX, steps: int = 30) -> dict:
+    return VectorCollector(q.game.make_env, 4, 3).collect(q.policies(explore=True), steps)
+
+
+def test_soft_target_updates_move_the_targets_by_tau_after_every_gradient_step(tmp_path) -> None:
+    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+    q = QMIX(QMIXConfig(batch_size=4, target_tau=0.25), base.game, seed=0)
+    vdn = QMIX(QMIXConfig(batch_size=4, target_tau=0.25, mixer="vdn"), base.game, seed=0)
+    vdn.observe(_spread_batch(vdn))
+    vdn._gradient_step()  # a parameterless mixer has no target to move
+    q.observe(_spread_batch(q))
+    targets = [m for m in (q.target_agent_net, q.target_mixer)]
+    before = [p.detach().clone() for m in targets for p in m.parameters()]
+    q._gradient_step()
+    online = [p.detach() for m in (q.agent_net, q.mixer) for p in m.parameters()]
+    after = [p.detach() for m in targets for p in m.parameters()]
+    for old, new, theta in zip(before, after, online):
+        torch.testing.assert_close(new, old + 0.25 * (theta - old))
+    assert not all(torch.equal(old, new) for old, new in zip(before, after))
+    with pytest.raises(ConfigError, match="target_tau"):
+        QMIXConfig(target_tau=0.0)
+
+
+def test_standardized_rewards_make_learning_invariant_to_an_affine_reward_change(tmp_path) -> None:
+    import dataclasses
+
+    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+    batch = _spread_batch(base)
+    scaled = {a: dataclasses.replace(t, rewards=10.0 * np.asarray(t.rewards) + 3.0) for a, t in batch.items()}
+
+    def trained(standardize: bool, data: dict) -> QMIX:
+        q = QMIX(QMIXConfig(batch_size=4, standardize_rewards=standardize, learning_rate=1e-3), base.game, seed=0)
+        q.observe(data)
+        for _ in range(5):
+            q._gradient_step()
+        return q
+
+    a, b = trained(True, batch), trained(True, scaled)
+    team = np.mean([np.asarray(t.rewards) for t in batch.values()], axis=0)[:100]  # steps 0-24 of the 4 copies: the 4 episodes that ended
+    assert a.reward_stats.count == 100 and a.reward_stats.mean == pytest.approx(float(team.mean()))
+    assert b.reward_stats.mean == pytest.approx(10.0 * float(team.mean()) + 3.0)
+    for x, y in zip(params(a), params(b)):
+        torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-5)
+    # Without standardisation the same change of rewards changes what is learned.
+    c, d = trained(False, batch), trained(False, scaled)
+    assert not all(torch.allclose(x, y, atol=1e-3) for x, y in zip(params(c), params(d)))
+    restored = QMIX(QMIXConfig(batch_size=4, standardize_rewards=True), base.game, seed=5)
+    restored.load_state_dict(a.state_dict())
+    assert restored.reward_stats.state_dict() == a.reward_stats.state_dict()
