@@ -20,7 +20,12 @@ EPyMARL's ``target_update_interval_or_tau`` below 1). ``standardize_rewards`` di
 reward in the TD target by the running standard deviation of every team reward stored so far
 and subtracts its running mean (EPyMARL's ``standardise_rewards``); the statistics are updated
 as episodes enter the replay. MPE episodes only truncate, so the shift changes every value by
-the same constant and leaves the greedy policy alone. ε decays
+the same constant and leaves the greedy policy alone. ``normalize_state`` feeds the mixer the
+state standardised per feature by the running mean and std of the stored states and clipped to
+±``state_clip``: MPE's state (the raw positions and velocities in every observation) is
+unbounded, and the hypernetworks, linear in it, give Q_tot values that grow with its size
+(measured on simple_spread: Q_tot rose with the state's largest entry and turned positive,
+although every reward is negative). ε decays
 linearly from ``epsilon_start`` to ``epsilon_finish`` over ``epsilon_anneal_steps`` env steps.
 
 Episodes. `observe` aligns the agents' rows by (env_index, episode_id, episode_step) and
@@ -81,6 +86,8 @@ class QMIXConfig:
     target_update_interval: int = 200  # gradient steps between hard target copies
     target_tau: float | None = None  # soft target update rate per gradient step (replaces the hard copies)
     standardize_rewards: bool = False  # team reward standardised by its running mean and std in the TD target
+    normalize_state: bool = False  # mixer input standardised per feature by running statistics, then clipped
+    state_clip: float = 5.0  # bound of the standardised state (normalize_state)
     epsilon_start: float = 1.0
     epsilon_finish: float = 0.05
     epsilon_anneal_steps: int = 50_000  # env steps
@@ -115,6 +122,9 @@ class QMIXConfig:
             self.target_tau = require_float(s, "target_tau", self.target_tau, 0.0, 1.0, low_open=True)
         if not isinstance(self.standardize_rewards, bool):
             raise ConfigError(f"{s}.standardize_rewards must be true or false, got {self.standardize_rewards!r}")
+        if not isinstance(self.normalize_state, bool):
+            raise ConfigError(f"{s}.normalize_state must be true or false, got {self.normalize_state!r}")
+        self.state_clip = require_float(s, "state_clip", self.state_clip, 0.0, low_open=True)
         if not isinstance(self.double_q, bool):
             raise ConfigError(f"{s}.double_q must be true or false, got {self.double_q!r}")
         if self.max_episode_length is not None:
@@ -126,6 +136,50 @@ class QMIXConfig:
         if isinstance(sizes, (str, bytes)) or not isinstance(sizes, (list, tuple)):
             raise ConfigError(f"{s}.hidden_sizes must be a list of positive ints, got {sizes!r}")
         self.hidden_sizes = tuple(require_int(s, "hidden_sizes", h, 1) for h in sizes)
+
+
+class FeatureStats:
+    """Running per-feature mean and variance of vectors (Chan et al.'s parallel update, as
+    `ValueNormalizer` does for scalars); before any data it is the identity."""
+
+    def __init__(self, dim: int) -> None:
+        """No data seen yet: mean 0, variance 1 for each of `dim` features."""
+        self.count = 0
+        self.mean = np.zeros(dim, dtype=np.float64)
+        self.m2 = np.zeros(dim, dtype=np.float64)
+
+    def update(self, rows: np.ndarray) -> None:
+        """Fold rows `[B, dim]` into the statistics."""
+        rows = np.asarray(rows, dtype=np.float64)
+        if not len(rows):
+            return
+        n, mean = len(rows), rows.mean(axis=0)
+        m2 = ((rows - mean) ** 2).sum(axis=0)
+        total = self.count + n
+        delta = mean - self.mean
+        self.m2 = self.m2 + m2 + delta * delta * self.count * n / total
+        self.mean = self.mean + delta * n / total
+        self.count = total
+
+    def normalize(self, x: torch.Tensor, clip: float) -> torch.Tensor:
+        """(x − mean) / std per feature (std at least 1e-4), clipped to ±clip; x unchanged before any data."""
+        if self.count == 0:
+            return x
+        std = np.maximum(np.sqrt(self.m2 / self.count), 1e-4)
+        mean_t = torch.as_tensor(self.mean, dtype=x.dtype)
+        std_t = torch.as_tensor(std, dtype=x.dtype)
+        return ((x - mean_t) / std_t).clamp(-clip, clip)
+
+    def state_dict(self) -> dict[str, Any]:
+        """Count, mean and sum of squared deviations."""
+        return {"count": self.count, "mean": self.mean.copy(), "m2": self.m2.copy()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore from `state_dict()`."""
+        mean, m2 = np.asarray(state["mean"], dtype=np.float64), np.asarray(state["m2"], dtype=np.float64)
+        if mean.shape != self.mean.shape or m2.shape != self.m2.shape:
+            raise CheckpointError(f"state statistics have {mean.shape[0] if mean.ndim else 0} features, this trainer {len(self.mean)}")
+        self.count, self.mean, self.m2 = int(state["count"]), mean, m2
 
 
 # --- mixers ------------------------------------------------------------------------------------------
@@ -380,6 +434,7 @@ class QMIX:
         self._policies: dict[bool, dict[AgentID, Policy]] = {}
         self._ids = torch.eye(n)
         self.reward_stats = ValueNormalizer()  # running team-reward mean and std (standardize_rewards)
+        self.state_stats = FeatureStats(self.state_dim)  # running per-feature state statistics (normalize_state)
 
     # --- JointLearner protocol -----------------------------------------------------------------------
 
@@ -463,6 +518,7 @@ class QMIX:
             "pending": self.rows.state_dict(),
             "counters": {"env_steps": self.env_steps, "credit": self._credit, "num_gradient_steps": self.num_gradient_steps},
             "reward_stats": self.reward_stats.state_dict(),
+            "state_stats": self.state_stats.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -482,7 +538,9 @@ class QMIX:
             self.rows.load_state_dict(state["pending"])
             c = state["counters"]
             self.env_steps, self._credit, self.num_gradient_steps = int(c["env_steps"]), int(c["credit"]), int(c["num_gradient_steps"])
-            self.reward_stats.load_state_dict(state["reward_stats"])
+            # Checkpoints from before these statistics existed never used them: start them empty.
+            self.reward_stats.load_state_dict(state.get("reward_stats", ValueNormalizer().state_dict()))
+            self.state_stats.load_state_dict(state.get("state_stats", FeatureStats(self.state_dim).state_dict()))
         except CheckpointError:
             raise
         except (KeyError, TypeError, ValueError, RuntimeError) as error:
@@ -494,6 +552,7 @@ class QMIX:
     def _close(self, episode: int) -> None:
         steps = self._open.pop(episode)
         self.reward_stats.update(np.asarray(steps["reward"]))
+        self.state_stats.update(np.asarray(steps["obs"]).reshape(len(steps["obs"]), -1))
         self.replay.add({name: np.asarray(values) for name, values in steps.items()})
 
     def _with_ids(self, obs: torch.Tensor) -> torch.Tensor:
@@ -527,7 +586,10 @@ class QMIX:
         return q, self.next_q(next_obs, hidden, target)
 
     def mix(self, q: torch.Tensor, state: torch.Tensor, target: bool = False) -> torch.Tensor:
-        """Q_tot of chosen agent values `[..., N]` at states `[..., state_dim]`."""
+        """Q_tot of chosen agent values `[..., N]` at states `[..., state_dim]` (standardised first
+        under ``normalize_state``)."""
+        if self.config.normalize_state:
+            state = self.state_stats.normalize(state, self.config.state_clip)
         return (self.target_mixer if target else self.mixer)(q, state)
 
     def _gradient_step(self) -> dict[str, float]:

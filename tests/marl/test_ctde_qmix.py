@@ -204,3 +204,44 @@ def test_standardized_rewards_make_learning_invariant_to_an_affine_reward_change
     restored = QMIX(QMIXConfig(batch_size=4, standardize_rewards=True), base.game, seed=5)
     restored.load_state_dict(a.state_dict())
     assert restored.reward_stats.state_dict() == a.reward_stats.state_dict()
+
+
+def test_feature_stats_match_numpy_and_normalise_with_a_clip() -> None:
+    from marl.ctde.qmix import FeatureStats
+
+    rows = np.random.default_rng(0).normal(loc=[1.0, -3.0, 0.0], scale=[0.5, 2.0, 10.0], size=(300, 3))
+    stats = FeatureStats(3)
+    x = torch.tensor([[2.0, 4.0, -1.0]])
+    assert torch.equal(stats.normalize(x, 5.0), x)  # identity before any data
+    for part in np.array_split(rows, 7):
+        stats.update(part)
+    np.testing.assert_allclose(stats.mean, rows.mean(axis=0))
+    np.testing.assert_allclose(np.sqrt(stats.m2 / stats.count), rows.std(axis=0))
+    expected = np.clip((x.numpy() - rows.mean(axis=0)) / rows.std(axis=0), -1.5, 1.5)
+    np.testing.assert_allclose(stats.normalize(x, 1.5).numpy(), expected, rtol=1e-5)
+    assert float(stats.normalize(torch.tensor([[1e6, 0.0, 0.0]]), 1.5)[0, 0]) == 1.5
+
+
+def test_normalize_state_feeds_the_mixer_standardised_clipped_states(tmp_path) -> None:
+    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+    q = QMIX(QMIXConfig(batch_size=4, normalize_state=True, state_clip=2.0), base.game, seed=0)
+    batch = _spread_batch(q)
+    q.observe(batch)
+    states = np.concatenate([np.asarray(batch[a].obs) for a in q.agents], axis=1)[:100]  # the 4 stored episodes
+    assert q.state_stats.count == 100
+    np.testing.assert_allclose(q.state_stats.mean, states.mean(axis=0), rtol=1e-5, atol=1e-6)
+    state = torch.from_numpy(states[:7].astype(np.float32)) * 50.0
+    values = torch.randn(7, 3, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        inside = ((state - torch.from_numpy(states.mean(axis=0)).float()) / torch.from_numpy(np.maximum(states.std(axis=0), 1e-4)).float()).clamp(-2, 2)
+        torch.testing.assert_close(q.mix(values, state), q.mixer(values, inside), rtol=1e-4, atol=1e-4)
+        assert not torch.allclose(q.mix(values, state), q.mixer(values, state))
+    q._gradient_step()
+    # Checkpoints written before the statistics existed load with empty ones.
+    old = q.state_dict()
+    del old["reward_stats"], old["state_stats"]
+    restored = QMIX(QMIXConfig(batch_size=4, normalize_state=True), base.game, seed=1)
+    restored.load_state_dict(old)
+    assert restored.state_stats.count == 0 and restored.reward_stats.count == 0
+    with pytest.raises(ConfigError, match="state_clip"):
+        QMIXConfig(state_clip=0)
