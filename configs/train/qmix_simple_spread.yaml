@@ -15,6 +15,12 @@
 # VDN (this preset with trainer_config.mixer=vdn; bench/ctde_mpe.py run qmix_spread --tag vdn, 3 seeds,
 # 2M steps, bench/results/ctde_mpe_qmix_spread-vdn_s{0,1,2}.json): final policies on 500 fresh episodes
 # -11.25 / -11.41 / -10.90 (+-0.18); 20-episode evaluations >= -11 on seed 0 only (first at 1.75M).
+# QMIX options tried on 2026-12-17 (bench/ctde_mpe.py, seed 0 unless said, 20-episode evaluations; stopped early,
+# no results files kept): target_tau=0.01: -18.2 at 200k, -22.4 at 400k (seed 1 -23.9, seed 2 -28.8 at 200k);
+# its Q_tot on replayed steps rose with the state's largest entry (correlation 0.84) to +30 on average, though
+# every reward is negative. standardize_rewards (with or without target_tau): -23 to -24 at 300k.
+# normalize_state (Q_tot then stays negative): -19.9 at 400k; with target_tau=0.01 -24.3 at 400k. VDN at the same
+# points: -18.2 / -16.7. None is in this preset.
 train:
   game: mpe/simple_spread?N=3
   game_options:
