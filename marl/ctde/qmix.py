@@ -16,9 +16,9 @@ networks' greedy (legal) action (double Q) and Q' the target agent network and t
 the squared TD error averaged over the valid (unpadded) steps, one Adam step with the gradient
 norm clipped. Targets are copied every ``target_update_interval`` gradient steps, or, with
 ``target_tau`` set, moved θ' ← (1 − τ) θ' + τ θ after every gradient step (soft updates, as
-EPyMARL's ``target_update_interval_or_tau`` below 1). ``standardize_rewards`` divides the team
-reward in the TD target by the running standard deviation of every team reward stored so far
-and subtracts its running mean (EPyMARL's ``standardise_rewards``); the statistics are updated
+EPyMARL's ``target_update_interval_or_tau`` below 1). ``standardize_rewards`` puts
+(r − mean) / std in the TD target, with the running mean and standard deviation of every team
+reward stored so far (EPyMARL's ``standardise_rewards``); the statistics are updated
 as episodes enter the replay. MPE episodes only truncate, so the shift changes every value by
 the same constant and leaves the greedy policy alone. ``normalize_state`` feeds the mixer the
 state standardised per feature by the running mean and std of the stored states and clipped to
