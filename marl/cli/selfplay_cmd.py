@@ -130,15 +130,28 @@ def resume(args: argparse.Namespace) -> int:
     return _drive(league, args)
 
 
+def _entropy(record: dict) -> float | None:
+    """The round's mean policy entropy of a policy-gradient learner (its ``losses/entropy``
+    metric), or None. A value near 0 says the learner's policy has collapsed onto single moves."""
+    value = record.get("metrics", {}).get("losses/entropy")
+    return None if value is None else float(value)
+
+
+def _cell(value: float | None) -> str:
+    """A rate or entropy for a table cell: three decimals, blank when not measured."""
+    return "" if value is None else f"{value:.3f}"
+
+
 def status(args: argparse.Namespace) -> int:
     """`marl league status DIR` for a self-play league."""
     from league.selfplay import SelfPlayLeague
 
     league = SelfPlayLeague.load(args.directory)
     summary = league.summary()
-    rows = [(e["round"], learner, r["opponent"], r.get("win_rate_vs_uniform", float("nan")), r.get("snapshot", ""))
+    rows = [(e["round"], learner, r["opponent"], _cell(r.get("win_rate_vs_uniform")), _cell(_entropy(r)), r.get("snapshot", ""))
             for e in league.history[-5:] for learner, r in e["learners"].items()]
-    text = _summary_text(summary) + "\n\nlast rounds:\n" + table(["round", "learner", "opponent", "win rate vs uniform", "snapshot"], rows)
+    headers = ["round", "learner", "opponent", "win rate vs uniform", "policy entropy", "snapshot"]
+    text = _summary_text(summary) + "\n\nlast rounds:\n" + table(headers, rows)
     emit({**summary, "history_length": len(league.history)}, text, args.json)
     return 0
 
@@ -234,14 +247,14 @@ def write_report(league: Any, out: Path) -> list[Path]:
         lines += ["![member Elo](elo.png)", "", "![snapshot Elo](snapshot_elo.png)", "",
                   "Elo: Bradley-Terry fit to the sampled payoff table's expected scores (`league.elo`).", ""]
     lines += ["![payoff table](payoff_heatmap.png)", "",
-              "| round | learner | opponent | win rate vs uniform | as player 0 / 1 | snapshot |",
-              "|---:|---|---|---:|---:|---|"]
+              "| round | learner | opponent | win rate vs uniform | as player 0 / 1 | policy entropy | snapshot |",
+              "|---:|---|---|---:|---:|---:|---|"]
     for e in history:
         for learner, r in e["learners"].items():
             rate, seats = r.get("win_rate_vs_uniform"), r.get("win_rate_vs_uniform_by_seat")
             seat_text = "" if not seats else " / ".join(f"{x:.3f}" for x in seats)
-            lines.append(f"| {e['round']} | {learner} | {r['opponent']} | {'' if rate is None else f'{rate:.3f}'} | "
-                         f"{seat_text} | {r.get('snapshot', '')} |")
+            lines.append(f"| {e['round']} | {learner} | {r['opponent']} | {_cell(rate)} | "
+                         f"{seat_text} | {_cell(_entropy(r))} | {r.get('snapshot', '')} |")
     for learner, points in snapshots.items():
         lines += ["", f"Snapshots of {learner} (round, Elo): " + ", ".join(f"{p[2]} ({p[0]}, {p[1]:.0f})" for p in points)]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")

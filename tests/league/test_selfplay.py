@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import numpy as np
@@ -150,11 +151,16 @@ def test_cli_runs_resumes_and_reports_a_selfplay_league(tmp_path, capsys):
     assert "round 2/2" in status
     seats = SelfPlayLeague.load(out).history[-1]["learners"]["main"]["win_rate_vs_uniform_by_seat"]
     assert f"(as player 0 {seats[0]:.3f}, as player 1 {seats[1]:.3f})" in status
+    last = SelfPlayLeague.load(out).history[-1]["learners"]["main"]
+    entropy = last["metrics"]["losses/entropy"]
+    assert 0.0 < entropy <= np.log(9) + 1e-6  # tic-tac-toe has at most 9 legal moves
+    assert "policy entropy" in status
+    assert re.search(rf"^2 +main +\S+ +{last['win_rate_vs_uniform']:.3f} +{entropy:.3f} ", status, re.M)
     assert main(["league", "report", str(out), "--json"]) == 0
     files = {p.split("/")[-1] for p in json.loads(capsys.readouterr().out)["files"]}
     assert files == {"win_rate_vs_uniform.png", "elo.png", "snapshot_elo.png", "payoff_heatmap.png", "report.md"}
     report = (out / "report" / "report.md").read_text()
-    assert "| 2 | main |" in report and f"| {seats[0]:.3f} / {seats[1]:.3f} |" in report
+    assert "| 2 | main |" in report and f"| {seats[0]:.3f} / {seats[1]:.3f} | {entropy:.3f} |" in report
 
 
 def test_agent_id_gives_the_shared_learner_its_seat(tmp_path):
