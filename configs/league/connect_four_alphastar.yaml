@@ -5,7 +5,10 @@
 # each. Snapshots join when a learner beats its opponents 70% of the time or after 60k of its moves;
 # every new pair is sampled over 40 episodes. Each round reports every learner's greedy win rate
 # against uniform random play (both seats, and each seat), and the member Elo from the payoff table.
-# Measured: see bench/results/connect_four_alphastar.json.
+# Measured: see bench/results/connect_four_alphastar.json. The main agent stays short of 95% against
+# uniform play, mostly as player 1. Its policy collapses onto stacking the centre column: `marl league
+# status` shows policy entropy 1.27 in round 1 and 0.08 by round 5 (2026-12-17: this preset with agent_id: true,
+# 120k steps a round). Keeping the entropy high (entropy_coef 0.1) did not lift player 1 above 0.85.
 selfplay:
   game: openspiel/connect_four
   learner: ppo
