@@ -20,7 +20,8 @@
 # its Q_tot on replayed steps rose with the state's largest entry (correlation 0.84) to +30 on average, though
 # every reward is negative. standardize_rewards (with or without target_tau): -23 to -24 at 300k.
 # normalize_state (Q_tot then stays negative): -19.9 at 400k; with target_tau=0.01 -24.3 at 400k. VDN at the same
-# points: -18.2 / -16.7. None is in this preset.
+# points: -18.2 / -16.7. normalize_state run on to 2M (bench/results/ctde_mpe_qmix_spread-ns_s0.json): -19.1 at 1M,
+# -14.3 at 2M, final policy on 500 fresh episodes -14.66 +- 0.19, no better than this preset. None is in this preset.
 train:
   game: mpe/simple_spread?N=3
   game_options:
