@@ -63,7 +63,7 @@ from marl.ctde.maddpg import JointRows
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.independent import AgentIdPolicy
 from marl.learners.ddpg import FrozenMLP, build_mlp, polyak_update, require_float, require_int, seeded_generators
-from marl.learners.ppo import ValueNormalizer
+from marl.learners.ppo import ValueNormalizer, merge_moments
 from marl.networks import encode_obs, obs_size
 
 __all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "RecurrentAgentNet", "RecurrentQMIXPolicy", "VDNMixer"]
@@ -139,8 +139,8 @@ class QMIXConfig:
 
 
 class FeatureStats:
-    """Running per-feature mean and variance of vectors (Chan et al.'s parallel update, as
-    `ValueNormalizer` does for scalars); before any data it is the identity."""
+    """Running per-feature mean and variance of vectors (`merge_moments`, which `ValueNormalizer`
+    uses for scalars); before any data it is the identity."""
 
     def __init__(self, dim: int) -> None:
         """No data seen yet: mean 0, variance 1 for each of `dim` features."""
@@ -151,15 +151,8 @@ class FeatureStats:
     def update(self, rows: np.ndarray) -> None:
         """Fold rows `[B, dim]` into the statistics."""
         rows = np.asarray(rows, dtype=np.float64)
-        if not len(rows):
-            return
-        n, mean = len(rows), rows.mean(axis=0)
-        m2 = ((rows - mean) ** 2).sum(axis=0)
-        total = self.count + n
-        delta = mean - self.mean
-        self.m2 = self.m2 + m2 + delta * delta * self.count * n / total
-        self.mean = self.mean + delta * n / total
-        self.count = total
+        if len(rows):
+            self.count, self.mean, self.m2 = merge_moments(self.count, self.mean, self.m2, rows)
 
     def normalize(self, x: torch.Tensor, clip: float) -> torch.Tensor:
         """(x − mean) / std per feature (std at least 1e-4), clipped to ±clip; x unchanged before any data."""
@@ -551,8 +544,10 @@ class QMIX:
 
     def _close(self, episode: int) -> None:
         steps = self._open.pop(episode)
-        self.reward_stats.update(np.asarray(steps["reward"]))
-        self.state_stats.update(np.asarray(steps["obs"]).reshape(len(steps["obs"]), -1))
+        if self.config.standardize_rewards:
+            self.reward_stats.update(np.asarray(steps["reward"]))
+        if self.config.normalize_state:
+            self.state_stats.update(np.asarray(steps["obs"]).reshape(len(steps["obs"]), -1))
         self.replay.add({name: np.asarray(values) for name, values in steps.items()})
 
     def _with_ids(self, obs: torch.Tensor) -> torch.Tensor:

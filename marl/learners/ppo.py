@@ -72,6 +72,7 @@ __all__ = [
     "Estimates",
     "PPOConfig",
     "ValueNormalizer",
+    "merge_moments",
     "clipped_surrogate_loss",
     "clipped_value_loss",
     "explained_variance",
@@ -491,6 +492,17 @@ def explained_variance(predictions: np.ndarray, targets: np.ndarray) -> float:
 # --- value normalisation ---------------------------------------------------------------------
 
 
+def merge_moments(count: int, mean: Any, m2: Any, rows: np.ndarray) -> tuple[int, Any, Any]:
+    """(count, mean, sum of squared deviations) with `rows` folded in along axis 0 (Chan et al.'s
+    parallel update): scalars for 1-D rows, per-feature arrays for `[B, d]` rows."""
+    n = len(rows)
+    batch_mean = rows.mean(axis=0)
+    batch_m2 = ((rows - batch_mean) ** 2).sum(axis=0)
+    total = count + n
+    delta = batch_mean - mean
+    return total, mean + delta * n / total, m2 + (batch_m2 + delta * delta * count * n / total)
+
+
 class ValueNormalizer:
     """Running mean and variance of the value targets (returns), to standardise what the critic predicts.
 
@@ -516,12 +528,8 @@ class ValueNormalizer:
         values = np.asarray(values, dtype=np.float64).reshape(-1)
         if values.size == 0:
             return
-        n, mean, m2 = values.size, float(values.mean()), float(((values - values.mean()) ** 2).sum())
-        total = self.count + n
-        delta = mean - self.mean
-        self.m2 += m2 + delta * delta * self.count * n / total
-        self.mean += delta * n / total
-        self.count = total
+        self.count, mean, m2 = merge_moments(self.count, self.mean, self.m2, values)
+        self.mean, self.m2 = float(mean), float(m2)
 
     def normalize(self, values: np.ndarray | torch.Tensor) -> Any:
         """(x − mean) / std."""
