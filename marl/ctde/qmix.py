@@ -95,6 +95,7 @@ class QMIXConfig:
     mixing_embed_dim: int = 32
     hypernet_embed_dim: int = 64
     double_q: bool = True
+    td_lambda: float = 0.0  # λ of the TD(λ) targets over each replayed episode; 0: one-step targets
     max_grad_norm: float = 10.0
     team_reward: str = "mean"  # the team reward from the agents' rewards: their "mean" or "sum"
     max_episode_length: int | None = None  # None: the game's max_cycles (MPE) or rounds (matrix games)
@@ -127,6 +128,7 @@ class QMIXConfig:
         self.state_clip = require_float(s, "state_clip", self.state_clip, 0.0, low_open=True)
         if not isinstance(self.double_q, bool):
             raise ConfigError(f"{s}.double_q must be true or false, got {self.double_q!r}")
+        self.td_lambda = require_float(s, "td_lambda", self.td_lambda, 0.0, 1.0)
         if self.max_episode_length is not None:
             self.max_episode_length = require_int(s, "max_episode_length", self.max_episode_length, 1)
         if not isinstance(self.recurrent, bool):
@@ -587,6 +589,31 @@ class QMIX:
             state = self.state_stats.normalize(state, self.config.state_clip)
         return (self.target_mixer if target else self.mixer)(q, state)
 
+    def td_targets(self, reward: torch.Tensor, terminated: torch.Tensor, target_tot: torch.Tensor,
+                   valid: torch.Tensor) -> torch.Tensor:
+        """TD(λ) targets `[B, T]` of padded episodes, from the back (``td_lambda``; λ = 0 is one step).
+
+        y_t = r_t + γ (1 − terminated_t) [(1 − λ) Q'_tot(s_{t+1}) + λ y_{t+1}] while step t + 1 is
+        a real step of the episode, and y_t = r_t + γ (1 − terminated_t) Q'_tot(s_{t+1}) at its last
+        step (a time-limit truncation bootstraps). Q'_tot(s_{t+1}) is the target mixer's value
+        of the double-Q greedy actions, as in the one-step target. The λ-return is taken along the
+        replayed (ε-greedy) actions without cutting at exploratory ones, as PyMARL2's QMIX
+        (Hu et al. 2021) does.
+        """
+        c = self.config
+        bootstrap = c.gamma * (1.0 - terminated) * target_tot
+        if c.td_lambda == 0.0:
+            return reward + bootstrap
+        y = torch.zeros_like(reward)
+        later = torch.zeros_like(reward[:, 0])  # y_{t+1}
+        for t in range(reward.shape[1] - 1, -1, -1):
+            cont = valid[:, t + 1] if t + 1 < reward.shape[1] else torch.zeros_like(later)
+            mixed = (1.0 - c.td_lambda) * target_tot[:, t] + c.td_lambda * later
+            value = torch.where(cont > 0, mixed, target_tot[:, t])
+            y[:, t] = reward[:, t] + c.gamma * (1.0 - terminated[:, t]) * value
+            later = y[:, t]
+        return y
+
     def _gradient_step(self) -> dict[str, float]:
         c = self.config
         batch = {k: torch.from_numpy(v) for k, v in self.replay.sample(c.batch_size, self.rng).items()}
@@ -607,7 +634,7 @@ class QMIX:
             target_q = target_all.gather(-1, best).squeeze(-1)
             target_tot = self.mix(target_q, next_state, target=True)
             reward = self.reward_stats.normalize(batch["reward"]) if c.standardize_rewards else batch["reward"]
-            y = reward + c.gamma * (1.0 - batch["terminated"]) * target_tot
+            y = self.td_targets(reward, batch["terminated"], target_tot, batch["valid"])
         valid = batch["valid"]
         td = (q_tot - y) * valid
         loss = td.pow(2).sum() / valid.sum().clamp_min(1.0)

@@ -245,3 +245,39 @@ def test_normalize_state_feeds_the_mixer_standardised_clipped_states(tmp_path) -
     assert restored.state_stats.count == 0 and restored.reward_stats.count == 0
     with pytest.raises(ConfigError, match="state_clip"):
         QMIXConfig(state_clip=0)
+
+
+def _lambda_return(rewards, terminated, values, length, gamma, lam) -> list[float]:
+    """The forward-view λ-return of one episode, summing its n-step returns with weights (1 − λ)λ^(n−1)."""
+    out = []
+    for t in range(length):
+        total, weight = 0.0, 1.0
+        for n in range(1, length - t + 1):
+            end = t + n - 1  # the n-step return bootstraps from values[end] (the value of the state after step end)
+            ret = sum(gamma ** k * rewards[t + k] for k in range(n))
+            ret += gamma ** n * (1.0 - terminated[end]) * values[end]
+            last = end == length - 1
+            share = weight if last else weight * (1.0 - lam)  # the last n-step return takes the remaining weight
+            total += share * ret
+            weight *= lam
+        out.append(total)
+    return out
+
+
+def test_td_lambda_targets_are_the_forward_view_lambda_returns_of_each_episode(tmp_path) -> None:
+    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+    gen = torch.Generator().manual_seed(1)
+    reward, target = torch.randn(3, 6, generator=gen), torch.randn(3, 6, generator=gen)
+    valid = torch.tensor([[1.0] * 6, [1.0] * 4 + [0.0] * 2, [1.0] * 3 + [0.0] * 3])
+    terminated = torch.zeros(3, 6)
+    terminated[1, 3] = 1.0  # episode 1 ends by termination, episode 0 and 2 by truncation (they bootstrap)
+    for lam in (0.0, 0.6, 1.0):
+        q = QMIX(QMIXConfig(gamma=0.9, td_lambda=lam), base.game, seed=0)
+        y = q.td_targets(reward, terminated, target, valid)
+        for b, length in enumerate((6, 4, 3)):
+            expected = _lambda_return(reward[b].tolist(), terminated[b].tolist(), target[b].tolist(), length, 0.9, lam)
+            np.testing.assert_allclose(y[b, :length].numpy(), expected, rtol=1e-5, atol=1e-6)
+    one_step = reward + 0.9 * (1.0 - terminated) * target
+    torch.testing.assert_close(QMIX(QMIXConfig(gamma=0.9), base.game, seed=0).td_targets(reward, terminated, target, valid), one_step)
+    with pytest.raises(ConfigError, match="td_lambda"):
+        QMIXConfig(td_lambda=1.5)
