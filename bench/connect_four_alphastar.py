@@ -12,7 +12,9 @@ optionally preferring the centre. It scores about the issue's 95% bar, so a lear
 bar plays at least one-ply tactics in both seats. ``--rounds`` / ``--steps-per-round`` shorten the
 run (recorded in the JSON).
 
-    python bench/connect_four_alphastar.py [--rounds 12] [--steps-per-round 30000] [--seed 0]
+    python bench/connect_four_alphastar.py [--rounds 20] [--steps-per-round 30000] [--seed 0] [--final-games 500]
+
+Seed 0 writes bench/results/connect_four_alphastar.json, seed S connect_four_alphastar_seedS.json.
 """
 
 from __future__ import annotations
@@ -82,6 +84,25 @@ def one_ply_reference(games: int, seed: int) -> dict:
     return result
 
 
+def final_vs_uniform(league, games: int, seed: int) -> dict:
+    """The final main agent's greedy win rate against uniform play over `games` fresh games in each seat
+    (the league's per-round figure uses the preset's uniform_eval_episodes, 50 a seat)."""
+    import numpy as np
+
+    from marl.core import UniformRandomPolicy
+
+    greedy = league.greedy_policy("main")
+    uniform = UniformRandomPolicy(league.action_spaces[league.agents[0]])
+    rates, stderr = [], []
+    for seat in (0, 1):
+        table = (greedy, uniform) if seat == 0 else (uniform, greedy)
+        played = league.play(*table, games, seed + 1000 + seat)
+        won = played[:, seat] > played[:, 1 - seat]
+        rates.append(float(np.mean(won)))
+        stderr.append(float(np.std(won) / np.sqrt(len(won))))
+    return {"by_seat": rates, "stderr_by_seat": stderr, "mean": sum(rates) / 2, "games_per_seat": games}
+
+
 def main() -> None:
     """Run the league and write bench/results/connect_four_alphastar.json."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -89,6 +110,8 @@ def main() -> None:
     parser.add_argument("--steps-per-round", type=int, default=None)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reference-games", type=int, default=1000, help="games per seat of the one-ply reference")
+    parser.add_argument("--final-games", type=int, default=500,
+                        help="games per seat of the final main agent against uniform play (greedy)")
     args = parser.parse_args()
 
     import torch
@@ -128,12 +151,14 @@ def main() -> None:
                    "win_rate_vs_uniform_by_seat": {k: v.get("win_rate_vs_uniform_by_seat") for k, v in e["learners"].items()},
                    "opponents": {k: v["opponent"] for k, v in e["learners"].items()}} for e in league.history]
         main_elo = [s["elo"] for s in snapshots.get("main", [])]
+        final = final_vs_uniform(league, args.final_games, args.seed)
         results = {
             "config": {"rounds": config.rounds, "steps_per_round": config.steps_per_round,
                        "eval_episodes": config.eval_episodes, "uniform_eval_episodes": config.uniform_eval_episodes},
             "rounds": rounds,
             "final_main_win_rate_vs_uniform": rounds[-1]["win_rate_vs_uniform"].get("main"),
             "final_main_win_rate_vs_uniform_by_seat": rounds[-1]["win_rate_vs_uniform_by_seat"].get("main"),
+            "final_main_vs_uniform": final,
             "reference_vs_uniform": one_ply_reference(args.reference_games, args.seed),
             "main_snapshot_elo": main_elo,
             "main_snapshot_elo_increasing_steps": sum(b > a for a, b in zip(main_elo, main_elo[1:])),
@@ -142,8 +167,10 @@ def main() -> None:
             "initial_member_elo": rating.get(members[0].id),
             "wall_time": league.wall_time,
         }
-    path = write_results("connect_four_alphastar", "python " + " ".join(sys.argv), [args.seed], results)
-    print(f"main win rate vs uniform {results['final_main_win_rate_vs_uniform']}; main snapshot Elo {main_elo}; wrote {path}")
+    name = "connect_four_alphastar" if args.seed == 0 else f"connect_four_alphastar_seed{args.seed}"
+    path = write_results(name, "python " + " ".join(sys.argv), [args.seed], results)
+    print(f"main win rate vs uniform {results['final_main_win_rate_vs_uniform']} (last round), {final['mean']:.3f} over "
+          f"{2 * args.final_games} final games {final['by_seat']}; main snapshot Elo {main_elo}; wrote {path}")
 
 
 if __name__ == "__main__":

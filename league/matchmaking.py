@@ -262,6 +262,11 @@ class MatchContext:
         self.learners = dict(learners) if isinstance(learners, Mapping) else {l.id: l for l in learners}
         self.win_rates = win_rates
         self._owner = {m.id: (m.info or {}).get("learner") for m in members}
+        self.anchor_ids = [m.id for m in members if "anchor" in (m.info or {})]
+
+    def anchors(self) -> list[str]:
+        """Ids of the league's fixed anchor members (`league.selfplay` ``selfplay.anchor``), in join order."""
+        return list(self.anchor_ids)
 
     def snapshots_of(self, learner_id: str) -> list[str]:
         """Member ids of the learner's snapshots, oldest first."""
@@ -476,7 +481,12 @@ class PrioritizedFictitiousSelfPlay(_Strategy):
 
 
 class MainAgent(PrioritizedFictitiousSelfPlay):
-    """AlphaStar main agent: 35% self-play, 50% PFSP vs all past players, 15% PFSP vs forgotten players/exploiters."""
+    """AlphaStar main agent: 35% self-play, 50% PFSP vs all past players, 15% PFSP vs forgotten players/exploiters.
+
+    ``anchor_share`` > 0 (not AlphaStar's; `league.selfplay` ``selfplay.anchor``): that share of its
+    matches goes to the league's fixed anchor members (uniform over them) and the three branches
+    above keep their proportions in the rest. Without anchor members the share falls back to them.
+    """
 
     name = MAIN_AGENT
 
@@ -491,8 +501,12 @@ class MainAgent(PrioritizedFictitiousSelfPlay):
         exploiter_win_rate_below: float = 0.3,
         forgotten_win_rate_below: float = 0.7,
         snapshot: SnapshotRule | None = None,
+        anchor_share: float = 0.0,
     ) -> None:
         super().__init__(weighting=weighting, p=p, pool="league", snapshot=snapshot)
+        if not 0.0 <= anchor_share < 1.0:
+            raise LeagueConfigError(f"{self.name}.anchor_share: must lie in [0, 1), got {anchor_share}")
+        self.anchor_share = float(anchor_share)
         shares = (self_play, pfsp, verification)
         if min(shares) < 0 or not math.isclose(sum(shares), 1.0, abs_tol=1e-9):
             raise LeagueConfigError(f"{self.name}: self_play + pfsp + verification must be 1 with no negative "
@@ -546,6 +560,10 @@ class MainAgent(PrioritizedFictitiousSelfPlay):
                            self.pfsp(learner_id, context, verification, self.verification_weighting), None))
         else:
             result[0] = (self.self_play_share + self.verification_share, "self_play", self_play, None)
+        anchors = context.anchors()
+        if self.anchor_share > 0 and anchors:
+            rest = 1.0 - self.anchor_share
+            result = [(w * rest, *others) for w, *others in result] + [(self.anchor_share, "anchor", _uniform(anchors), None)]
         return [b for b in result if b[0] > 0]
 
     def snapshot_opponents(self, learner_id, context):

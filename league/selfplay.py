@@ -33,6 +33,13 @@ per side, each learner controls one side with parameters shared by the side's ag
 agent-id one-hot appended; simple_tag). In team games the opponents come from the other side's
 population, so only the pool-"league" roles (fictitious or prioritised fictitious self-play) apply.
 
+Anchor (``selfplay.anchor``, symmetric leagues; not part of AlphaStar). A fixed member joins right
+after the generation-0 uniform member, and main agents give ``anchor.share`` of their matches to
+it (`league.matchmaking.MainAgent`), the AlphaStar branches keeping their proportions in the rest.
+It is an ordinary member otherwise: payoff entries, Elo, a candidate for PFSP. ``winning_random``
+plays uniformly but takes an immediate win (`games.tactics`), so it punishes every threat a
+learner leaves open, on boards as varied as uniform play makes them (`AnchorSpec`).
+
 Per-learner algorithms. Every learner is built from ``selfplay.learner`` / ``selfplay.learner_config``
 unless its entry of ``selfplay.learners`` names its own ``learner`` / ``learner_config`` (a learner
 that names another algorithm but no config gets that algorithm's defaults). Besides the per-agent
@@ -131,6 +138,25 @@ class SnapshotSpec:
     step_budget: int = field(default=100_000, metadata={"min": 1})
 
 
+ANCHOR_POLICIES = ("winning_random", "uniform")
+
+
+@dataclass
+class AnchorSpec:
+    """A fixed opponent that joins the league at the start and that main agents play `share` of their matches against.
+
+    ``winning_random``: uniform over the legal moves, except that it plays an immediate win when it
+    has one (`games.tactics`; connect four). Against it a learner loses at once wherever it leaves a
+    threat open, in positions as varied as uniform play makes them, which self-play members that
+    settle on one plan never show it. ``uniform``: uniform play, as the generation-0 member.
+    Not part of AlphaStar's league (its members are all learned); measured on connect four in
+    ``configs/league/connect_four_alphastar.yaml``.
+    """
+
+    policy: str = "winning_random"
+    share: float = 0.25
+
+
 @dataclass
 class SelfPlayConfig:
     """A self-play league: game, learner, roles, how long, how it is measured."""
@@ -153,6 +179,9 @@ class SelfPlayConfig:
     # the two players' piece planes). Applied wherever the league feeds a seat-1 policy or stores a
     # seat-1 transition (`_seat_policy`, `_renumbered`); None: observations as the game gives them.
     perspective_swap: list[int] | None = None
+    # A fixed opponent for main agents (AnchorSpec); None: every opponent is a learner's snapshot or
+    # the generation-0 uniform member.
+    anchor: AnchorSpec | None = None
     rounds: int = field(default=10, metadata={"min": 1})
     steps_per_round: int = field(default=20_000, metadata={"min": 2})
     num_envs: int = field(default=8, metadata={"min": 1})
@@ -240,8 +269,51 @@ def config_from_dict(data: Any) -> SelfPlayConfig:
                 )
     if config.sides is not None and len(config.sides) != 2:
         raise LeagueConfigError(f"selfplay.sides: a team league has exactly two sides, got {sorted(config.sides)}")
+    if config.anchor is not None:
+        _check_anchor(config)
     SnapshotRule(**dataclasses.asdict(config.snapshot)).validate("selfplay.snapshot")
     return config
+
+
+def _check_anchor(config: SelfPlayConfig) -> None:
+    from games import parse_id
+    from games.errors import GameError
+    from games.tactics import winning_moves
+
+    anchor = config.anchor
+    if anchor.policy not in ANCHOR_POLICIES:
+        raise LeagueConfigError(f"selfplay.anchor.policy: expected one of {ANCHOR_POLICIES}, got {anchor.policy!r}")
+    if not 0.0 < anchor.share < 1.0:
+        raise LeagueConfigError(f"selfplay.anchor.share: must lie strictly between 0 and 1, got {anchor.share}")
+    if config.sides is not None:
+        raise LeagueConfigError("selfplay.anchor: only symmetric two-player leagues (no selfplay.sides) take an anchor")
+    if not any(spec.role == "main_agent" for spec in config.learners):
+        raise LeagueConfigError("selfplay.anchor: only main agents play the anchor, and selfplay.learners has no main_agent")
+    if anchor.policy == "winning_random":
+        try:
+            winning_moves(parse_id(config.game)[0])
+        except GameError as error:
+            raise LeagueConfigError(f"selfplay.anchor.policy: winning_random reads immediate wins from the board; {error}") from None
+
+
+class WinningRandomPolicy:
+    """Uniform over the legal moves, or over the immediately winning ones when there are any (`AnchorSpec`)."""
+
+    def __init__(self, num_actions: int, winning: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.num_actions, self.winning = int(num_actions), winning
+
+    def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
+        """`[B, A]`: uniform over the winning legal moves where one exists, else over the legal moves."""
+        obs = np.asarray(obs)
+        legal = np.ones((len(obs), self.num_actions), bool) if legal_mask is None else np.asarray(legal_mask, bool)
+        wins = self.winning(obs) & legal
+        chosen = np.where(wins.any(axis=1, keepdims=True), wins, legal)
+        return chosen / chosen.sum(axis=1, keepdims=True)
+
+    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
+        """One action per row, drawn from `action_probabilities`."""
+        probs = self.action_probabilities(obs, legal_mask)
+        return (probs.cumsum(axis=1) > rng.random((len(probs), 1))).argmax(axis=1)
 
 
 def dump_config(config: SelfPlayConfig) -> str:
@@ -254,13 +326,16 @@ def dump_config(config: SelfPlayConfig) -> str:
     # Unset per-learner overrides are left out, so a league without them stores its config as before.
     data["learners"] = [{k: v for k, v in spec.items() if not (k in ("learner", "learner_config") and v is None)}
                         for spec in data["learners"]]
+    if data.get("anchor") is None:
+        data.pop("anchor", None)
     return yaml.safe_dump({"selfplay": data}, sort_keys=False)
 
 
-def _strategy(role: str, rule: SnapshotRule) -> Any:
-    """The matchmaking strategy of a role with this league's snapshot rule (team games: pool "league")."""
+def _strategy(role: str, rule: SnapshotRule, anchor_share: float = 0.0) -> Any:
+    """The matchmaking strategy of a role with this league's snapshot rule (team games: pool "league");
+    main agents give `anchor_share` of their matches to the anchor members."""
     return {
-        "main_agent": lambda: MainAgent(snapshot=rule),
+        "main_agent": lambda: MainAgent(snapshot=rule, anchor_share=anchor_share),
         "main_exploiter": lambda: MainExploiter(snapshot=rule),
         "league_exploiter": lambda: LeagueExploiter(snapshot=rule),
         "self_play": lambda: LatestSelfPlay(snapshot=rule),
@@ -320,7 +395,8 @@ class SelfPlayLeague:
         # that plays "the latest main agent" has an opponent before the first snapshot.
         specs = [LeagueLearner(s.id, s.role, initial_member=self._initial_member_id(s.side)) for s in config.learners]
         self.matchmaker = Matchmaker(specs, np.random.default_rng([config.seed, 1]),
-                                     {s.id: _strategy(s.role, rule) for s in config.learners})
+                                     {s.id: _strategy(s.role, rule, config.anchor.share if config.anchor else 0.0)
+                                      for s in config.learners})
         self.learner_side = {s.id: (s.side if s.side is not None else "both") for s in config.learners}
         self.algorithms = {s.id: learner_choice(config, s) for s in config.learners}
         self.learners = {s.id: self._new_learner(s.id, 0) for s in config.learners}
@@ -439,8 +515,12 @@ class SelfPlayLeague:
         if cached is not None:
             return cached
         side = self.sides[member.population]
-        if member.policy == {"uniform": True}:
+        if member.policy == {"uniform": True} or member.policy == {"anchor": "uniform"}:
             policy = UniformRandomPolicy(self.action_spaces[self.side_agents[side][0]])
+        elif member.policy == {"anchor": "winning_random"}:
+            from games.tactics import winning_moves
+
+            policy = WinningRandomPolicy(self.action_spaces[self.side_agents[side][0]].n, winning_moves(self.game_id))
         else:
             if self.out is None:
                 raise LeagueError(f"member {member.id} has no file: the league has no directory")
@@ -678,6 +758,9 @@ class SelfPlayLeague:
     def _initialize(self) -> None:
         for population in range(len(self.populations)):
             self._add_member(population, "initial", {"uniform": True}, {"initial_policy": "uniform"})
+        if self.config.anchor is not None:  # symmetric leagues only (config_from_dict): one population
+            policy = self.config.anchor.policy
+            self._add_member(0, "anchor", {"anchor": policy}, {"anchor": policy})
         self._save()
 
     def step(self) -> dict[str, Any]:

@@ -2,13 +2,18 @@
 # agent (35% self-play, 50% PFSP over all past players, 15% against forgotten players and exploiters),
 # one main exploiter (plays the main agent; reset on every snapshot) and one league exploiter (PFSP
 # over the league; reset with probability 0.25). Each learner plays both seats, half of its steps in
-# each. Snapshots join when a learner beats its opponents 70% of the time or after 60k of its moves;
-# every new pair is sampled over 40 episodes. Each round reports every learner's greedy win rate
-# against uniform random play (both seats, and each seat), and the member Elo from the payoff table.
-# Measured: see bench/results/connect_four_alphastar.json. The main agent stays short of 95% against
-# uniform play, mostly as player 1. Its policy collapses onto stacking the centre column: `marl league
-# status` shows policy entropy 1.27 in round 1 and 0.08 by round 5 (2026-12-17: this preset with agent_id: true,
-# 120k steps a round). Keeping the entropy high (entropy_coef 0.1) did not lift player 1 above 0.85.
+# each, seeing the board from the mover's side (perspective_swap exchanges the piece planes for
+# player 1), through a small conv network shared by policy and value. Snapshots join when a learner
+# beats its opponents 70% of the time or after 60k of its moves; every new pair is sampled over 40
+# episodes. Each round reports every learner's greedy win rate against uniform random play (both
+# seats, and each seat), and the member Elo from the payoff table.
+# The anchor (not AlphaStar's): 30% of the main agent's matches go to a fixed opponent that plays
+# uniformly at random but takes an immediate win when it has one. Without it the main agent stayed
+# short of 95% against uniform play, mostly as player 1: its policy collapsed onto stacking the centre
+# column (policy entropy 1.27 in round 1, 0.08 by round 5) and it left horizontal and diagonal threats
+# open, which self-play opponents never made and uniform play only sometimes punished; an entropy
+# bonus of 0.1, a share of games against uniform play, a larger conv network and 40-round runs all
+# stayed at 0.78-0.93 as player 1. Measured: bench/results/connect_four_alphastar.json.
 selfplay:
   game: openspiel/connect_four
   learner: ppo
@@ -19,11 +24,16 @@ selfplay:
     learning_rate: 2.5e-4
     entropy_coef: 0.01
     hidden_sizes: [128, 128]
+    conv_channels: [32, 32]
+    conv_input_shape: [3, 6, 7]
+    shared_network: true
   learners:
     - {id: main, role: main_agent}
     - {id: main_exploiter, role: main_exploiter}
     - {id: league_exploiter, role: league_exploiter}
-  rounds: 12
+  perspective_swap: [0, 42, 42]
+  anchor: {policy: winning_random, share: 0.3}
+  rounds: 20
   steps_per_round: 30000
   num_envs: 8
   snapshot: {win_rate_threshold: 0.7, min_steps: 0, step_budget: 60000}

@@ -190,6 +190,30 @@ def test_main_agent_mixture_proportions():
     assert shares == {"self_play": 0.5, "pfsp": 0.5}
 
 
+
+def test_main_agent_gives_its_anchor_share_to_the_anchor_members():
+    population, ids, learners, rates = alphastar_league()
+    plain = {name: w for w, name, _, _ in MainAgent().branches("main", MatchContext(population, rates, learners))}
+    # Without anchor members in the league the share has nowhere to go: the AlphaStar mixture is unchanged.
+    assert {name: w for w, name, _, _ in MainAgent(anchor_share=0.3).branches(
+        "main", MatchContext(population, rates, learners))} == plain
+    population.add(Member(population.next_id(), 0, "anchor", 0, {"anchor": "winning_random"}, 0.0,
+                          info={"anchor": "winning_random"}))
+    anchor = list(population)[-1].id
+    with_anchor = WinRates(ids + [anchor], np.full((8, 8), np.nan)).with_row(
+        "main", dict(zip(ids + [anchor], [0.9, 0.4, 0.8, 0.1, 0.6, 0.5, 0.5, 0.7])))
+    context = MatchContext(population, with_anchor, learners)
+    assert context.anchors() == [anchor]
+    branches = {name: (w, d) for w, name, d, _ in MainAgent(anchor_share=0.3).branches("main", context)}
+    assert branches["anchor"] == (0.3, {anchor: 1.0})
+    for name, share in plain.items():
+        assert branches[name][0] == pytest.approx(0.7 * share)
+    assert MainAgent(anchor_share=0.3).opponent_distribution("main", context)[anchor] == pytest.approx(
+        0.3 + 0.7 * MainAgent().opponent_distribution("main", context)[anchor])
+    with pytest.raises(LeagueConfigError, match="anchor_share"):
+        MainAgent(anchor_share=1.0)
+
+
 def test_main_exploiter_switches_at_win_rate_0_1():
     population, ids, learners, rates = alphastar_league()
     role = MainExploiter()

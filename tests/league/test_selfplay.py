@@ -267,3 +267,78 @@ def test_perspective_swap_is_read_from_the_config_file():
     assert config_from_dict(data).perspective_swap == [0, 42, 42]
     with pytest.raises(LeagueConfigError, match="selfplay.perspective_swap"):
         config_from_dict({"selfplay": {"game": "openspiel/connect_four", "perspective_swap": "planes"}})
+
+
+def _connect_four_with_anchor(**anchor):
+    config = config_from_dict({"selfplay": {
+        "game": "openspiel/connect_four", "learner": "ppo", "learner_config": {"hidden_sizes": [16]},
+        "learners": [{"id": "main", "role": "main_agent"}, {"id": "exploiter", "role": "main_exploiter"}],
+        "anchor": {"policy": "winning_random", "share": 0.4, **anchor}, "perspective_swap": [0, 42, 42],
+        "matches_per_round": 10, "seed": 5,
+    }})
+    return _small(config, rounds=2, steps_per_round=200)
+
+
+def test_winning_random_anchor_takes_immediate_wins_else_plays_uniformly():
+    import pyspiel
+
+    from games.openspiel_env import observation_vector
+    from games.tactics import connect_four_winning_moves
+    from league.selfplay import WinningRandomPolicy
+
+    state = pyspiel.load_game("connect_four").new_initial_state()
+    for action in (0, 0, 1, 1, 2, 2):  # player 0 to move with three in the bottom row
+        state.apply_action(action)
+    opening = observation_vector(pyspiel.load_game("connect_four").new_initial_state(), 0)
+    obs = np.stack([observation_vector(state, 0), opening])
+    legal = np.ones((2, 7), bool)
+    legal[1, 6] = False
+    policy = WinningRandomPolicy(7, connect_four_winning_moves)
+    probs = policy.action_probabilities(obs, legal)
+    np.testing.assert_allclose(probs[0], np.eye(7)[3])
+    np.testing.assert_allclose(probs[1], [1 / 6] * 6 + [0.0])
+    actions = np.array([policy.act(obs, legal, rng=np.random.default_rng(s)) for s in range(300)])
+    assert (actions[:, 0] == 3).all() and set(actions[:, 1]) == set(range(6))
+
+
+def test_an_anchor_joins_the_league_and_takes_its_share_of_the_main_agents_matches(tmp_path):
+    torch.set_num_threads(1)
+    league = SelfPlayLeague.create(_connect_four_with_anchor(), tmp_path / "run").run()
+    members = list(league.populations[0])
+    assert [m.role for m in members[:2]] == ["initial", "anchor"] and members[1].policy == {"anchor": "winning_random"}
+    assert type(league.member_policy(members[1])).__name__ == "WinningRandomPolicy"
+    branches = [b for e in league.history for b in e["learners"]["main"]["branches"]]
+    assert 2 <= branches.count("anchor") <= 14  # 20 draws at probability 0.4
+    assert all(o == members[1].id for e in league.history for o, b in
+               zip(e["learners"]["main"]["opponents"], e["learners"]["main"]["branches"]) if b == "anchor")
+    assert "anchor" not in [b for e in league.history for b in e["learners"]["exploiter"]["branches"]]
+    assert league.payoffs.is_complete()  # the anchor has its payoff entries like every member
+    # The anchor member and its matches survive a resume; the stored config keeps the anchor.
+    first = SelfPlayLeague.create(_connect_four_with_anchor(), tmp_path / "killed")
+    first.step()
+    resumed = SelfPlayLeague.load(tmp_path / "killed")
+    assert resumed.config.anchor == league.config.anchor
+    assert _comparable(resumed.run()) == _comparable(league)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"anchor": {"policy": "bot"}}, "selfplay.anchor.policy: expected one of"),
+    ({"anchor": {"share": 1.0}}, "selfplay.anchor.share"),
+    ({"anchor": {"share": 0}}, "selfplay.anchor.share"),
+    ({"anchor": {"sharee": 0.2}}, "selfplay.anchor.sharee: unknown key"),
+    ({"game": "openspiel/tic_tac_toe"}, "winning_random reads immediate wins"),
+    ({"learners": [{"id": "x", "role": "self_play"}]}, "no main_agent"),
+])
+def test_anchor_config_errors_name_the_key(change, message):
+    data = {"game": "openspiel/connect_four", "learners": [{"id": "main", "role": "main_agent"}], "anchor": {}}
+    data.update(change)
+    with pytest.raises(LeagueConfigError, match=message):
+        config_from_dict({"selfplay": data})
+
+
+def test_a_team_league_takes_no_anchor():
+    with pytest.raises(LeagueConfigError, match="only symmetric"):
+        config_from_dict({"selfplay": {"game": "mpe/simple_tag", "sides": {"a": ["adversary_0", "adversary_1", "adversary_2"],
+                                                                           "b": ["agent_0"]},
+                                       "learners": [{"id": "x", "role": "fictitious_self_play", "side": "a"}],
+                                       "anchor": {"policy": "uniform"}}})
