@@ -22,6 +22,11 @@
 # normalize_state (Q_tot then stays negative): -19.9 at 400k; with target_tau=0.01 -24.3 at 400k. VDN at the same
 # points: -18.2 / -16.7. normalize_state run on to 2M (bench/results/ctde_mpe_qmix_spread-ns_s0.json): -19.1 at 1M,
 # -14.3 at 2M, final policy on 500 fresh episodes -14.66 +- 0.19, no better than this preset. None is in this preset.
+# td_lambda (TD(lambda) targets over each episode, PyMARL2's; 2026-12-17, seed 0, bench/ctde_mpe.py --set
+# trainer_config.td_lambda=0.6 [--set trainer_config.normalize_state=true]): alone, Q_tot turned positive again
+# (+13 at 250k) and the policy scored -18.7 at 400k (run stopped, no results file); with normalize_state
+# -17.5 at 400k, -15.1 at 1.2M, final policy at 2M -14.76 +- 0.21 on 500 fresh episodes
+# (bench/results/ctde_mpe_qmix_spread-l6ns_s0.json): earlier than normalize_state alone, no better at 2M.
 train:
   game: mpe/simple_spread?N=3
   game_options:
