@@ -27,12 +27,14 @@ selfplay:
     conv_channels: [32, 32]
     conv_input_shape: [3, 6, 7]
     shared_network: true
+    lr_anneal_steps: 320000  # the learning rate decays to 0 over about the main agent's own moves in 20 rounds
   learners:
     - {id: main, role: main_agent}
     - {id: main_exploiter, role: main_exploiter}
     - {id: league_exploiter, role: league_exploiter}
   perspective_swap: [0, 42, 42]
   anchor: {policy: winning_random, share: 0.3}
+  matches_per_round: 8  # a fresh opponent every 3750 steps, so every round holds about the role's mixture
   rounds: 20
   steps_per_round: 30000
   num_envs: 8

@@ -45,7 +45,10 @@ def _comparable(league):
 @pytest.mark.parametrize("preset", SELFPLAY_PRESETS)
 def test_every_selfplay_preset_runs_a_round(preset, tmp_path):
     assert {"connect_four_alphastar.yaml", "simple_tag_pfsp.yaml"} <= set(SELFPLAY_PRESETS)
-    config = _small(config_from_dict(load_yaml(PRESETS / preset)), rounds=1)
+    config = config_from_dict(load_yaml(PRESETS / preset))
+    # Each of the matches_per_round segments splits its steps evenly between the seats (an odd step is
+    # dropped, test_matches_per_round...): 50 steps a segment keep the round at steps_per_round or more.
+    config = _small(config, rounds=1, steps_per_round=max(200, 50 * config.matches_per_round))
     league = SelfPlayLeague.create(config, tmp_path / "run").run()
     assert league.finished and league.round == 1
     entry = league.history[-1]
