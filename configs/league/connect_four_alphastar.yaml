@@ -33,7 +33,7 @@ selfplay:
     - {id: main_exploiter, role: main_exploiter}
     - {id: league_exploiter, role: league_exploiter}
   perspective_swap: [0, 42, 42]
-  anchor: {policy: winning_random, share: 0.3}
+  anchor: {policy: winning_random, share: 0.5}
   matches_per_round: 8  # a fresh opponent every 3750 steps, so every round holds about the role's mixture
   rounds: 20
   steps_per_round: 30000
