@@ -312,8 +312,11 @@ class WinningRandomPolicy:
 
     def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
         """One action per row, drawn from `action_probabilities`."""
-        probs = self.action_probabilities(obs, legal_mask)
-        return (probs.cumsum(axis=1) > rng.random((len(probs), 1))).argmax(axis=1)
+        cumulative = self.action_probabilities(obs, legal_mask).cumsum(axis=1)
+        # Scaled by the row's total, the draw lies below the last entry, so the first entry above it
+        # always has positive probability (a rounding shortfall of the sum cannot pick column 0).
+        draw = rng.random((len(cumulative), 1)) * cumulative[:, -1:]
+        return (cumulative > draw).argmax(axis=1)
 
 
 def dump_config(config: SelfPlayConfig) -> str:
