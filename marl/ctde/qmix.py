@@ -15,7 +15,8 @@ y_t = r_t + γ (1 − terminated_t) Q'_tot(s_{t+1}, q'_1(o_{i,t+1}, a*_i)..), wi
 networks' greedy (legal) action (double Q) and Q' the target agent network and target mixer;
 the squared TD error averaged over the valid (unpadded) steps, one Adam step with the gradient
 norm clipped. ``td_lambda`` > 0 replaces y_t by the TD(λ) target over the rest of the episode
-(`QMIX.td_targets`, PyMARL2's; measured on simple_spread in configs/train/qmix_simple_spread.yaml). Targets are copied every ``target_update_interval`` gradient steps, or, with
+(`QMIX.td_targets`, PyMARL2's; measured on simple_spread in configs/train/qmix_simple_spread.yaml).
+Targets are copied every ``target_update_interval`` gradient steps, or, with
 ``target_tau`` set, moved θ' ← (1 − τ) θ' + τ θ after every gradient step (soft updates, as
 EPyMARL's ``target_update_interval_or_tau`` below 1). ``standardize_rewards`` puts
 (r − mean) / std in the TD target, with the running mean and standard deviation of every team
