@@ -45,7 +45,19 @@ agents share one reward in both games, so it is also every member's return).
     bench/ctde_head_to_head.py train tag ddpg         --seed 0 --steps 2000000 --out /tmp/h2h
     bench/ctde_head_to_head.py evaluate --runs /tmp/h2h --episodes 1000 --seed 0
 
-`evaluate` writes bench/results/ctde_head_to_head.json and prints the tables in markdown.
+    bench/ctde_head_to_head.py combine
+
+`evaluate` writes bench/results/ctde_head_to_head_s{SEED}.json and prints that seed's tables in
+markdown. `combine` reads every per-seed file and writes bench/results/ctde_head_to_head.json
+(each seed's tables, and per pairing the mean and standard deviation over the seeds) and
+ctde_head_to_head.png (each pairing's mean over the seeds as a bar, every seed as a dot).
+
+Algorithm effects. The paper's ordering is a statement about one side's algorithm with the
+other side's fixed, so for each side and each seed ``effects`` gives the change in that side's
+success when it switches from DDPG to MADDPG, averaged over the two opposing algorithms:
+simple_adversary, good side Δ good_success, adversary side Δ adversary_success; simple_tag,
+predators Δ touches and prey −Δ touches (fewer touches is the prey's success). Positive
+numbers are the paper's ordering (MADDPG better on that side).
 """
 
 from __future__ import annotations
@@ -64,7 +76,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import write_results  # noqa: E402
+from bench.common import RESULTS, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 GAMES: dict[str, str] = {"adversary": "mpe/simple_adversary", "tag": "mpe/simple_tag"}
@@ -295,8 +307,115 @@ def evaluate(root: Path, episodes: int, seed: int) -> tuple[Path, str]:
                 rows.append({"good": good_algo, "adversary": adversary_algo, **metrics})
                 print(f"{GAMES[game]}: {good_algo} agents vs {adversary_algo} adversaries done", file=sys.stderr)
         results["tables"][game] = rows
+    results["seed"] = seed
+    results["effects"] = effects(results["tables"])
     command = " ".join(["bench/ctde_head_to_head.py", *sys.argv[1:]])
-    return write_results("ctde_head_to_head", command, [seed], results), markdown(results)
+    return write_results(f"ctde_head_to_head_s{seed}", command, [seed], results), markdown(results)
+
+
+# Per game: (side, metric, sign). A side's success when it switches from DDPG to MADDPG is sign × Δ metric.
+EFFECTS: dict[str, tuple[tuple[str, str, int], ...]] = {
+    "adversary": (("good", "good_success", 1), ("adversary", "adversary_success", 1)),
+    "tag": (("adversary", "touches", 1), ("good", "touches", -1)),
+}
+
+
+def effects(tables: Mapping[str, list[Mapping[str, Any]]]) -> dict[str, dict[str, float]]:
+    """Per game and side: sign × (metric with that side MADDPG − with it DDPG), averaged over the other side's algorithm."""
+    out: dict[str, dict[str, float]] = {}
+    for game, specs in EFFECTS.items():
+        rows = {(r["good"], r["adversary"]): r for r in tables[game]}
+        out[game] = {}
+        for side, metric, sign in specs:
+            deltas = []
+            for other in ALGOS:
+                pair = {algo: (algo, other) if side == "good" else (other, algo) for algo in ALGOS}
+                deltas.append(rows[pair["maddpg"]][metric] - rows[pair["ddpg"]][metric])
+            out[game][side] = sign * float(np.mean(deltas))
+    return out
+
+
+def combine() -> tuple[Path, str]:
+    """bench/results/ctde_head_to_head.json and .png from every per-seed file; the markdown summary."""
+    documents = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("ctde_head_to_head_s*.json"))]
+    if not documents:
+        raise SystemExit(f"no {RESULTS}/ctde_head_to_head_s*.json: run evaluate first")
+    per_seed = {int(d["results"]["seed"]): {**d["results"], "command": d["command"], "date": d["date"]} for d in documents}
+    seeds = sorted(per_seed)
+    summary: dict[str, list[dict[str, Any]]] = {}
+    for game in GAMES:
+        rows = []
+        for good_algo in ALGOS:
+            for adversary_algo in ALGOS:
+                picked = [next(r for r in per_seed[s]["tables"][game] if r["good"] == good_algo and r["adversary"] == adversary_algo)
+                          for s in seeds]
+                row: dict[str, Any] = {"good": good_algo, "adversary": adversary_algo}
+                for key in picked[0]:
+                    if key.endswith("_stderr") or key in ("episodes", "good", "adversary"):
+                        continue
+                    values = [float(p[key]) for p in picked]
+                    row[key] = {"mean": float(np.mean(values)), "std": float(np.std(values, ddof=1)) if len(values) > 1 else 0.0,
+                                "per_seed": values}
+                rows.append(row)
+        summary[game] = rows
+    effect_summary = {game: {side: {"per_seed": [per_seed[s]["effects"][game][side] for s in seeds]}
+                             for side, _, _ in EFFECTS[game]} for game in GAMES}
+    for game in effect_summary.values():
+        for item in game.values():
+            item["mean"] = float(np.mean(item["per_seed"]))
+            item["positive_seeds"] = int(sum(v > 0 for v in item["per_seed"]))
+    results = {"seeds": seeds, "summary": summary, "effects": effect_summary, "per_seed": per_seed}
+    path = write_results("ctde_head_to_head", "bench/ctde_head_to_head.py combine", seeds, results)
+    plot(summary, seeds, RESULTS / "ctde_head_to_head.png")
+    return path, combined_markdown(summary, effect_summary, seeds)
+
+
+def plot(summary: Mapping[str, list[Mapping[str, Any]]], seeds: list[int], path: Path) -> None:
+    """Bars: each pairing's mean over the seeds; dots: every seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [("adversary", "good_success", "simple_adversary: good agents' success (share of steps)"),
+              ("adversary", "adversary_success", "simple_adversary: adversary's success (share of steps)"),
+              ("tag", "touches", "simple_tag: touches per episode")]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for ax, (game, metric, title) in zip(axes, panels):
+        rows = summary[game]
+        labels = [f"{r['good']} agents\nvs {r['adversary']} adv." for r in rows]
+        xs = np.arange(len(rows))
+        ax.bar(xs, [r[metric]["mean"] for r in rows], color="#9bb7d4")
+        for x, r in zip(xs, rows):
+            ax.plot([x] * len(r[metric]["per_seed"]), r[metric]["per_seed"], "k.", ms=6)
+        ax.set_xticks(xs, labels, fontsize=8)
+        ax.set_title(title, fontsize=9)
+    fig.suptitle(f"MADDPG vs DDPG head to head, seeds {seeds} (bars: mean, dots: seeds)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def combined_markdown(summary: Mapping[str, list[Mapping[str, Any]]], effect_summary: Mapping[str, Any], seeds: list[int]) -> str:
+    """Mean ± std over the seeds per pairing, and the algorithm effects per seed."""
+    metrics = {"adversary": [("good_success", 100, "good success %"), ("adversary_success", 100, "adversary success %")],
+               "tag": [("touches", 1, "touches / episode")]}
+    lines = [f"seeds {seeds}", ""]
+    for game, rows in summary.items():
+        lines.append(f"### {GAMES[game]}")
+        lines.append("| good agents | adversaries | " + " | ".join(name for _, _, name in metrics[game]) + " |")
+        lines.append("|---|---|" + "---:|" * len(metrics[game]))
+        for r in rows:
+            cells = [f"{r[m]['mean'] * k:.3g} ± {r[m]['std'] * k:.2g}" for m, k, _ in metrics[game]]
+            lines.append(f"| {r['good']} | {r['adversary']} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines.append("| game | side | MADDPG − DDPG per seed | seeds > 0 |")
+    lines.append("|---|---|---|---:|")
+    for game, sides in effect_summary.items():
+        for side, item in sides.items():
+            values = ", ".join(f"{v:+.3g}" for v in item["per_seed"])
+            lines.append(f"| {game} | {side} | {values} | {item['positive_seeds']} of {len(item['per_seed'])} |")
+    return "\n".join(lines)
 
 
 def markdown(results: Mapping[str, Any]) -> str:
@@ -334,7 +453,7 @@ def markdown(results: Mapping[str, Any]) -> str:
 
 
 def main() -> None:
-    """Command line: `train GAME ALGO` or `evaluate`."""
+    """Command line: `train GAME ALGO`, `evaluate` or `combine`."""
     torch.set_num_threads(1)
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -349,9 +468,14 @@ def main() -> None:
     e.add_argument("--runs", type=Path, default=Path("/tmp/ctde_head_to_head"))
     e.add_argument("--episodes", type=int, default=1000)
     e.add_argument("--seed", type=int, default=0, help="training seed of the runs to load; also seeds the episodes")
+    sub.add_parser("combine", help="every seed's evaluation in one file, with means over the seeds")
     args = parser.parse_args()
     if args.command == "train":
         print(train_run(args.game, args.algo, args.seed, args.steps, args.out, args.overwrite))
+    elif args.command == "combine":
+        path, table = combine()
+        print(table)
+        print(f"\n{path}")
     else:
         if args.episodes < 1:
             parser.error("--episodes must be at least 1")
