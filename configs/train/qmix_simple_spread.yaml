@@ -1,39 +1,37 @@
 # QMIX on MPE simple_spread (3 agents, 25-step episodes ending by truncation): one agent
 # Q-network shared by the agents (id appended), a monotonic hypernetwork mixer on the global
 # state (all observations), team reward = the mean of the agents' rewards, double Q, episode
-# replay of 5000 episodes, 32 episodes per gradient step, one step per 25 env steps (one MPE
-# episode, as PyMARL), gamma 0.95, Adam 5e-4, epsilon 1 -> 0.05 over 50k env steps, hard target
-# copies every 200 steps. `--set train.trainer_config.mixer=vdn` gives VDN;
-# `--set train.trainer_config.recurrent=true` QMIX's GRU agent network (rnn_hidden_dim 64; no
-# learning run of it on this scenario yet). Target (issue 5): >= -11 per agent within 2M env
-# steps (random -28.2). NOT reached. Measured (seed 0, 2M steps, bench/results/qmix_simple_spread.json,
-# final policies on 1000 fresh episodes):
-#   this preset (train_frequency 25, gamma 0.95): -18.3 at 200k, -26.2 at 400k, -19.3 at 1M,
-#     -14.6 at 1.8M; final -14.56 +- 0.14 (still improving at 2M);
-#   train_frequency 100, gamma 0.95: -17.0 at 1M, -16.2 at 2M; final -15.87 +- 0.14;
-#   train_frequency 100, gamma 0.99 (bench/ctde_mpe.py, 500k): best -19.5 at 250k, -21.5 at 500k.
-# VDN (this preset with trainer_config.mixer=vdn; bench/ctde_mpe.py run qmix_spread --tag vdn, 3 seeds,
-# 2M steps, bench/results/ctde_mpe_qmix_spread-vdn_s{0,1,2}.json): final policies on 500 fresh episodes
-# -11.25 / -11.41 / -10.90 (+-0.18); 20-episode evaluations >= -11 on seed 0 only (first at 1.75M).
-# QMIX options tried on 2026-12-17 (bench/ctde_mpe.py, seed 0 unless said, 20-episode evaluations; stopped early,
-# no results files kept): target_tau=0.01: -18.2 at 200k, -22.4 at 400k (seed 1 -23.9, seed 2 -28.8 at 200k);
-# its Q_tot on replayed steps rose with the state's largest entry (correlation 0.84) to +30 on average, though
-# every reward is negative. standardize_rewards (with or without target_tau): -23 to -24 at 300k.
-# normalize_state (Q_tot then stays negative): -19.9 at 400k; with target_tau=0.01 -24.3 at 400k. VDN at the same
-# points: -18.2 / -16.7. normalize_state run on to 2M (bench/results/ctde_mpe_qmix_spread-ns_s0.json): -19.1 at 1M,
-# -14.3 at 2M, final policy on 500 fresh episodes -14.66 +- 0.19, no better than this preset. None is in this preset.
-# td_lambda (TD(lambda) targets over each episode, PyMARL2's; 2026-12-17, seed 0, bench/ctde_mpe.py --set
-# trainer_config.td_lambda=0.6 [--set trainer_config.normalize_state=true]): alone, Q_tot turned positive again
-# (+13 at 250k) and the policy scored -18.7 at 400k (run stopped, no results file); with normalize_state
-# -17.5 at 400k, -15.1 at 1.2M, final policy at 2M -14.76 +- 0.21 on 500 fresh episodes
-# (bench/results/ctde_mpe_qmix_spread-l6ns_s0.json): earlier than normalize_state alone, no better at 2M.
+# replay of 5000 episodes, gamma 0.95, epsilon 1 -> 0.05 over 100k env steps.
+# The update follows PyMARL2's fine-tuned QMIX (Hu et al. 2021, "Rethinking the implementation
+# tricks and monotonicity constraint in cooperative MARL"): 128 episodes per gradient step,
+# Adam 1e-3, TD(lambda) targets with lambda 0.6, a hard target copy every 200 episodes' worth of
+# gradient steps (50 steps of one per 4 episodes, train_frequency 100 env steps). normalize_state
+# standardises the mixer's state input by running statistics: MPE's raw positions are
+# unbounded (SMAC, where PyMARL2 was tuned, gives a normalised state).
+# `--set train.trainer_config.mixer=vdn` gives VDN; `--set train.trainer_config.recurrent=true`
+# QMIX's GRU agent network (rnn_hidden_dim 64; not measured on this scenario).
+# Target (issue 5): >= -11 per agent within 2M env steps (random -28.2).
+# Measured (bench/ctde_mpe.py run qmix_spread --tag b128 with these settings as --set overrides,
+# 2M env steps, final policy on 500 fresh episodes; bench/results/ctde_mpe_qmix_spread-b128_s*.json):
+#   seed 0: -11.65 +- 0.18 (best 20-episode evaluation -11.16 at 1.95M; 2.3k CPU-s); -11 not reached.
+# The earlier preset (32 episodes per step, one step per episode, Adam 5e-4, one-step targets,
+# copies every 200 steps, epsilon over 50k, raw state; seed 0, bench/results/qmix_simple_spread.json):
+#   final -14.56 +- 0.14 on 1000 episodes. Variants of it on seed 0 (bench/results/ctde_mpe_qmix_spread-*_s0.json):
+#   normalize_state -14.66; normalize_state + td_lambda 0.6 -14.76; target_tau 0.01 or standardize_rewards
+#   stopped at 200-400k, no better. VDN with it, 3 seeds: -11.25 / -11.41 / -10.90.
 train:
   game: mpe/simple_spread?N=3
   game_options:
     max_cycles: 25
   trainer: qmix
   trainer_config:
-    train_frequency: 25
+    batch_size: 128
+    train_frequency: 100
+    learning_rate: 0.001
+    td_lambda: 0.6
+    normalize_state: true
+    target_update_interval: 50
+    epsilon_anneal_steps: 100000
     gamma: 0.95
   num_envs: 8
   num_env_steps: 2000000
