@@ -13,7 +13,8 @@
 # Target (issue 5): >= -11 per agent within 2M env steps (random -28.2).
 # Measured (bench/ctde_mpe.py run qmix_spread --tag b128 with these settings as --set overrides,
 # 2M env steps, final policy on 500 fresh episodes; bench/results/ctde_mpe_qmix_spread-b128_s*.json):
-#   seed 0: -11.65 +- 0.18 (best 20-episode evaluation -11.16 at 1.95M; 2.3k CPU-s); -11 not reached.
+#   seeds 0 / 1 / 2: -11.65 / -11.81 / -10.42 (+-0.18); 20-episode evaluations >= -11 on seed 2 only
+#   (first at 1.95M), best -11.16 / -12.33 / -10.41; 2.0-2.3k CPU-s a run. -11 is reached on 1 of 3 seeds.
 # The earlier preset (32 episodes per step, one step per episode, Adam 5e-4, one-step targets,
 # copies every 200 steps, epsilon over 50k, raw state; seed 0, bench/results/qmix_simple_spread.json):
 #   final -14.56 +- 0.14 on 1000 episodes. Variants of it on seed 0 (bench/results/ctde_mpe_qmix_spread-*_s0.json):
