@@ -39,10 +39,10 @@ steps, i.e. in the state each step's reward is computed from:
 A return "per side" is the mean per-agent episode return over that side's agents (each side's
 agents share one reward in both games, so it is also every member's return).
 
-    bench/ctde_head_to_head.py train adversary maddpg --seed 0 --steps 2000000 --out /tmp/h2h
-    bench/ctde_head_to_head.py train adversary ddpg   --seed 0 --steps 2000000 --out /tmp/h2h
-    bench/ctde_head_to_head.py train tag maddpg       --seed 0 --steps 2000000 --out /tmp/h2h
-    bench/ctde_head_to_head.py train tag ddpg         --seed 0 --steps 2000000 --out /tmp/h2h
+    bench/ctde_head_to_head.py train adversary maddpg --seed 0 --steps 1000000 --out /tmp/h2h
+    bench/ctde_head_to_head.py train adversary ddpg   --seed 0 --steps 1000000 --out /tmp/h2h
+    bench/ctde_head_to_head.py train tag maddpg       --seed 0 --steps 1000000 --out /tmp/h2h
+    bench/ctde_head_to_head.py train tag ddpg         --seed 0 --steps 1000000 --out /tmp/h2h
     bench/ctde_head_to_head.py evaluate --runs /tmp/h2h --episodes 1000 --seed 0
 
     bench/ctde_head_to_head.py combine
