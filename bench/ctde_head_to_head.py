@@ -358,7 +358,8 @@ def combine() -> tuple[Path, str]:
                                 "per_seed": values}
                 rows.append(row)
         summary[game] = rows
-    effect_summary = {game: {side: {"per_seed": [per_seed[s]["effects"][game][side] for s in seeds]}
+    per_seed_effects = {s: effects(per_seed[s]["tables"]) for s in seeds}  # from the tables, not the stored copy
+    effect_summary = {game: {side: {"per_seed": [per_seed_effects[s][game][side] for s in seeds]}
                              for side, _, _ in EFFECTS[game]} for game in GAMES}
     for game in effect_summary.values():
         for item in game.values():
