@@ -3,9 +3,15 @@ against the paper's DDPG baseline on simple_speaker_listener, beside the uniform
 
 Each run is a preset from configs/train/ trained through `marl.train` (the code `marl train`
 runs), in chunks: after every chunk the run is resumed with a larger ``num_env_steps`` (resume
-is exact), until it reaches ``--steps`` or has used ``--cpu-budget`` seconds of CPU time. The
+is exact), until it reaches ``--steps`` or has used ``--cpu-budget`` seconds of CPU time. Every
+chunk ends in a checkpoint, which is an episode boundary (the collector restarts, `marl.train`),
+so ``--chunk`` is part of a run's recipe: the same seed with another chunk size is another run
+(the recorded runs use 100k; the short runs of 2026-12-13 used the default, 50k). The
 curve is the greedy evaluation (``eval/mean_return``, the mean per-agent return over 20
-episodes) the Trainer logs every ``eval_every`` steps. The anchor, uniform-random play, is
+episodes) the Trainer logs every ``eval_every`` steps. Those are the same 20 episodes at every
+evaluation (the Trainer's fixed evaluation seed), so one seed's curve can sit a point above or below
+its policies' true mean; ``--final-episodes`` evaluates the last policy on that many fresh episodes
+(``final_policy``), the figure the targets are judged by. The anchor, uniform-random play, is
 measured in the same run with the Trainer's own evaluation collector.
 
     bench/ctde_mpe.py run maddpg_spread --seed 0 --steps 2000000 --cpu-budget 600
@@ -46,6 +52,9 @@ RUNS: dict[str, tuple[str, str, float]] = {
     "ddpg_speaker_listener": ("ddpg_speaker_listener.yaml", "mpe/simple_speaker_listener", -13.0),
 }
 RANDOM_ANCHOR_EPISODES = 100
+# Labels of the simple_spread runs made with today's presets (a tag whose --set overrides equal the
+# preset's settings); the figure draws them apart from the variants the presets' comments list.
+CURRENT_SPREAD_LABELS = ("maddpg_spread", "qmix_spread-f200h128")
 
 
 def random_anchor(config) -> float:
@@ -178,10 +187,15 @@ def combine() -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for ax, game in zip(axes, ("mpe/simple_spread", "mpe/simple_speaker_listener")):
+    fig, axes = plt.subplots(1, 3, figsize=(18, 4.8))
+    panels = (("mpe/simple_spread", True, "mpe/simple_spread: MADDPG and QMIX presets"),
+              ("mpe/simple_spread", False, "mpe/simple_spread: variants and short runs"),
+              ("mpe/simple_speaker_listener", None, "mpe/simple_speaker_listener"))
+    for ax, (game, current, title) in zip(axes, panels):
         anchor = None
         for name, items in results.items():
+            if current is not None and (name in CURRENT_SPREAD_LABELS) != current:
+                continue
             for r in items:
                 if r["game"] != game:
                     continue
@@ -192,10 +206,10 @@ def combine() -> Path:
                 ax.axhline(r["target_within_2M"], ls=":", lw=0.8, color=ax.lines[-1].get_color())
         if anchor is not None:
             ax.axhline(anchor, color="grey", ls="--", label=f"uniform random ({anchor:.1f})")
-        ax.set_title(game)
+        ax.set_title(title)
         ax.set_xlabel("env steps")
         ax.set_ylabel("greedy eval return per agent")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7 if current is False else 8)
     fig.tight_layout()
     fig.savefig(RESULTS / "ctde_mpe.png", dpi=110)
     return path

@@ -3,11 +3,13 @@
 # original recipe's hyperparameters (MADDPGConfig defaults: lr 1e-2, gamma 0.95, batch 1024,
 # tau 0.01, 2x64 MLPs, learning from 25,600 rows, one update per 100 env steps, clip 0.5).
 # Target (issue 5): >= -12 mean return per agent within 2M env steps (random -28.2).
-# Measured (bench/ctde_mpe.py run maddpg_spread --seed 0 --steps 2000000, 1357 CPU-s; greedy eval
-# over 20 episodes): -25.7 at 50k, -15.6 at 250k, -14.2 at 850k, -13.2 at 1.45M, best -12.3 at
-# 1.85M, -13.0 at 2M (random -26.5); -12 not reached on seed 0. Seeds 1 / 2 to 2M (--continue after a
-# CPU-budget stop at 1.3M): >= -12 first at 1.8M / 1.1M, best -11.4 / -10.4; final policies on 500
-# fresh episodes -12.31 / -10.97 (+-0.17). bench/results/ctde_mpe_maddpg_spread_s{0,1,2}.json.
+# Measured (bench/ctde_mpe.py run maddpg_spread --seed S --steps 2000000 --chunk 100000
+# --final-episodes 500; greedy evals over 20 episodes, final policy over 500 fresh ones):
+#   seed 0: -25.7 at 50k, -13.4 at 1M, >= -12 first at 2M (-11.53); final -11.70 +- 0.16 (1.4k CPU-s).
+#   seeds 1 / 2 (--continue after a CPU-budget stop at 1.3M): >= -12 first at 1.8M / 1.1M, best
+#   -11.4 / -10.4; final -12.31 / -10.97 (+-0.17). bench/results/ctde_mpe_maddpg_spread_s{0,1,2}.json.
+#   An earlier seed-0 run in 50k chunks (another trajectory: each chunk ends in a checkpoint, where the
+#   collector restarts) never reached -12: best -12.3 at 1.85M, -13.0 at 2M (commit 6d60e67).
 train:
   game: mpe/simple_spread?N=3
   game_options:
