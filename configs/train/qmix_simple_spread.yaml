@@ -15,10 +15,11 @@
 # Measured (bench/ctde_mpe.py run qmix_spread --tag f200h128, with train_frequency 200,
 # target_update_interval 25 and hidden_sizes [128, 128] as --set overrides of the previous preset,
 # 2M env steps, final policy on 500 fresh episodes; bench/results/ctde_mpe_qmix_spread-f200h128_s*.json):
-#   seeds 0 / 1 / 2: -10.11 / -10.67 / -12.22 (+-0.17-0.19); 1.4-1.5k CPU-s a run. -11 is met on
-#   2 of 3 seeds; the seed-to-seed spread (about +-1) is as large as any difference between the
-#   recipes below. The 20-episode evaluations during training (the same 20 episodes each time)
-#   reach -11 on seed 0 only (from 1.5M); best -10.11 / -11.54 / -11.56.
+#   seeds 0 / 1 / 2: -10.11 / -10.67 / -12.22 (+-0.17-0.19); 1.4-1.7k CPU-s a run. -11 is met on
+#   2 of 3 seeds; two extra seeds run afterwards, 3 / 4: -10.66 / -11.34, so 3 of 5 (mean -10.99).
+#   The seed-to-seed spread (about +-1) is as large as any difference between the recipes below.
+#   The 20-episode evaluations during training (the same 20 episodes each time) reach -11 on
+#   seeds 0 (from 1.5M), 3 (1.5M) and 4 (2M); best -10.11 / -11.54 / -11.56 / -9.60 / -10.60.
 # Earlier settings, all 2M env steps, final policy on 500 fresh episodes:
 #   2x64 agent network, one step per 8 episodes (--tag f200), seeds 0 / 1 / 2: -11.27 / -11.49 / -11.58,
 #   1.2k CPU-s.
