@@ -6,7 +6,7 @@
 # tricks and monotonicity constraint in cooperative MARL"): 128 episodes per gradient step, one
 # gradient step per 8 episodes (train_frequency 200 env steps, PyMARL2's 8 parallel episodes per
 # step), Adam 1e-3, TD(lambda) targets with lambda 0.6, a hard target copy every 200 episodes
-# (25 gradient steps). The agent network is 2x128 (2x64 measured worse, below). normalize_state
+# (25 gradient steps). The agent network is 2x128 (2x64: mean -11.45 over seeds 0-2, below). normalize_state
 # standardises the mixer's state input by running statistics: MPE's raw positions are
 # unbounded (SMAC, where PyMARL2 was tuned, gives a normalised state).
 # `--set train.trainer_config.mixer=vdn` gives VDN; `--set train.trainer_config.recurrent=true`
