@@ -11,8 +11,11 @@ curve is the greedy evaluation (``eval/mean_return``, the mean per-agent return 
 episodes) the Trainer logs every ``eval_every`` steps. Those are the same 20 episodes at every
 evaluation (the Trainer's fixed evaluation seed), so one seed's curve can sit a point above or below
 its policies' true mean; ``--final-episodes`` evaluates the last policy on that many fresh episodes
-(``final_policy``), the figure the targets are judged by. The anchor, uniform-random play, is
-measured in the same run with the Trainer's own evaluation collector.
+(``final_policy``), the figure the targets are judged by (a star at the curve's end in the
+figure). ``--checkpoint-episodes`` evaluates every chunk's checkpoint on fresh episodes too
+(``checkpoint_evals``, hollow circles in the figure), a curve of "within 2M env steps" without the
+fixed 20 episodes' bias; it only reads checkpoints, so the run's trajectory is unchanged. The anchor, uniform-random play, is measured in the same run with the Trainer's own
+evaluation collector; each panel draws the median of its runs' anchors.
 
     bench/ctde_mpe.py run maddpg_spread --seed 0 --steps 2000000 --cpu-budget 600
     bench/ctde_mpe.py run qmix_spread --set trainer_config.gamma=0.95 --tag g095   # a variant
@@ -91,12 +94,15 @@ def _apply_sets(train: dict, assignments: list[str]) -> None:
 
 def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_root: Path,
         sets: list[str] | None = None, tag: str | None = None, final_episodes: int = 0,
-        continue_run: bool = False) -> Path:
+        continue_run: bool = False, checkpoint_episodes: int = 0) -> Path:
     """Train run `name` with `seed` in chunks to `steps` or `cpu_budget` CPU seconds; write its JSON.
 
     `sets` override keys of the preset's train section (recorded in the JSON); `tag` names the
     variant (results file ctde_mpe_<name>-<tag>_s<seed>.json). With `final_episodes`, the last
     checkpoint is evaluated greedily once more on that many fresh episodes (``final_policy``).
+    With `checkpoint_episodes`, every chunk's checkpoint is evaluated likewise on that many episodes
+    (``checkpoint_evals``; the same episodes as ``final_policy``'s first ones), which measures
+    "within 2M env steps" on fresh episodes; it reads the checkpoint only, so training is unchanged.
     `continue_run` resumes the run directory and results file an earlier (stopped) call left.
     """
     import yaml
@@ -113,6 +119,8 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
     out = out_root / f"{label}_s{seed}"
     command = " ".join(["bench/ctde_mpe.py", *sys.argv[1:]])
     extra = {"label": label, "overrides": list(sets or [])}
+    if checkpoint_episodes:
+        extra["checkpoint_evals"] = []
     if continue_run:
         previous_file = RESULTS / f"ctde_mpe_{label}_s{seed}.json"
         if not (out / "checkpoint.pt").is_file() or not previous_file.is_file():
@@ -126,6 +134,8 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
         cpu0 = time.process_time() - previous["results"]["cpu_seconds"]
         wall0 = time.perf_counter() - previous["results"]["wall_seconds"]
         extra["commands"] = [*previous["results"].get("commands", [previous["command"]]), command]
+        if checkpoint_episodes:
+            extra["checkpoint_evals"] = previous["results"].get("checkpoint_evals", [])
         command = " && ".join(extra["commands"])
         summary = json.loads((out / "summary.json").read_text())
     else:
@@ -135,10 +145,12 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
         anchor = random_anchor(config)
         cpu0, wall0 = time.process_time(), time.perf_counter()
         summary = train(config, out, progress=False)
+        _evaluate_checkpoint(out, checkpoint_episodes, extra)
     # The file is rewritten after every chunk, so a run stopped from outside keeps what it reached.
     path = _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, "running", extra)
     while summary["env_steps"] < steps and time.process_time() - cpu0 < cpu_budget:
         summary = resume(out, [f"num_env_steps={min(summary['env_steps'] + chunk, steps)}"], progress=False)
+        _evaluate_checkpoint(out, checkpoint_episodes, extra)
         path = _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, "running", extra)
     status = "finished" if summary["env_steps"] >= steps else "stopped at the CPU budget"
     if final_episodes:
@@ -146,6 +158,14 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
 
         extra["final_policy"] = final_evaluation(out, final_episodes)
     return _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, status, extra)
+
+
+def _evaluate_checkpoint(out: Path, episodes: int, extra: dict) -> None:
+    """Append the greedy evaluation of `out`'s checkpoint on `episodes` fresh episodes (if any)."""
+    if episodes:
+        from bench.ippo_simple_spread import final_evaluation
+
+        extra["checkpoint_evals"].append(final_evaluation(out, episodes))
 
 
 def _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, status, extra) -> Path:
@@ -168,6 +188,11 @@ def _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, 
         "best_at_env_steps": best["env_steps"] if best else None,
         "target_reached_at_env_steps": first_hit, "curve": curve, **extra,
     }
+    if extra.get("checkpoint_evals"):
+        evals = extra["checkpoint_evals"]
+        result["best_checkpoint_eval"] = max(evals, key=lambda e: e["mean_return"])
+        result["target_reached_on_checkpoint_evals_at"] = next(
+            (e["env_steps"] for e in evals if e["mean_return"] >= target), None)
     return write_results(f"ctde_mpe_{extra['label']}_s{seed}", command, [seed], result)
 
 
@@ -192,20 +217,32 @@ def combine() -> Path:
               ("mpe/simple_spread", False, "mpe/simple_spread: variants and short runs"),
               ("mpe/simple_speaker_listener", None, "mpe/simple_speaker_listener"))
     for ax, (game, current, title) in zip(axes, panels):
-        anchor = None
+        # The variants panel draws more curves than the default 10-colour cycle has colours.
+        ax.set_prop_cycle(color=plt.get_cmap("tab20").colors)
+        anchors = []
         for name, items in results.items():
             if current is not None and (name in CURRENT_SPREAD_LABELS) != current:
                 continue
             for r in items:
                 if r["game"] != game:
                     continue
-                anchor = r["random_anchor"]
+                anchors.append(r["random_anchor"])
                 xs = [p["env_steps"] for p in r["curve"]]
                 ys = [p["eval_mean_return"] for p in r["curve"]]
                 ax.plot(xs, ys, marker=".", label=f"{name} seed {r['seed']}")
-                ax.axhline(r["target_within_2M"], ls=":", lw=0.8, color=ax.lines[-1].get_color())
-        if anchor is not None:
-            ax.axhline(anchor, color="grey", ls="--", label=f"uniform random ({anchor:.1f})")
+                colour = ax.lines[-1].get_color()
+                ax.axhline(r["target_within_2M"], ls=":", lw=0.8, color=colour)
+                final = r.get("final_policy")
+                if final and xs:  # the judged figure: the last policy on fresh episodes
+                    ax.plot([xs[-1]], [final["mean_return"]], marker="*", ms=11, color=colour, mec="black", mew=0.5)
+                evals = r.get("checkpoint_evals") or []
+                if evals:
+                    ax.plot([e["env_steps"] for e in evals], [e["mean_return"] for e in evals], ls="none",
+                            marker="o", ms=5, mfc="none", color=colour)
+        if anchors:
+            # every run measures its own uniform-random anchor; draw their median
+            anchor = float(np.median(anchors))
+            ax.axhline(anchor, color="grey", ls="--", label=f"uniform random (median of {len(anchors)} runs, {anchor:.1f})")
         ax.set_title(title)
         ax.set_xlabel("env steps")
         ax.set_ylabel("greedy eval return per agent")
@@ -231,13 +268,15 @@ def main() -> None:
     r.add_argument("--tag", help="variant name for the results file (with --set)")
     r.add_argument("--final-episodes", type=int, default=500,
                    help="evaluate the last checkpoint on this many fresh greedy episodes (0: skip)")
+    r.add_argument("--checkpoint-episodes", type=int, default=0,
+                   help="also evaluate every chunk's checkpoint on this many fresh greedy episodes (0: skip)")
     r.add_argument("--continue", dest="continue_run", action="store_true",
                    help="resume the run directory an earlier, stopped run left under --out")
     sub.add_parser("combine")
     args = parser.parse_args()
     if args.command == "run":
         print(run(args.name, args.seed, args.steps, args.cpu_budget, args.chunk, args.out, args.sets, args.tag, args.final_episodes,
-                  args.continue_run))
+                  args.continue_run, args.checkpoint_episodes))
     else:
         print(combine())
 
