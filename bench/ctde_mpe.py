@@ -57,7 +57,7 @@ RUNS: dict[str, tuple[str, str, float]] = {
 RANDOM_ANCHOR_EPISODES = 100
 # Labels of the simple_spread runs made with today's presets (a tag whose --set overrides equal the
 # preset's settings); the figure draws them apart from the variants the presets' comments list.
-CURRENT_SPREAD_LABELS = ("maddpg_spread", "qmix_spread-f200h128")
+CURRENT_SPREAD_LABELS = ("maddpg_spread", "qmix_spread-h256")
 
 
 def random_anchor(config) -> float:

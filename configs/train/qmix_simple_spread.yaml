@@ -1,25 +1,27 @@
 # QMIX on MPE simple_spread (3 agents, 25-step episodes ending by truncation): one agent
-# Q-network shared by the agents (id appended, 2x128 ReLU MLP), a monotonic hypernetwork mixer on
+# Q-network shared by the agents (id appended, 2x256 ReLU MLP), a monotonic hypernetwork mixer on
 # the global state (all observations), team reward = the mean of the agents' rewards, double Q,
 # episode replay of 5000 episodes, gamma 0.95, epsilon 1 -> 0.05 over 100k env steps.
 # The update follows PyMARL2's fine-tuned QMIX (Hu et al. 2021, "Rethinking the implementation
 # tricks and monotonicity constraint in cooperative MARL"): 128 episodes per gradient step, one
 # gradient step per 8 episodes (train_frequency 200 env steps, PyMARL2's 8 parallel episodes per
 # step), Adam 1e-3, TD(lambda) targets with lambda 0.6, a hard target copy every 200 episodes
-# (25 gradient steps). The agent network is 2x128 (2x64: mean -11.45 over seeds 0-2, below). normalize_state
-# standardises the mixer's state input by running statistics: MPE's raw positions are
-# unbounded (SMAC, where PyMARL2 was tuned, gives a normalised state).
+# (25 gradient steps). normalize_state standardises the mixer's state input by running statistics:
+# MPE's raw positions are unbounded (SMAC, where PyMARL2 was tuned, gives a normalised state).
 # `--set train.trainer_config.mixer=vdn` gives VDN; `--set train.trainer_config.recurrent=true`
 # QMIX's GRU agent network (rnn_hidden_dim 64; not measured on this scenario).
 # Target (issue 5): >= -11 per agent within 2M env steps (random -28.2).
-# Measured (bench/ctde_mpe.py run qmix_spread --tag f200h128, with train_frequency 200,
-# target_update_interval 25 and hidden_sizes [128, 128] as --set overrides of the previous preset,
-# 2M env steps, final policy on 500 fresh episodes; bench/results/ctde_mpe_qmix_spread-f200h128_s*.json):
-#   seeds 0 / 1 / 2: -10.11 / -10.67 / -12.22 (+-0.17-0.19); 1.4-1.7k CPU-s a run. -11 is met on
-#   2 of 3 seeds; two extra seeds run afterwards, 3 / 4: -10.66 / -11.34, so 3 of 5 (mean -10.99).
-#   The seed-to-seed spread (about +-1) is as large as any difference between the recipes below.
-#   The 20-episode evaluations during training (the same 20 episodes each time) reach -11 on
-#   seeds 0 (from 1.5M), 3 (1.5M) and 4 (2M); best -10.11 / -11.54 / -11.56 / -9.60 / -10.60.
+# Measured (bench/ctde_mpe.py run qmix_spread --seed S --steps 2000000 --chunk 100000
+# --final-episodes 500 --set "trainer_config.hidden_sizes=[256, 256]" --tag h256, the override
+# being this preset's network on top of the previous 2x128 one; final policy on 500 fresh episodes;
+# bench/results/ctde_mpe_qmix_spread-h256_s*.json, 2026-12-18):
+#   seeds 0 / 1 / 2: -9.65 / -9.79 / -10.30 (+-0.15-0.16), and an extra seed 3: -9.80, so >= -11 on
+#   4 of 4 seeds. The 20-episode evaluations during training reach -11 first at 1.4M / 1.7M / 1.8M /
+#   1.35M. 2.3-2.6k CPU-s a run (two runs sharing the 2 cores).
+#   The same recipe with a 2x128 agent network (--tag f200h128; the previous preset), seeds 0-4:
+#   -10.11 / -10.67 / -12.22 / -10.66 / -11.34 (3 of 5, mean -10.99), 1.4-1.7k CPU-s. From 1.2M
+#   to 2M the 2x256 runs' 20-episode evaluations lead the 2x128 runs' of the same seed at
+#   64 of 68 evaluations (by 0.88 on average).
 # Earlier settings, all 2M env steps, final policy on 500 fresh episodes:
 #   2x64 agent network, one step per 8 episodes (--tag f200), seeds 0 / 1 / 2: -11.27 / -11.49 / -11.58,
 #   1.2k CPU-s.
@@ -40,7 +42,7 @@ train:
     max_cycles: 25
   trainer: qmix
   trainer_config:
-    hidden_sizes: [128, 128]
+    hidden_sizes: [256, 256]
     batch_size: 128
     train_frequency: 200
     learning_rate: 0.001
