@@ -12,10 +12,13 @@ episodes) the Trainer logs every ``eval_every`` steps. Those are the same 20 epi
 evaluation (the Trainer's fixed evaluation seed), so one seed's curve can sit a point above or below
 its policies' true mean; ``--final-episodes`` evaluates the last policy on that many fresh episodes
 (``final_policy``), the figure the targets are judged by (a star at the curve's end in the
-figure). ``--checkpoint-episodes`` evaluates every chunk's checkpoint on fresh episodes too
-(``checkpoint_evals``, hollow circles in the figure), a curve of "within 2M env steps" without the
-fixed 20 episodes' bias; it only reads checkpoints, so the run's trajectory is unchanged. The anchor, uniform-random play, is measured in the same run with the Trainer's own
-evaluation collector; each panel draws the median of its runs' anchors.
+figure). ``--checkpoint-episodes`` evaluates every chunk's checkpoint the same way
+(``checkpoint_evals``, hollow circles in the figure; the same held-out episodes each time, those
+``final_policy`` plays): a less noisy curve for "within 2M env steps" than the 20 episodes, though
+its best point, a maximum over 20 checkpoints, is still biased upwards a little. It only reads the
+checkpoints, so the run's trajectory is unchanged. The anchor, uniform-random play, is measured in
+the same run with the Trainer's own evaluation collector; each panel draws the median of its runs'
+anchors.
 
     bench/ctde_mpe.py run maddpg_spread --seed 0 --steps 2000000 --cpu-budget 600
     bench/ctde_mpe.py run qmix_spread --set trainer_config.gamma=0.95 --tag g095   # a variant
@@ -101,8 +104,8 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
     variant (results file ctde_mpe_<name>-<tag>_s<seed>.json). With `final_episodes`, the last
     checkpoint is evaluated greedily once more on that many fresh episodes (``final_policy``).
     With `checkpoint_episodes`, every chunk's checkpoint is evaluated likewise on that many episodes
-    (``checkpoint_evals``; the same episodes as ``final_policy``'s first ones), which measures
-    "within 2M env steps" on fresh episodes; it reads the checkpoint only, so training is unchanged.
+    (``checkpoint_evals``; the episodes ``final_policy`` plays, or its first ones), which measures
+    "within 2M env steps" on held-out episodes; it reads the checkpoint only, so training is unchanged.
     `continue_run` resumes the run directory and results file an earlier (stopped) call left.
     """
     import yaml
