@@ -8,6 +8,9 @@
 #   seed 0: -25.7 at 50k, -13.4 at 1M, >= -12 first at 2M (-11.53); final -11.70 +- 0.16 (1.4k CPU-s).
 #   seeds 1 / 2 (--continue after a CPU-budget stop at 1.3M): >= -12 first at 1.8M / 1.1M, best
 #   -11.4 / -10.4; final -12.31 / -10.97 (+-0.17). bench/results/ctde_mpe_maddpg_spread_s{0,1,2}.json.
+#   Rerun 2026-12-18 with --checkpoint-episodes 500 (same curves and finals, checked): every 100k
+#   checkpoint on the 500 held-out episodes reaches -12 on seed 0 from 1.8M (best -11.61 at 1.9M)
+#   and seed 2 from 1.3M, never on seed 1 (best -12.22 at 1.8M): 2 of 3 seeds.
 #   An earlier seed-0 run in 50k chunks (another trajectory: each chunk ends in a checkpoint, where the
 #   collector restarts) never reached -12: best -12.3 at 1.85M, -13.0 at 2M (commit 6d60e67).
 train:
