@@ -159,7 +159,10 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
     if final_episodes:
         from bench.ippo_simple_spread import final_evaluation
 
-        extra["final_policy"] = final_evaluation(out, final_episodes)
+        last = (extra.get("checkpoint_evals") or [None])[-1]
+        # the last chunk's checkpoint evaluation already played these episodes on this checkpoint
+        same = last is not None and last["episodes"] == final_episodes and last["env_steps"] == summary["env_steps"]
+        extra["final_policy"] = last if same else final_evaluation(out, final_episodes)
     return _write(name, seed, preset, game, target, anchor, steps, summary, out, cpu0, wall0, command, status, extra)
 
 
