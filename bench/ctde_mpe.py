@@ -59,8 +59,9 @@ RUNS: dict[str, tuple[str, str, float]] = {
 }
 RANDOM_ANCHOR_EPISODES = 100
 # Labels of the simple_spread runs made with today's presets (a tag whose --set overrides equal the
-# preset's settings); the figure draws them apart from the variants the presets' comments list.
-CURRENT_SPREAD_LABELS = ("maddpg_spread", "qmix_spread-h256")
+# preset's settings: maddpg_spread-shared is maddpg_shared_simple_spread.yaml, qmix_spread-h256
+# qmix_simple_spread.yaml); the figure draws them apart from the variants the presets' comments list.
+CURRENT_SPREAD_LABELS = ("maddpg_spread", "maddpg_spread-shared", "qmix_spread-h256")
 
 
 def random_anchor(config) -> float:
@@ -219,7 +220,7 @@ def combine() -> Path:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(18, 4.8))
-    panels = (("mpe/simple_spread", True, "mpe/simple_spread: MADDPG and QMIX presets"),
+    panels = (("mpe/simple_spread", True, "mpe/simple_spread: the MADDPG and QMIX presets"),
               ("mpe/simple_spread", False, "mpe/simple_spread: variants and short runs"),
               ("mpe/simple_speaker_listener", None, "mpe/simple_speaker_listener"))
     for ax, (game, current, title) in zip(axes, panels):

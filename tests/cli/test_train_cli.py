@@ -15,6 +15,8 @@ from marl.cli import train_cmd
 
 torch.set_num_threads(1)
 
+# The bench/ctde_mpe.py label of the runs behind maddpg_shared_simple_spread.yaml.
+SHARED_SPREAD_LABEL = "maddpg_spread-shared"
 PRESETS = sorted((Path(__file__).resolve().parents[2] / "configs" / "train").glob("*.yaml"))
 
 
@@ -117,6 +119,30 @@ def test_every_preset_runs_and_resumes_a_few_steps(preset: Path, tmp_path: Path,
     code, stdout, err = run(capsys, "train", "--resume", str(out), "--set", "num_env_steps=300", "--json")
     assert code == 0, err
     assert json.loads(stdout)["env_steps"] >= 300
+
+
+def test_shared_spread_preset_is_the_recipe_preset_with_the_measured_overrides() -> None:
+    """maddpg_shared_simple_spread.yaml is what bench/ctde_mpe.py measured for it: the original-recipe
+    preset with the `--set` overrides its recorded runs list (and its own output directory)."""
+    import yaml
+
+    root = Path(__file__).resolve().parents[2]
+    recipe = yaml.safe_load((root / "configs" / "train" / "maddpg_simple_spread.yaml").read_text(encoding="utf-8"))
+    shared = yaml.safe_load((root / "configs" / "train" / "maddpg_shared_simple_spread.yaml").read_text(encoding="utf-8"))
+    for seed in (0, 1, 2):
+        document = json.loads((root / "bench" / "results" / f"ctde_mpe_{SHARED_SPREAD_LABEL}_s{seed}.json").read_text())
+        assert document["results"]["status"] == "finished" and document["results"]["seed"] == seed
+        expected = json.loads(json.dumps(recipe["train"]))
+        for assignment in document["results"]["overrides"]:
+            key, _, text = assignment.partition("=")
+            *parents, leaf = key.split(".")
+            node = expected
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = yaml.safe_load(text)
+        assert {**expected, "out": None} == {**shared["train"], "out": None}
+    assert shared["train"]["trainer_config"]["shared_parameters"] is True
+    assert shared["train"]["out"] != recipe["train"]["out"]
 
 
 # --- the command -----------------------------------------------------------------------------------

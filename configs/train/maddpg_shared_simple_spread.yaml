@@ -1,0 +1,31 @@
+# MADDPG (A13.263) on MPE simple_spread with parameter sharing: maddpg_simple_spread.yaml (the
+# original recipe: lr 1e-2, gamma 0.95, batch 1024, tau 0.01, 2x64 MLPs, learning from 25,600 rows,
+# one training round per 100 env steps, clip 0.5) with shared_parameters: true. The three agents
+# are identical, so one actor and one centralised critic serve all of them, the agent's one-hot id
+# appended to both inputs; each training round still takes one gradient step per agent, so the
+# shared networks take three steps a round on three agents' data and rewards.
+# Target (issue 5): >= -12 mean return per agent within 2M env steps (random -28.2).
+# Measured (bench/ctde_mpe.py run maddpg_spread --seed S --steps 2000000 --chunk 100000
+# --final-episodes 500 --checkpoint-episodes 500 --set trainer_config.shared_parameters=true
+# --tag shared, 2026-12-18; bench/results/ctde_mpe_maddpg_spread-shared_s{0,1,2}.json;
+# tests/cli/test_train_cli.py checks that this file is that preset with those overrides):
+#   every 100k checkpoint on the 500 held-out episodes: >= -12 first at 600k / 1.5M / 1.0M for
+#   seeds 0 / 1 / 2 (best -11.18 / -11.75 / -11.07), so on every seed within 2M;
+#   the 2M policy on those episodes: -11.31 / -12.06 / -11.07 (+-0.17-0.18), seed 1 just short.
+#   About 1.95k CPU-s a run (three runs sharing the 2 cores).
+#   The original recipe (maddpg_simple_spread.yaml, the same protocol): checkpoints reach -12 on
+#   seeds 0 and 2 only (from 1.8M / 1.3M), finals -11.70 / -12.31 / -10.97; with shared parameters
+#   every seed learns faster (at 1M: -11.64 / -12.59 / -11.91 against -12.87 / -13.56 / -12.17).
+train:
+  game: mpe/simple_spread?N=3
+  game_options:
+    max_cycles: 25
+  trainer: maddpg
+  trainer_config:
+    shared_parameters: true
+  num_envs: 8
+  num_env_steps: 2000000
+  eval_every: 50000
+  eval_episodes: 20
+  checkpoint_every: 200000
+  out: runs/train/maddpg_shared_simple_spread
