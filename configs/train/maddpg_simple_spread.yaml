@@ -13,8 +13,9 @@
 #   and seed 2 from 1.3M, never on seed 1 (best -12.22 at 1.8M): 2 of 3 seeds.
 #   An earlier seed-0 run in 50k chunks (another trajectory: each chunk ends in a checkpoint, where the
 #   collector restarts) never reached -12: best -12.3 at 1.85M, -13.0 at 2M (commit 6d60e67).
-# With shared_parameters: true (maddpg_shared_simple_spread.yaml, the same protocol) the checkpoints
-# reach -12 on every seed, from 600k / 1.5M / 1.0M; finals -11.31 / -12.06 / -11.07.
+# With shared_parameters: true and 2x128 MLPs (maddpg_shared_simple_spread.yaml, the same protocol):
+# finals -10.59 / -10.60 / -11.16, checkpoints >= -12 from 500k / 900k / 600k on; with shared
+# parameters alone: finals -11.31 / -12.06 / -11.07, checkpoints >= -12 from 600k / 1.5M / 1.0M.
 train:
   game: mpe/simple_spread?N=3
   game_options:

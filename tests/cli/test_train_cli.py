@@ -16,7 +16,7 @@ from marl.cli import train_cmd
 torch.set_num_threads(1)
 
 # The bench/ctde_mpe.py label of the runs behind maddpg_shared_simple_spread.yaml.
-SHARED_SPREAD_LABEL = "maddpg_spread-shared"
+SHARED_SPREAD_LABEL = "maddpg_spread-shared-h128"
 PRESETS = sorted((Path(__file__).resolve().parents[2] / "configs" / "train").glob("*.yaml"))
 
 
