@@ -124,22 +124,23 @@ def test_every_preset_runs_and_resumes_a_few_steps(preset: Path, tmp_path: Path,
 def test_shared_spread_preset_is_the_recipe_preset_with_the_measured_overrides() -> None:
     """maddpg_shared_simple_spread.yaml is what bench/ctde_mpe.py measured for it: the original-recipe
     preset with the `--set` overrides its recorded runs list (and its own output directory)."""
+    import copy
+    import importlib.util
+
     import yaml
 
     root = Path(__file__).resolve().parents[2]
+    # bench/ is scripts, not a package on the path: load the script whose --set handling made the runs.
+    spec = importlib.util.spec_from_file_location("ctde_mpe_bench", root / "bench" / "ctde_mpe.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
     recipe = yaml.safe_load((root / "configs" / "train" / "maddpg_simple_spread.yaml").read_text(encoding="utf-8"))
     shared = yaml.safe_load((root / "configs" / "train" / "maddpg_shared_simple_spread.yaml").read_text(encoding="utf-8"))
     for seed in (0, 1, 2):
         document = json.loads((root / "bench" / "results" / f"ctde_mpe_{SHARED_SPREAD_LABEL}_s{seed}.json").read_text())
         assert document["results"]["status"] == "finished" and document["results"]["seed"] == seed
-        expected = json.loads(json.dumps(recipe["train"]))
-        for assignment in document["results"]["overrides"]:
-            key, _, text = assignment.partition("=")
-            *parents, leaf = key.split(".")
-            node = expected
-            for part in parents:
-                node = node.setdefault(part, {})
-            node[leaf] = yaml.safe_load(text)
+        expected = copy.deepcopy(recipe["train"])
+        bench._apply_sets(expected, document["results"]["overrides"])
         assert {**expected, "out": None} == {**shared["train"], "out": None}
     assert shared["train"]["trainer_config"]["shared_parameters"] is True
     assert shared["train"]["out"] != recipe["train"]["out"]
