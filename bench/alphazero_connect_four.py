@@ -103,7 +103,7 @@ def evaluate_checkpoints(paths: list[Path], simulations: list[int], games: int, 
     The network is the checkpoint's best network; only ``eval_simulations`` (our search at decision
     time) is set per row. ``env_steps`` and ``train_seconds`` come from the checkpoint."""
     from marl.checkpoint import load_checkpoint
-    from marl.config import load_yaml_text
+    from marl.schema import load_yaml_text
 
     rows = []
     for path in paths:

@@ -89,7 +89,7 @@ def final_vs_uniform(league, games: int, seed: int) -> dict:
     (the league's per-round figure uses the preset's uniform_eval_episodes, 50 a seat)."""
     import numpy as np
 
-    from marl.core import UniformRandomPolicy
+    from marl.play import UniformRandomPolicy
 
     greedy = league.greedy_policy("main")
     uniform = UniformRandomPolicy(league.action_spaces[league.agents[0]])
@@ -119,7 +119,7 @@ def main() -> None:
     torch.set_num_threads(1)
     from league.elo import member_elo
     from league.selfplay import SelfPlayLeague, config_from_dict
-    from marl.config import load_yaml
+    from marl.schema import load_yaml
 
     preset = Path(__file__).resolve().parent.parent / "configs/league/connect_four_alphastar.yaml"
     config = config_from_dict(load_yaml(preset))

@@ -47,7 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import games  # noqa: E402
 from common import RESULTS, write_results  # noqa: E402
 from marl.collector import VectorCollector  # noqa: E402
-from marl.core import UniformRandomPolicy  # noqa: E402
+from marl.play import UniformRandomPolicy  # noqa: E402
 from marl.learners.ddpg import DDPG, DDPGConfig  # noqa: E402
 from marl.learners.sac import SAC, SACConfig  # noqa: E402
 from marl.learners.td3 import TD3, TD3Config  # noqa: E402

@@ -67,12 +67,14 @@ CURRENT_SPREAD_LABELS = ("maddpg_spread", "maddpg_spread-shared-h128", "qmix_spr
 def random_anchor(config) -> float:
     """Mean per-agent return of uniform-random play over the Trainer's evaluation episodes."""
     from marl.collector import VectorCollector
-    from marl.core import UniformRandomPolicy
-    from marl.train import Trainer, _EVAL_STREAM, _seed_int
+    from marl.envs import seed_int
+    from marl.metrics import EVAL_STREAM
+    from marl.play import UniformRandomPolicy
+    from marl.train import Trainer
 
     trainer = Trainer(config, Path("/tmp/ctde_mpe_anchor"))
     table = {a: UniformRandomPolicy(trainer.action_spaces[a]) for a in trainer.agents}
-    collector = VectorCollector(trainer.make_env, 10, _seed_int(config.seed, _EVAL_STREAM))
+    collector = VectorCollector(trainer.make_env, 10, seed_int(config.seed, EVAL_STREAM))
     try:
         collector.collect_episodes(table, RANDOM_ANCHOR_EPISODES)
         stats = collector.episode_stats()

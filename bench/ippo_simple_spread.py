@@ -36,7 +36,8 @@ TARGET = -12.0  # set from the preset in main()
 
 def train(seed: int, out: Path) -> Path:
     """One `marl train` run of the preset (`PRESET`) with `seed` into `out`."""
-    from marl.config import apply_overrides, load_yaml, parse_overrides, train_config_from_dict
+    from marl.config import train_config_from_dict
+    from marl.schema import apply_overrides, load_yaml, parse_overrides
     from marl.train import Trainer
 
     config = train_config_from_dict(apply_overrides(load_yaml(PRESET), parse_overrides([f"seed={seed}"])))

@@ -36,7 +36,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _train_preset(preset: str, seed: int, directory: Path, overrides: list[str] | None = None) -> tuple[object, list[dict]]:
-    from marl.config import apply_overrides, load_yaml, parse_overrides, train_config_from_dict
+    from marl.config import train_config_from_dict
+    from marl.schema import apply_overrides, load_yaml, parse_overrides
     from marl.train import Trainer
 
     data = load_yaml(ROOT / "configs" / "train" / preset)

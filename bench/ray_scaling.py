@@ -188,7 +188,7 @@ def main() -> None:
 
     import torch
 
-    from marl.core import LocalExecutor
+    from marl.executors import LocalExecutor
 
     torch.set_num_threads(1)
     seats = population(args.members, args.seed)

@@ -74,7 +74,8 @@ def raw(seconds: float, seed: int, kind: str = "mpe2") -> dict:
 
 def ours(steps: int, seed: int) -> dict:
     """marl's IPPO preset for `steps` env steps: throughput and time to the first update."""
-    from marl.config import apply_overrides, load_yaml, parse_overrides, train_config_from_dict
+    from marl.config import train_config_from_dict
+    from marl.schema import apply_overrides, load_yaml, parse_overrides
     from marl.train import Trainer
 
     data = load_yaml(ROOT / "configs/train/ippo_simple_spread.yaml")

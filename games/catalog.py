@@ -1,10 +1,19 @@
-"""The built-in games. Importing this module registers them (the registry does it lazily)."""
+"""The built-in games: `BUILTIN_SPECS`, the specs `games.registry` serves.
+
+Only light modules are imported here (the MPE and classic tables, no pettingzoo, pyspiel or mpe2):
+each spec builds its environment and exact model on demand.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
-from games.registry import GameSpec, register
+from games.classic import CLASSIC_GAMES, make_classic
+from games.mpe import MPE_SCENARIOS, make_mpe
+from games.spec import GameSpec
+
+BUILTIN_SPECS: list[GameSpec] = []
+_add = BUILTIN_SPECS.append
 
 # --- normal-form games (repeated-game ParallelEnv; exact model: NormalFormGame) ---------------
 _MATRIX = {
@@ -39,7 +48,7 @@ def _matrix_env(name: str):
 
 
 for _name, (_desc, _kind) in _MATRIX.items():
-    register(
+    _add(
         GameSpec(
             id=f"matrix/{_name}",
             description=f"{_desc}; the env is the repeated game, observation = previous joint action",
@@ -86,7 +95,7 @@ def _markov_env(name: str):
 
 
 for _name, (_desc, _kind) in _MARKOV.items():
-    register(
+    _add(
         GameSpec(
             id=f"markov/{_name}",
             description=_desc,
@@ -132,7 +141,7 @@ def _openspiel_env(name: str, api: str):
 
 
 for _name, (_desc, _api) in _OPENSPIEL.items():
-    register(
+    _add(
         GameSpec(
             id=f"openspiel/{_name}",
             description=_desc,
@@ -150,15 +159,13 @@ for _name, (_desc, _api) in _OPENSPIEL.items():
 # --- MPE (mpe2) and PettingZoo classic: metadata lives with their adapters --------------------
 
 
-def _register_family(prefix: str, table: dict[str, dict[str, Any]], factory_name: str, module: str) -> None:
+def _add_family(prefix: str, table: dict[str, dict[str, Any]], factory: Callable[[str, dict[str, Any]], Any]) -> None:
     for name, meta in table.items():
 
         def build(options: dict[str, Any], _name: str = name):
-            import importlib
+            return factory(_name, options)
 
-            return getattr(importlib.import_module(module), factory_name)(_name, options)
-
-        register(
+        _add(
             GameSpec(
                 id=f"{prefix}/{name}",
                 description=meta["description"],
@@ -172,11 +179,8 @@ def _register_family(prefix: str, table: dict[str, dict[str, Any]], factory_name
         )
 
 
-from games.classic import CLASSIC_GAMES  # noqa: E402  (light: no pettingzoo import at top)
-from games.mpe import MPE_SCENARIOS  # noqa: E402  (light: no mpe2 import at top)
-
-_register_family("mpe", MPE_SCENARIOS, "make_mpe", "games.mpe")
-_register_family("classic", CLASSIC_GAMES, "make_classic", "games.classic")
+_add_family("mpe", MPE_SCENARIOS, make_mpe)
+_add_family("classic", CLASSIC_GAMES, make_classic)
 
 # --- DIAL's switch riddle ----------------------------------------------------------------------
 
@@ -187,7 +191,7 @@ def _switch_env(options: dict[str, Any]):
     return SwitchRiddleEnv(n=options["n"])
 
 
-register(
+_add(
     GameSpec(
         id="switch_riddle",
         description="DIAL's switch riddle: n prisoners, a 1-bit switch, tell when all have visited",
@@ -234,7 +238,7 @@ def _gym_env(name: str):
 
 
 for _name, (_desc, _options) in _GYM.items():
-    register(
+    _add(
         GameSpec(
             id=f"gym/{_name}",
             description=f"{_desc}; single agent agent_0",

@@ -1,15 +1,47 @@
-"""Atomic file writes shared by every layer: a reader never sees half a file.
+"""File reads and atomic writes shared by every layer.
 
-Write to a temporary file in the target's directory, fsync it, `os.replace` it over the
-target, then fsync the directory so the rename itself survives a crash.
+Writes never leave half a file: write to a temporary file in the target's directory, fsync it,
+`os.replace` it over the target, then fsync the directory so the rename itself survives a crash.
+Reads turn every failure (missing file, a directory, not UTF-8, empty, not JSON) into one line of
+the caller's error type, starting with the file's path.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
+
+
+def read_text(path: str | os.PathLike[str], error: Callable[[str], Exception], what: str = "") -> str:
+    """The UTF-8 text of a non-empty file; any problem raises `error("[what ]path: problem")`."""
+    file = Path(path)
+    where = f"{what} {path}" if what else f"{path}"
+    if not file.exists():
+        raise error(f"{where}: no such file")
+    if not file.is_file():
+        raise error(f"{where}: not a regular file")
+    try:
+        text = file.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{where}: not a UTF-8 text file") from None
+    except OSError as e:
+        raise error(f"{where}: cannot read the file ({e.strerror})") from None
+    if not text.strip():
+        raise error(f"{where}: the file is empty")
+    return text
+
+
+def read_json(path: str | os.PathLike[str], error: Callable[[str], Exception], what: str = "") -> Any:
+    """The parsed JSON of a file; any problem (see `read_text`, or invalid JSON) raises `error`."""
+    text = read_text(path, error, what)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        where = f"{what} {path}" if what else f"{path}"
+        raise error(f"{where}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
 
 
 def _fsync_directory(directory: Path) -> None:

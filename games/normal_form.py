@@ -21,127 +21,27 @@ Files (`load_payoffs`):
 from __future__ import annotations
 
 import csv
-import json
 import math
 import numbers
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
 from games.errors import GameOptionError, PayoffError, PolicyError, UnknownGameError
+from games.io import read_json, read_text
+from games.validation import check_names, discrete_action, is_sequence, nested_to_array
 
 # Probability vectors from solvers carry round-off; these tolerances accept it and nothing more.
 PROBABILITY_SUM_TOL = 1e-6
 NEGATIVE_PROBABILITY_TOL = 1e-9
 
 
-# --- nested-list validation (shared with games.markov) ---------------------------------------
-
-
-def _is_sequence(value: Any) -> bool:
-    if isinstance(value, np.ndarray):
-        return value.ndim > 0
-    return isinstance(value, (list, tuple))
-
-
-def _is_number(value: Any) -> bool:
-    if isinstance(value, np.ndarray):
-        return value.ndim == 0 and np.issubdtype(value.dtype, np.number)
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def _index(prefix: str, path: Sequence[int]) -> str:
-    return prefix + "".join(f"[{i}]" for i in path)
-
-
-def nested_to_array(
-    data: Any,
-    error: Callable[[str], Exception],
-    label: str = "payoffs",
-    describe: Callable[[Sequence[int]], str] | None = None,
-) -> np.ndarray:
-    """Convert a nested list of numbers to a float64 array, raising `error(msg)` where it is ragged.
-
-    The check runs before `np.asarray` because numpy either builds an object array or fails with
-    a message that does not say where the data is ragged. `describe(path)` may return the lead-in
-    for a ragged element at `path`, such as "player 1's payoffs are ragged".
-    """
-    if isinstance(data, np.ndarray) and data.dtype != object:
-        if not np.issubdtype(data.dtype, np.number) or np.issubdtype(data.dtype, np.complexfloating):
-            raise error(f"{label} must be real numbers, got an array of dtype {data.dtype}")
-        return np.array(data, dtype=np.float64)
-    if _is_number(data):
-        raise error(f"{label} must be a nested list of numbers, got the single number {data!r}")
-    if not _is_sequence(data):
-        raise error(f"{label} must be a nested list of numbers, got {type(data).__name__}")
-
-    # The shape is read along the first elements; every other element must then agree with it.
-    shape: list[int] = []
-    node = data
-    while _is_sequence(node):
-        shape.append(len(node))
-        if len(node) == 0:
-            break
-        node = node[0]
-
-    def where(path: Sequence[int]) -> str:
-        prefix = describe(path) if describe is not None else None
-        return f"{prefix}: " if prefix else f"{label} are ragged: "
-
-    def check(node: Any, path: list[int]) -> None:
-        depth = len(path)
-        if depth < len(shape):
-            if not _is_sequence(node):
-                if _is_number(node):
-                    raise error(
-                        f"{where(path)}{_index(label, path)} is a number where a list of "
-                        f"{shape[depth]} entries was expected"
-                    )
-                raise error(f"{_index(label, path)} is not a number or a list: {node!r}")
-            if len(node) != shape[depth]:
-                raise error(
-                    f"{where(path)}{_index(label, path)} has {len(node)} {'entry' if len(node) == 1 else 'entries'}, "
-                    f"expected {shape[depth]} "
-                    f"(as {_index(label, [0] * depth)} has)"
-                )
-            for i, child in enumerate(node):
-                check(child, path + [i])
-        else:
-            if _is_sequence(node):
-                raise error(f"{where(path)}{_index(label, path)} is a list where a number was expected")
-            if not _is_number(node):
-                raise error(f"{_index(label, path)} is not a number: {node!r}")
-
-    check(data, [])
-    return np.array(data, dtype=np.float64)
-
-
 def _player_of_path(path: Sequence[int]) -> str | None:
     return f"player {path[0]}'s payoffs are ragged" if path else None
-
-
-def _check_names(
-    names: Any, expected: int, what: str, error: Callable[[str], Exception]
-) -> list[str]:
-    """Validate a list of `expected` distinct non-empty strings."""
-    if isinstance(names, str) or not _is_sequence(names):
-        raise error(f"{what} must be a list of {expected} names, got {names!r}")
-    names = list(names)
-    if len(names) != expected:
-        raise error(f"{what} has {len(names)} names, expected {expected}")
-    for i, n in enumerate(names):
-        if not isinstance(n, str) or not n:
-            raise error(f"{what}[{i}] must be a non-empty string, got {n!r}")
-    seen: dict[str, int] = {}
-    for i, n in enumerate(names):
-        if n in seen:
-            raise error(f"{what}[{i}] repeats the name {n!r} of {what}[{seen[n]}]")
-        seen[n] = i
-    return names
 
 
 # --- the model --------------------------------------------------------------------------------
@@ -189,16 +89,16 @@ class NormalFormGame:
         if players is None:
             self.players: list[str] = [f"player_{p}" for p in range(num_players)]
         else:
-            self.players = _check_names(players, num_players, "players", PayoffError)
+            self.players = check_names(players, num_players, "players", PayoffError)
         if actions is None:
             self.actions: list[list[str]] = [[f"a{i}" for i in range(n)] for n in self.num_actions]
         else:
-            if isinstance(actions, str) or not _is_sequence(actions):
+            if isinstance(actions, str) or not is_sequence(actions):
                 raise PayoffError(f"actions must be a list of {num_players} lists of names, got {actions!r}")
             if len(actions) != num_players:
                 raise PayoffError(f"actions has {len(actions)} lists of names, expected one per player ({num_players})")
             self.actions = [
-                _check_names(a, n, f"actions[{p}] (player {p})", PayoffError)
+                check_names(a, n, f"actions[{p}] (player {p})", PayoffError)
                 for p, (a, n) in enumerate(zip(actions, self.num_actions))
             ]
         if name is not None and not isinstance(name, str):
@@ -259,7 +159,7 @@ class NormalFormGame:
             profile = [profile[p] for p in self.players]
         if isinstance(profile, np.ndarray) and profile.ndim == 2:
             profile = list(profile)
-        if isinstance(profile, str) or not _is_sequence(profile):
+        if isinstance(profile, str) or not is_sequence(profile):
             raise PolicyError(f"profile must be a list of {self.num_players} probability vectors, got {profile!r}")
         if len(profile) != self.num_players:
             raise PolicyError(f"profile has {len(profile)} strategies, expected {self.num_players} (one per player)")
@@ -349,7 +249,7 @@ class NormalFormGame:
 
 def _matrix_depth(data: Any) -> int:
     depth = 0
-    while _is_sequence(data):
+    while is_sequence(data):
         depth += 1
         if len(data) == 0:
             break
@@ -427,7 +327,7 @@ class RepeatedMatrixEnv(ParallelEnv):
         for p, agent in enumerate(self.agents):
             if agent not in actions:
                 raise PolicyError(f"no action for agent {agent!r}; every player moves each round")
-            joint.append(_discrete_action(actions[agent], agent, self.game.num_actions[p]))
+            joint.append(discrete_action(actions[agent], agent, self.game.num_actions[p]))
         extra = sorted(set(actions) - set(self.agents))
         if extra:
             raise PolicyError(f"actions given for agents that are not playing: {extra}")
@@ -476,17 +376,6 @@ class RepeatedMatrixEnv(ParallelEnv):
         """Nothing to release."""
 
 
-def _discrete_action(action: Any, agent: str, n: int) -> int:
-    """An action as a Python int in range(n), or a PolicyError naming the agent."""
-    if isinstance(action, np.ndarray) and action.ndim == 0:
-        action = action.item()
-    if isinstance(action, bool) or not isinstance(action, numbers.Integral):
-        raise PolicyError(f"action of agent {agent!r} must be an integer in [0, {n}), got {action!r}")
-    if not 0 <= int(action) < n:
-        raise PolicyError(f"action {int(action)} of agent {agent!r} is out of range [0, {n})")
-    return int(action)
-
-
 # --- files ---------------------------------------------------------------------------------------
 
 
@@ -509,24 +398,8 @@ def load_payoffs(path: str | Path) -> NormalFormGame:
         raise PayoffError(f"{path}: {e}") from None
 
 
-def _read_text(path: Path) -> str:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise PayoffError(f"{path}: not a UTF-8 text file") from None
-    except OSError as e:
-        raise PayoffError(f"{path}: cannot read the file ({e.strerror})") from None
-    if not text.strip():
-        raise PayoffError(f"{path}: the file is empty")
-    return text
-
-
 def _load_json(path: Path) -> NormalFormGame:
-    text = _read_text(path)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise PayoffError(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+    data = read_json(path, PayoffError)
     if isinstance(data, Mapping) and "name" not in data:
         data = {**data, "name": path.stem}
     return NormalFormGame.from_dict(data)
@@ -552,7 +425,7 @@ def _load_npy(path: Path) -> NormalFormGame:
 
 
 def _load_csv(path: Path) -> NormalFormGame:
-    text = _read_text(path)
+    text = read_text(path, PayoffError)
     rows: list[tuple[int, list[str]]] = []
     for line_number, cells in enumerate(csv.reader(text.splitlines()), start=1):
         if not cells or all(not c.strip() for c in cells) or cells[0].lstrip().startswith("#"):

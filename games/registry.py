@@ -12,102 +12,13 @@ listing games and ``marl --help`` stay fast.
 from __future__ import annotations
 
 import difflib
-from dataclasses import dataclass, field
-from typing import Any, Callable, Literal
+from typing import Any
 
+from games.catalog import BUILTIN_SPECS
 from games.errors import GameOptionError, UnknownGameError
+from games.spec import Api, ExactModel, GameSpec, Kind
 
-Api = Literal["parallel", "aec"]
-Kind = Literal["zero-sum", "cooperative", "general-sum"]
-ExactModel = Literal["normal-form", "markov", "openspiel", "none"]
-
-
-@dataclass(frozen=True)
-class GameSpec:
-    """What a registered game is: players, move structure, payoff structure and exact model."""
-
-    id: str
-    description: str
-    api: Api
-    kind: Kind
-    exact_model: ExactModel
-    options: dict[str, Any] = field(default_factory=dict)
-    players_fn: Callable[[dict[str, Any]], int] = lambda options: 2
-    env_fn: Callable[[dict[str, Any]], Any] | None = None
-    model_fn: Callable[[dict[str, Any]], Any] | None = None
-    open_options: bool = False  # options are validated by the backend (OpenSpiel parameters)
-
-    @property
-    def simultaneous(self) -> bool:
-        """True when all players move at once (a ParallelEnv), False for turn-based games."""
-        return self.api == "parallel"
-
-    def players(self, **options: Any) -> int:
-        """Number of players under the given options."""
-        return self.players_fn(self.resolve_options(options))
-
-    def resolve_options(self, options: dict[str, Any]) -> dict[str, Any]:
-        """Defaults overlaid with `options`, converted to the defaults' types; unknown keys rejected."""
-        resolved = dict(self.options)
-        for key, value in options.items():
-            if key not in self.options and not self.open_options:
-                valid = ", ".join(sorted(self.options)) or "none"
-                raise GameOptionError(f"game {self.id!r} has no option {key!r} (valid options: {valid})")
-            resolved[key] = _convert(self.id, key, value, self.options.get(key))
-        return resolved
-
-    def to_dict(self, **options: Any) -> dict[str, Any]:
-        """JSON-ready description (used by `marl games info --json`)."""
-        resolved = self.resolve_options(options)
-        return {
-            "id": self.id,
-            "description": self.description,
-            "players": self.players_fn(resolved),
-            "moves": "simultaneous" if self.simultaneous else "turn-based",
-            "api": self.api,
-            "kind": self.kind,
-            "exact_model": self.exact_model,
-            "options": resolved,
-        }
-
-
-def _convert(game_id: str, key: str, value: Any, default: Any) -> Any:
-    if not isinstance(value, str) or default is None or isinstance(default, str):
-        if isinstance(value, str) and default is None:
-            return _guess(value)
-        if default is not None and not isinstance(value, type(default)) and not (
-            isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool)
-        ):
-            raise GameOptionError(
-                f"option {key!r} of game {game_id!r} must be {type(default).__name__}, got {value!r}"
-            )
-        return value
-    try:
-        if isinstance(default, bool):
-            lowered = value.strip().lower()
-            if lowered in ("1", "true", "yes", "on"):
-                return True
-            if lowered in ("0", "false", "no", "off"):
-                return False
-            raise ValueError(value)
-        return type(default)(value)
-    except ValueError:
-        raise GameOptionError(
-            f"option {key!r} of game {game_id!r} must be {type(default).__name__}, got {value!r}"
-        ) from None
-
-
-def _guess(value: str) -> Any:
-    lowered = value.strip().lower()
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    for cast in (int, float):
-        try:
-            return cast(value)
-        except ValueError:
-            pass
-    return value
-
+__all__ = ["Api", "ExactModel", "GameSpec", "Kind", "list_games", "make", "model", "parse_id", "register", "spec"]
 
 _SPECS: dict[str, GameSpec] = {}
 
@@ -136,7 +47,6 @@ def parse_id(game_id: str) -> tuple[str, dict[str, str]]:
 
 def spec(game_id: str) -> GameSpec:
     """The spec of a registered game; unknown ids raise `UnknownGameError` with suggestions."""
-    _ensure_loaded()
     bare, _ = parse_id(game_id)
     if bare in _SPECS:
         return _SPECS[bare]
@@ -155,7 +65,6 @@ def spec(game_id: str) -> GameSpec:
 
 def list_games() -> list[GameSpec]:
     """Every registered spec, sorted by id."""
-    _ensure_loaded()
     return [_SPECS[k] for k in sorted(_SPECS)]
 
 
@@ -182,11 +91,5 @@ def model(game_id: str, **options: Any) -> Any:
     return game_spec.model_fn(resolved)
 
 
-_LOADED = False
-
-
-def _ensure_loaded() -> None:
-    global _LOADED
-    if not _LOADED:
-        _LOADED = True
-        from games import catalog  # noqa: F401  (registers the built-in games)
+for _spec in BUILTIN_SPECS:
+    register(_spec)

@@ -24,16 +24,14 @@ directory stores as ``config.yaml``.
 from __future__ import annotations
 
 import dataclasses
-import difflib
-import math
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from league.errors import LeagueConfigError
 from marl.config import ExecutorConfig
+from marl.errors import ConfigError
+from marl.schema import from_dict
 
 META_SOLVERS = ("nash", "uniform", "alpharank", "prd")
 ORACLES = ("exact_br", "rl_br", "rllib_ppo")
@@ -133,84 +131,14 @@ class Config:
 # --- validation --------------------------------------------------------------------------------
 
 
-def _type_name(kind: Any) -> str:
-    if kind is type(None):
-        return "null"
-    return getattr(kind, "__name__", str(kind))
-
-
-def _check_value(path: str, value: Any, kind: Any, meta: dict[str, Any]) -> Any:
-    origin = typing.get_origin(kind)
-    if origin in (typing.Union, types.UnionType):
-        options = typing.get_args(kind)
-        if value is None and type(None) in options:
-            return None
-        inner = [o for o in options if o is not type(None)]
-        if len(inner) == 1:
-            try:
-                return _check_value(path, value, inner[0], meta)
-            except LeagueConfigError:
-                raise LeagueConfigError(
-                    f"{path}: expected {_type_name(inner[0])} or null, got {value!r}"
-                ) from None
-        raise LeagueConfigError(f"{path}: unsupported type {kind}")  # pragma: no cover
-    if dataclasses.is_dataclass(kind):
-        return _build(kind, value, path)
-    if kind is dict:
-        if value is None:
-            return {}
-        if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
-            raise LeagueConfigError(f"{path}: expected a mapping of keys to values, got {value!r}")
-        return dict(value)
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise LeagueConfigError(f"{path}: expected bool, got {value!r}")
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise LeagueConfigError(f"{path}: expected int, got {value!r}")
-    elif kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise LeagueConfigError(f"{path}: expected float, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise LeagueConfigError(f"{path}: expected a finite float, got {value!r}")
-    elif kind is str:
-        if not isinstance(value, str):
-            raise LeagueConfigError(f"{path}: expected str, got {value!r}")
-    else:  # pragma: no cover - every field type is listed above
-        raise LeagueConfigError(f"{path}: unsupported type {kind}")
-    choices = meta.get("choices")
-    if choices is not None and value not in choices:
-        raise LeagueConfigError(f"{path}: unknown value {value!r} (choose from {', '.join(choices)})")
-    low, high = meta.get("min"), meta.get("max")
-    if low is not None and (value < low or (meta.get("exclusive_min") and value == low)):
-        bound = f"> {low}" if meta.get("exclusive_min") else f">= {low}"
-        raise LeagueConfigError(f"{path}: expected a value {bound}, got {value!r}")
-    if high is not None and (value > high or (meta.get("exclusive_max") and value == high)):
-        bound = f"< {high}" if meta.get("exclusive_max") else f"<= {high}"
-        raise LeagueConfigError(f"{path}: expected a value {bound}, got {value!r}")
-    return value
-
-
 def _build(cls: Any, data: Any, path: str) -> Any:
-    """Instantiate dataclass `cls` from the overrides in `data` (a mapping or None)."""
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        where = path or "the config"
-        raise LeagueConfigError(f"{where}: expected a mapping of keys to values, got {data!r}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    values: dict[str, Any] = {}
-    for key, value in data.items():
-        key_path = f"{path}.{key}" if path else str(key)
-        if key not in fields:
-            close = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise LeagueConfigError(f"{key_path}: unknown key (valid keys: {', '.join(fields)}){hint}")
-        values[key] = _check_value(key_path, value, hints[key], dict(fields[key].metadata))
-    return cls(**values)
+    """Dataclass `cls` from the overrides in `data`, validated by `marl.schema.from_dict` (errors as LeagueConfigError)."""
+    try:
+        return from_dict(cls, data, path)
+    except LeagueConfigError:
+        raise
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
 
 
 def _check_game(config: Config) -> None:
@@ -240,7 +168,6 @@ def _check_rl(config: Config) -> None:
         return
     if config.rl.warm_start:
         raise LeagueConfigError("rl.warm_start: warm starts are not implemented yet (each response trains from scratch)")
-    from marl.errors import ConfigError
     from marl.learners.registry import learner_config
 
     try:
@@ -276,8 +203,7 @@ def config_to_dict(config: Config) -> dict[str, Any]:
 
 def load_config_text(text: str, source: str) -> Config:
     """Parse YAML overrides (safe_load) and validate them; errors name `source` or the key path."""
-    from marl.config import load_yaml_text
-    from marl.errors import ConfigError
+    from marl.schema import load_yaml_text
 
     try:
         data = load_yaml_text(text, source)
@@ -288,8 +214,7 @@ def load_config_text(text: str, source: str) -> Config:
 
 def load_config(path: str | Path) -> Config:
     """Read and validate a YAML config file (reading and YAML errors as in `marl.config.load_yaml`)."""
-    from marl.config import load_yaml
-    from marl.errors import ConfigError
+    from marl.schema import load_yaml
 
     try:
         data = load_yaml(path)

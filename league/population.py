@@ -1,10 +1,18 @@
-"""Members of a league and the populations they belong to (DESIGN.md, "The league layer").
+"""Members of a league, their typed policy records, and the populations they belong to (docs/design.md, "The league layer").
 
-A `Member` is one frozen policy of the league: for an OpenSpiel game a tabular policy
-``{info_state_key: [prob per distinct action]}`` over its seat's information states, for a
-normal-form game a mixed (usually pure) strategy vector ``[prob per action]``. Policies are kept
-as plain JSON data (lists, dicts of lists) so that they travel unchanged into executor jobs, are
-written to disk without conversion and compare with ``==`` after a reload.
+A `Member` is one frozen policy of the league. Its `policy` is one of a small set of records:
+
+- `StrategyPolicy`: a mixed (usually pure) strategy of a normal-form game, ``[prob per action]``;
+- `TabularPolicy`: a behavioural policy of an OpenSpiel game, ``{info_state_key: [prob per distinct action]}``;
+- `MarkovPolicy`: a stationary policy of a tabular Markov game, ``[state][prob per action]``;
+- `UniformPolicy`: uniform random play over the legal actions;
+- `CheckpointPolicy`: a trained network saved in the league directory (``file``, relative to it);
+- `AnchorPolicy`: a fixed scripted opponent named by ``anchor`` (see `league.selfplay`).
+
+`policy_to_json` writes each record as the plain JSON a league directory holds (a list, a table,
+``{"uniform": true}``, ``{"file": ...}``, ``{"anchor": ...}``) and `policy_from_json` reads it
+back; the shapes do not overlap, so the JSON needs no type tag. The numeric records hold plain
+lists, so that they travel unchanged into executor jobs and compare with ``==`` after a reload.
 
 A two-player game whose seats differ (poker) keeps one `Population` per seat, PSRO's standard
 form (Lanctot et al. 2017); a symmetric game keeps one population whose members play any seat,
@@ -15,25 +23,121 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any, Iterator, Mapping, Union
 
 import numpy as np
 
 from league.errors import LeagueError, LeagueStateError
 
 
+# --- policy records ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StrategyPolicy:
+    """A mixed strategy of one seat of a normal-form game: one probability per action."""
+
+    probabilities: list[float]
+
+
+@dataclass(frozen=True)
+class TabularPolicy:
+    """A behavioural policy of one seat of an OpenSpiel game: information-state key -> probabilities per distinct action."""
+
+    table: dict[str, list[float]]
+
+
+@dataclass(frozen=True)
+class MarkovPolicy:
+    """A stationary policy of one seat of a tabular Markov game: one row of action probabilities per state."""
+
+    table: list[list[float]]
+
+
+@dataclass(frozen=True)
+class UniformPolicy:
+    """Uniform random play over the legal actions."""
+
+
+@dataclass(frozen=True)
+class CheckpointPolicy:
+    """A trained policy saved in the league directory; `file` is relative to the directory."""
+
+    file: str
+
+
+@dataclass(frozen=True)
+class AnchorPolicy:
+    """A fixed scripted opponent, named by `anchor` (one of `league.selfplay.ANCHOR_POLICIES`)."""
+
+    anchor: str
+
+
+Policy = Union[StrategyPolicy, TabularPolicy, MarkovPolicy, UniformPolicy, CheckpointPolicy, AnchorPolicy]
+POLICY_TYPES = (StrategyPolicy, TabularPolicy, MarkovPolicy, UniformPolicy, CheckpointPolicy, AnchorPolicy)
+
+
+def policy_to_json(policy: Policy) -> Any:
+    """The plain JSON form of a policy record (what member files and league states hold)."""
+    if isinstance(policy, StrategyPolicy):
+        return list(policy.probabilities)
+    if isinstance(policy, TabularPolicy):
+        return dict(policy.table)
+    if isinstance(policy, MarkovPolicy):
+        return [list(row) for row in policy.table]
+    if isinstance(policy, UniformPolicy):
+        return {"uniform": True}
+    if isinstance(policy, CheckpointPolicy):
+        return {"file": policy.file}
+    if isinstance(policy, AnchorPolicy):
+        return {"anchor": policy.anchor}
+    raise LeagueError(f"not a policy record: {type(policy).__name__}")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def policy_from_json(data: Any, where: str = "a policy") -> Policy:
+    """The policy record that `policy_to_json` wrote as `data` (LeagueStateError naming `where` otherwise)."""
+    if isinstance(data, list):
+        if data and all(_is_number(x) for x in data):
+            return StrategyPolicy([float(x) for x in data])
+        if data and all(isinstance(row, list) and row and all(_is_number(x) for x in row) for row in data):
+            return MarkovPolicy([[float(x) for x in row] for row in data])
+    elif isinstance(data, dict):
+        if data == {"uniform": True}:
+            return UniformPolicy()
+        if set(data) == {"file"} and isinstance(data["file"], str):
+            return CheckpointPolicy(data["file"])
+        if set(data) == {"anchor"} and isinstance(data["anchor"], str):
+            return AnchorPolicy(data["anchor"])
+        if all(isinstance(k, str) and isinstance(v, list) and all(_is_number(x) for x in v) for k, v in data.items()):
+            return TabularPolicy({k: [float(x) for x in v] for k, v in data.items()})
+    raise LeagueStateError(f"{where}: not a policy (a strategy, a table, uniform, a file or an anchor): {data!r:.200}")
+
+
+# --- members ------------------------------------------------------------------------------------------
+
+
+def require_fields(data: Mapping[str, Any], expected: Mapping[str, Any], where: str, what: str = "field") -> None:
+    """Raise LeagueStateError unless each key of `expected` holds a value of its type (bools are not numbers)."""
+    for key, kind in expected.items():
+        value = data.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise LeagueStateError(f"{where}: {what} {key!r} is missing or has the wrong type ({value!r:.80})")
+
 
 @dataclass
 class Member:
-    """One policy of the league, with where it came from (role "initial" or "best_response" for now)."""
+    """One policy of the league, with where it came from (its role, the generation it joined in)."""
 
     id: str
     population: int
     role: str
     generation: int
-    policy: Any
+    policy: Policy
     created_at: float
-    parent: str | None = None
     # How many generations' oracles returned exactly this policy: fictitious play's counts,
     # which the "uniform" meta-solver weights by (a duplicate adds no new strategy to the game).
     copies: int = 1
@@ -47,14 +151,16 @@ class Member:
             "role": self.role,
             "generation": self.generation,
             "created_at": self.created_at,
-            "parent": self.parent,
             "copies": self.copies,
             "info": dict(self.info),
         }
 
     @staticmethod
     def from_metadata(data: Any, policy: Any, where: str) -> "Member":
-        """Inverse of `metadata` (plus the policy); malformed data raises LeagueStateError naming `where`."""
+        """Inverse of `metadata` plus the policy (a record, or its JSON); malformed data raises LeagueStateError.
+
+        Other keys (``parent``, which older league states hold as null) are ignored.
+        """
         if not isinstance(data, dict):
             raise LeagueStateError(f"{where}: a member must be a JSON object, got {type(data).__name__}")
         expected = {
@@ -66,15 +172,11 @@ class Member:
             "copies": int,
             "info": dict,
         }
-        for key, kind in expected.items():
-            value = data.get(key)
-            if not isinstance(value, kind) or isinstance(value, bool):
-                raise LeagueStateError(f"{where}: member field {key!r} is missing or has the wrong type ({value!r})")
-        parent = data.get("parent")
-        if parent is not None and not isinstance(parent, str):
-            raise LeagueStateError(f"{where}: member field 'parent' must be a string or null, got {parent!r}")
+        require_fields(data, expected, where, "member field")
         if data["copies"] < 1:
             raise LeagueStateError(f"{where}: member {data['id']!r} has copies {data['copies']}, expected >= 1")
+        if not isinstance(policy, POLICY_TYPES):
+            policy = policy_from_json(policy, f"{where}: member {data['id']!r}")
         return Member(
             id=data["id"],
             population=data["population"],
@@ -82,7 +184,6 @@ class Member:
             generation=data["generation"],
             policy=policy,
             created_at=float(data["created_at"]),
-            parent=parent,
             copies=data["copies"],
             info=dict(data["info"]),
         )
@@ -114,7 +215,7 @@ class Population:
         """The id the next member of this population gets (``p<population>-<position>``)."""
         return f"p{self.index}-{len(self.members):04d}"
 
-    def find(self, policy: Any) -> int | None:
+    def find(self, policy: Policy) -> int | None:
         """Position of a member whose policy equals `policy` exactly, or None."""
         for position, member in enumerate(self.members):
             if member.policy == policy:

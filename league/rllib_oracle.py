@@ -59,7 +59,7 @@ class RLlibPPOOptions:
 
 def options_from_dict(data: Any) -> RLlibPPOOptions:
     """Validated options from the ``rllib:`` mapping (LeagueConfigError naming ``rllib.<key>``)."""
-    from marl.config import from_dict
+    from marl.schema import from_dict
     from marl.errors import ConfigError
 
     try:

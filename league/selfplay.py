@@ -216,7 +216,7 @@ def _check_learner(name: str, overrides: dict[str, Any], key_path: str) -> None:
     """Validate an algorithm name and its overrides (per-agent learner or search learner); ConfigError names the key."""
     import difflib
 
-    from marl.config import from_dict
+    from marl.schema import from_dict
     from marl.errors import ConfigError
     from marl.learners.registry import learner_config, learner_names
 
@@ -235,7 +235,7 @@ def _check_learner(name: str, overrides: dict[str, Any], key_path: str) -> None:
 
 def config_from_dict(data: Any) -> SelfPlayConfig:
     """A validated SelfPlayConfig (errors name the key path, as LeagueConfigError)."""
-    from marl.config import from_dict
+    from marl.schema import from_dict
     from marl.errors import ConfigError
 
     try:
@@ -323,7 +323,7 @@ def dump_config(config: SelfPlayConfig) -> str:
     """The resolved config as YAML text."""
     import yaml
 
-    from marl.config import to_dict
+    from marl.schema import to_dict
 
     data = to_dict(config)
     # Unset per-learner overrides are left out, so a league without them stores its config as before.
@@ -929,7 +929,7 @@ class SelfPlayLeague:
     def load(cls, out: str | Path) -> "SelfPlayLeague":
         """The league saved in `out` (its last completed round)."""
         from marl.checkpoint import load_checkpoint
-        from marl.config import load_yaml_text
+        from marl.schema import load_yaml_text
         from marl.errors import CheckpointError
 
         out = Path(out)

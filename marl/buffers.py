@@ -544,7 +544,7 @@ class NStepAccumulator:
             "pending": pending,
             "streams": np.asarray(streams, dtype=np.int64),
             "episodes": {str(k): v for k, v in self._episode.items()},
-            "template": {} if self._template is None else _template_state(self._template),
+            "template": {} if self._template is None else transitions_state(self._template),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -558,7 +558,7 @@ class NStepAccumulator:
             raise CheckpointError(f"n-step accumulator state is malformed: {error}") from None
         if (n, gamma) != (self.n, self.gamma):
             raise CheckpointError(f"n-step state has n={n}, gamma={gamma}; this accumulator n={self.n}, gamma={self.gamma}")
-        self._template = _template_from_state(template) if template else None
+        self._template = transitions_from_state(template) if template else None
         self._pending = {}
         for i, stream in enumerate(streams.tolist()):
             row = {name: np.asarray(values)[i] for name, values in pending.items()}
@@ -566,16 +566,18 @@ class NStepAccumulator:
         self._episode = episodes
 
 
-def _template_state(template: Transitions) -> dict[str, Any]:
-    state: dict[str, Any] = {name: getattr(template, name) for name in _ARRAY_FIELDS}
+def transitions_state(transitions: Transitions) -> dict[str, Any]:
+    """Transitions as a checkpointable dict of numpy arrays."""
+    state: dict[str, Any] = {name: np.asarray(getattr(transitions, name)) for name in _ARRAY_FIELDS}
     for name in _MASK_FIELDS:
-        if getattr(template, name) is not None:
-            state[name] = getattr(template, name)
-    state["info"] = dict(template.info)
+        if getattr(transitions, name) is not None:
+            state[name] = np.asarray(getattr(transitions, name))
+    state["info"] = {key: np.asarray(value) for key, value in transitions.info.items()}
     return state
 
 
-def _template_from_state(state: dict[str, Any]) -> Transitions:
+def transitions_from_state(state: dict[str, Any]) -> Transitions:
+    """Transitions back from `transitions_state`."""
     return Transitions(
         **{name: np.asarray(state[name]) for name in _ARRAY_FIELDS},
         legal_mask=np.asarray(state["legal_mask"]) if "legal_mask" in state else None,
@@ -756,7 +758,7 @@ class RolloutBuffer:
         state: dict[str, Any] = {"gamma": self.gamma, "gae_lambda": self.gae_lambda, "data": {}}
         if self._parts:
             data = self._data()
-            state["data"] = _template_state(data)
+            state["data"] = transitions_state(data)
             state["values"] = self._values[0]
             state["next_values"] = self._next_values[0]
             state["log_probs"] = self._log_probs[0]
@@ -769,6 +771,6 @@ class RolloutBuffer:
             self.gamma, self.gae_lambda = gamma, lam
             self.clear()
             if data:
-                self.add(_template_from_state(data), state["values"], state["next_values"], state["log_probs"])
+                self.add(transitions_from_state(data), state["values"], state["next_values"], state["log_probs"])
         except (KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"rollout buffer state is malformed: {error}") from None

@@ -48,10 +48,10 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import AECEnv, ParallelEnv
 
-from marl.core import AgentID, Policy, RecurrentPolicy, Transitions, policy_table
+from marl.core import AgentID, Policy, RecurrentPolicy, Transitions
 from marl.errors import ConfigError, MarlError
 from marl.independent import AgentIdPolicy, append_agent_ids
-from marl.play import EpisodeStats, split_observation
+from marl.play import EpisodeStats, policy_table, split_observation
 
 __all__ = ["CollectorEpisodeStats", "VectorCollector"]
 

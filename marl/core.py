@@ -1,12 +1,23 @@
-"""The learning layer's interfaces (DESIGN.md, "The learning layer").
+"""The learning layer's interfaces (docs/design.md, "The learning layer"): protocols and the data they exchange.
 
-Everything is batched and numpy in/out. Runtime data is keyed by PettingZoo agent id.
+Everything is batched and numpy in/out. Runtime data is keyed by PettingZoo agent id. What
+`marl.train.Trainer` needs from what it drives is declared here: a `JointLearner` (its
+``trained_agents`` among them), optionally `SelfCollecting` (it plays its own episodes),
+`UsesExecutor` (it runs jobs on a settable executor) and `DescribesProtocol` (it can put what
+its agents learned to say in words). Implementations live elsewhere: uniform-random play in
+`marl.play`, the local executor in `marl.executors`, joint learners in `marl.independent` and
+`marl.ctde`.
+
+Metric keys. ``update()`` and ``train_step()`` return metrics named ``losses/<name>`` (what the
+optimiser minimises) and ``charts/<name>`` (anything else); a joint learner prefixes them with
+the agent or group they belong to (``agent_0/losses/td_error``). A non-finite ``losses/*``
+value is divergence: the Trainer stops the run there.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence, TypeVar, runtime_checkable
+from typing import Any, Callable, Iterable, Mapping, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -66,6 +77,7 @@ class Transitions:
     info: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
+        """The number of transitions in the batch."""
         return int(len(self.rewards))
 
 
@@ -82,7 +94,7 @@ class Learner(Protocol):
         ...
 
     def update(self) -> dict[str, float]:
-        """One learning step; returns metrics (`losses/*`, `charts/*`)."""
+        """One learning step; returns metrics (`losses/*`, `charts/*`; ``{}`` while there is too little data to learn)."""
         ...
 
     def state_dict(self) -> dict[str, Any]:
@@ -96,7 +108,13 @@ class Learner(Protocol):
 
 @runtime_checkable
 class JointLearner(Protocol):
-    """What a training loop drives: every agent's policy, data and update at once."""
+    """What a training loop drives: every agent's policy, data and update at once.
+
+    ``trained_agents`` lists the agents it trains, in the game's order; the others (fixed
+    opponents) only play. Episode returns and evaluations are reported for the trained agents.
+    """
+
+    trained_agents: list[AgentID]
 
     def policies(self, explore: bool = True) -> dict[AgentID, Policy]:
         """The current policy of every agent."""
@@ -107,7 +125,7 @@ class JointLearner(Protocol):
         ...
 
     def update(self) -> dict[str, float]:
-        """One learning step for all agents; returns metrics."""
+        """One learning step for all agents; metrics keyed ``"<agent or group>/<losses or charts>/<name>"``."""
         ...
 
     def state_dict(self) -> dict[str, Any]:
@@ -137,74 +155,6 @@ class Executor(Protocol):
         ...
 
 
-class LocalExecutor:
-    """Runs jobs one after another in this process."""
-
-    def map(self, fn: Callable[[J], R], jobs: Iterable[J]) -> list[R]:
-        """`[fn(job) for job in jobs]`."""
-        return [fn(job) for job in jobs]
-
-
-class UniformRandomPolicy:
-    """Uniform over legal actions for a Discrete space; uniform over the box for a Box space.
-
-    Build it from a gymnasium space: ``UniformRandomPolicy(env.action_space(agent))``.
-    """
-
-    def __init__(self, action_space: Any) -> None:
-        from gymnasium import spaces
-
-        if isinstance(action_space, spaces.Discrete):
-            self.num_actions: int | None = int(action_space.n)
-            self.start = int(action_space.start)
-            self.low = self.high = None
-        elif isinstance(action_space, spaces.Box):
-            self.num_actions = None
-            self.start = 0
-            self.low = np.asarray(action_space.low, dtype=action_space.dtype)
-            self.high = np.asarray(action_space.high, dtype=action_space.dtype)
-            self.dtype = action_space.dtype
-        else:
-            raise TypeError(f"UniformRandomPolicy supports Discrete and Box spaces, not {action_space}")
-
-    def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
-        """Uniform probabilities over the legal actions, `[B, A]`."""
-        if self.num_actions is None:
-            raise TypeError("action_probabilities is defined for Discrete action spaces only")
-        batch = len(obs)
-        if legal_mask is None:
-            return np.full((batch, self.num_actions), 1.0 / self.num_actions)
-        mask = np.asarray(legal_mask, dtype=np.float64).reshape(batch, self.num_actions)
-        counts = mask.sum(axis=1, keepdims=True)
-        if np.any(counts == 0):
-            raise ValueError("a row of legal_mask has no legal action")
-        return mask / counts
-
-    def act(
-        self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator
-    ) -> np.ndarray:
-        """Sample one action per row of `obs`."""
-        batch = len(obs)
-        if self.num_actions is None:
-            assert self.low is not None and self.high is not None
-            return rng.uniform(self.low, self.high, size=(batch, *self.low.shape)).astype(self.dtype)
-        probs = self.action_probabilities(obs, legal_mask)
-        cumulative = probs.cumsum(axis=1)
-        draws = rng.random((batch, 1))
-        actions = (draws < cumulative).argmax(axis=1)
-        return actions + self.start
-
-
-def policy_table(policies: Mapping[AgentID, Policy] | Policy, agents: Sequence[AgentID]) -> dict[AgentID, Policy]:
-    """One policy shared by every agent, or a mapping checked to cover every agent."""
-    if isinstance(policies, Mapping):
-        missing = [a for a in agents if a not in policies]
-        if missing:
-            raise KeyError(f"no policy for agents {missing}")
-        return dict(policies)
-    return {agent: policies for agent in agents}
-
-
 @dataclass(frozen=True)
 class GameHandle:
     """What a joint trainer is built for: a factory of fresh copies of the game and the game's agents and spaces."""
@@ -229,14 +179,12 @@ class TrainStep:
 
 
 @runtime_checkable
-class SelfCollecting(Protocol):
+class SelfCollecting(JointLearner, Protocol):
     """A joint trainer that plays its own episodes (DIAL: gradients cross agents and time; AlphaZero: search).
 
     `marl.train.Trainer` calls ``train_step`` instead of collect -> observe -> update, and
     ``evaluate`` instead of its own evaluation; metrics, checkpoints and resume are as for every run.
     """
-
-    trained_agents: list[AgentID]
 
     def train_step(self, max_env_steps: int) -> TrainStep:
         """Play and learn; take at most `max_env_steps` env steps (at least one)."""
@@ -244,4 +192,24 @@ class SelfCollecting(Protocol):
 
     def evaluate(self, num_episodes: int, seed: int) -> dict[str, float]:
         """Test-time play over `num_episodes` seeded by `seed`: ``eval/...`` keys, ``eval/mean_return`` among them."""
+        ...
+
+
+@runtime_checkable
+class UsesExecutor(Protocol):
+    """A joint trainer that runs independent jobs (AlphaZero's self-play games) on ``executor``, an `Executor`.
+
+    It is built with a local executor; `marl.train.Trainer` sets ``executor`` to the run's
+    configured one (``train.executor``) when that is not local.
+    """
+
+    executor: Executor
+
+
+@runtime_checkable
+class DescribesProtocol(Protocol):
+    """A joint trainer whose agents learn to communicate (DIAL, RIAL) and can say what their messages mean."""
+
+    def describe_protocol(self) -> str:
+        """The learned communication protocol in words (the run's summary holds it as ``protocol``)."""
         ...

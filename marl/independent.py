@@ -4,6 +4,8 @@
 as part of its environment. `SharedLearners` trains one Learner on the pooled data of a group
 of agents (parameter sharing); with ``append_agent_id=True`` each agent's observation gets its
 one-hot index in the group appended, so the shared policy can still act differently per agent.
+`RunLearners` is what a `marl train` run with per-agent learners drives: a shared group and/or
+independent learners, plus fixed opponents that only play.
 
 Metrics come back keyed ``"<agent>/<metric>"`` (``"player_0/losses/td_error"``); a shared
 group reports under its name (``"shared/losses/..."`` by default).
@@ -17,11 +19,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from marl.buffers import AGENT_INDEX, concat_transitions
-from marl.core import AgentID, Learner, Policy, Transitions
+from marl.core import AgentID, DiscretePolicy, Learner, Policy, Transitions
 from marl.errors import CheckpointError, ConfigError
 from marl.networks import flatten_obs
 
-__all__ = ["AgentIdPolicy", "IndependentLearners", "SharedLearners", "append_agent_ids"]
+__all__ = ["AgentIdPolicy", "IndependentLearners", "RunLearners", "SharedLearners", "append_agent_ids"]
 
 
 def append_agent_ids(obs: np.ndarray, agent_indices: np.ndarray, num_agents: int) -> np.ndarray:
@@ -61,10 +63,9 @@ class AgentIdPolicy:
 
     def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
         """The inner policy's action probabilities on the id-augmented observations (discrete inner policies)."""
-        probabilities = getattr(self.inner, "action_probabilities", None)
-        if probabilities is None:
+        if not isinstance(self.inner, DiscretePolicy):
             raise TypeError(f"{type(self.inner).__name__} gives no action probabilities")
-        return probabilities(self._augment(obs), legal_mask)
+        return self.inner.action_probabilities(self._augment(obs), legal_mask)
 
 
 class IndependentLearners:
@@ -77,6 +78,11 @@ class IndependentLearners:
         if len({id(learner) for learner in learners.values()}) != len(learners):
             raise ConfigError("IndependentLearners got one learner object for several agents; use SharedLearners")
         self.learners: dict[AgentID, Learner] = dict(learners)
+
+    @property
+    def trained_agents(self) -> list[AgentID]:
+        """The agents with a learner, in the order given."""
+        return list(self.learners)
 
     def policies(self, explore: bool = True) -> dict[AgentID, Policy]:
         """Every agent's current policy."""
@@ -129,6 +135,11 @@ class SharedLearners:
         self.name = name
         self._index = {agent: i for i, agent in enumerate(group)}
 
+    @property
+    def trained_agents(self) -> list[AgentID]:
+        """The group's agents, in the order that fixes their one-hot ids."""
+        return list(self.group)
+
     def policies(self, explore: bool = True) -> dict[AgentID, Policy]:
         """The one shared policy, seen by each agent (id-appending wrappers around the same inner policy)."""
         inner = self.learner.policy(explore)
@@ -177,3 +188,62 @@ class SharedLearners:
         if group != self.group:
             raise CheckpointError(f"state was saved for group {group}, these learners serve {self.group}")
         self.learner.load_state_dict(learner_state)
+
+
+class RunLearners:
+    """The JointLearner of a run: a parameter-sharing group and/or independent learners, plus fixed opponents."""
+
+    def __init__(self, shared: SharedLearners | None, independent: IndependentLearners | None,
+                 fixed: Mapping[AgentID, Policy]) -> None:
+        """`shared` a SharedLearners, `independent` an IndependentLearners (either may be None), `fixed` opponents."""
+        self.shared = shared
+        self.independent = independent
+        self.fixed = dict(fixed)
+        self.shared_agents = shared.trained_agents if shared is not None else []
+        self.independent_agents = independent.trained_agents if independent is not None else []
+        self.trained_agents = self.shared_agents + self.independent_agents
+
+    def policies(self, explore: bool = True) -> dict[AgentID, Policy]:
+        """Every agent's policy: the learners' (exploring or greedy) and the fixed opponents'."""
+        table: dict[AgentID, Policy] = dict(self.fixed)
+        if self.shared is not None:
+            table.update(self.shared.policies(explore))
+        if self.independent is not None:
+            table.update(self.independent.policies(explore))
+        return table
+
+    def observe(self, transitions: Mapping[AgentID, Transitions]) -> None:
+        """Route each agent's transitions to its learner; the fixed opponents' are dropped."""
+        if self.shared is not None:
+            self.shared.observe({a: transitions[a] for a in self.shared_agents if a in transitions})
+        if self.independent is not None:
+            self.independent.observe({a: transitions[a] for a in self.independent_agents if a in transitions})
+
+    def update(self) -> dict[str, float]:
+        """One update of every learner; keys ``"<agent or group>/<metric>"``."""
+        metrics: dict[str, float] = {}
+        if self.shared is not None:
+            metrics.update(self.shared.update())
+        if self.independent is not None:
+            metrics.update(self.independent.update())
+        return metrics
+
+    def state_dict(self) -> dict[str, Any]:
+        """The shared group's and the independent learners' states."""
+        return {
+            "shared": None if self.shared is None else self.shared.state_dict(),
+            "independent": None if self.independent is None else self.independent.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore both parts (the checkpoint must have been written for the same agents and learners)."""
+        try:
+            shared, independent = state["shared"], state["independent"]
+        except (KeyError, TypeError):
+            raise CheckpointError("the checkpoint's learner state needs 'shared' and 'independent' entries") from None
+        if (shared is None) != (self.shared is None) or (independent is None) != (self.independent is None):
+            raise CheckpointError("the checkpoint was written for a different split into shared and independent learners")
+        if self.shared is not None:
+            self.shared.load_state_dict(shared)
+        if self.independent is not None:
+            self.independent.load_state_dict(independent)

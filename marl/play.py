@@ -1,13 +1,95 @@
-"""Playing whole episodes of any registered game (AEC or parallel) with fixed policies."""
+"""Fixed policies and whole episodes played with them, in any registered game (AEC or parallel).
+
+`UniformRandomPolicy` needs no learning (the anchor of evaluations, fixed opponents),
+`policy_table` gives every agent its policy, `sample_actions` draws from a batch of action
+probabilities, and `play_episodes` plays seeded episodes with a table of policies.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from marl.core import AgentID, Policy, UniformRandomPolicy
+from marl.core import AgentID, Policy
+
+__all__ = ["EpisodeStats", "UniformRandomPolicy", "play_episodes", "policy_table", "sample_actions", "split_observation"]
+
+
+class UniformRandomPolicy:
+    """Uniform over legal actions for a Discrete space; uniform over the box for a Box space.
+
+    Build it from a gymnasium space: ``UniformRandomPolicy(env.action_space(agent))``.
+    """
+
+    def __init__(self, action_space: Any) -> None:
+        """The uniform policy over `action_space` (Discrete or Box)."""
+        from gymnasium import spaces
+
+        if isinstance(action_space, spaces.Discrete):
+            self.num_actions: int | None = int(action_space.n)
+            self.start = int(action_space.start)
+            self.low = self.high = None
+        elif isinstance(action_space, spaces.Box):
+            self.num_actions = None
+            self.start = 0
+            self.low = np.asarray(action_space.low, dtype=action_space.dtype)
+            self.high = np.asarray(action_space.high, dtype=action_space.dtype)
+            self.dtype = action_space.dtype
+        else:
+            raise TypeError(f"UniformRandomPolicy supports Discrete and Box spaces, not {action_space}")
+
+    def action_probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None = None) -> np.ndarray:
+        """Uniform probabilities over the legal actions, `[B, A]`."""
+        if self.num_actions is None:
+            raise TypeError("action_probabilities is defined for Discrete action spaces only")
+        batch = len(obs)
+        if legal_mask is None:
+            return np.full((batch, self.num_actions), 1.0 / self.num_actions)
+        mask = np.asarray(legal_mask, dtype=np.float64).reshape(batch, self.num_actions)
+        counts = mask.sum(axis=1, keepdims=True)
+        if np.any(counts == 0):
+            raise ValueError("a row of legal_mask has no legal action")
+        return mask / counts
+
+    def act(
+        self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator
+    ) -> np.ndarray:
+        """Sample one action per row of `obs`."""
+        batch = len(obs)
+        if self.num_actions is None:
+            assert self.low is not None and self.high is not None
+            return rng.uniform(self.low, self.high, size=(batch, *self.low.shape)).astype(self.dtype)
+        probs = self.action_probabilities(obs, legal_mask)
+        cumulative = probs.cumsum(axis=1)
+        draws = rng.random((batch, 1))
+        actions = (draws < cumulative).argmax(axis=1)
+        return actions + self.start
+
+
+def policy_table(policies: Mapping[AgentID, Policy] | Policy, agents: Sequence[AgentID]) -> dict[AgentID, Policy]:
+    """One policy shared by every agent, or a mapping checked to cover every agent."""
+    if isinstance(policies, Mapping):
+        missing = [a for a in agents if a not in policies]
+        if missing:
+            raise KeyError(f"no policy for agents {missing}")
+        return dict(policies)
+    return {agent: policies for agent in agents}
+
+
+def sample_actions(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One action index per row of probabilities `[B, A]` (rows need not be normalised), never a zero-probability one.
+
+    One uniform draw per row, scaled to the row's total and compared with its cumulative sums.
+    """
+    probs = np.asarray(probs)
+    cumulative = probs.cumsum(axis=1)
+    draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
+    actions = np.minimum((draws >= cumulative).sum(axis=1), probs.shape[1] - 1)
+    for i in np.flatnonzero(probs[np.arange(len(probs)), actions] <= 0.0):
+        actions[i] = np.flatnonzero(probs[i] > 0.0)[-1]  # round-off at an edge: never a zero-probability action
+    return actions.astype(np.int64)
 
 
 @dataclass

@@ -23,7 +23,7 @@ tabularised, evaluated exactly and join a league population. `TablePolicyRLModul
 `export_table_for_rllib` go the other way: a tabular league member (``{info_state_key: probs}``)
 becomes an RLModule checkpoint that ``RLModule.from_checkpoint`` loads for RLlib inference.
 
-``ray`` is imported by this module; nothing else in marl imports it (DESIGN.md, executors).
+``ray`` is imported at module level here; elsewhere in marl only inside the functions of `marl.executors` (docs/design.md).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
 from marl.core import AgentID, Policy
 from marl.errors import ConfigError, MarlError
-from marl.play import split_observation
+from marl.play import sample_actions, split_observation
 
 __all__ = [
     "MarlMultiAgentEnv",
@@ -288,7 +288,7 @@ class RLModulePolicy:
         """`masked_input`: the module reads ``{"observations", "action_mask"}`` (default: from its observation space)."""
         self.module = module
         if masked_input is None:
-            space = getattr(module, "observation_space", None)
+            space = module.observation_space
             masked_input = isinstance(space, gym.spaces.Dict) and "action_mask" in space.spaces
         self.masked_input = bool(masked_input)
 
@@ -324,14 +324,8 @@ class RLModulePolicy:
         return self.module.forward_inference(inputs)[Columns.ACTION_DIST_INPUTS]
 
     def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
-        """Sample one action per row from `action_probabilities`."""
-        probs = self.action_probabilities(obs, legal_mask)
-        cumulative = probs.cumsum(axis=1)
-        draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
-        actions = np.minimum((draws >= cumulative).sum(axis=1), probs.shape[1] - 1)
-        for i in np.flatnonzero(probs[np.arange(len(probs)), actions] <= 0.0):
-            actions[i] = np.flatnonzero(probs[i] > 0.0)[-1]  # round-off at an edge: never an illegal action
-        return actions.astype(np.int64)
+        """Sample one action per row from `action_probabilities` (`marl.play.sample_actions`: never an illegal action)."""
+        return sample_actions(self.action_probabilities(obs, legal_mask), rng)
 
 
 # --- tabular member -> RLModule -------------------------------------------------------------------
@@ -384,10 +378,10 @@ def export_table_for_rllib(game_id: str, agent: AgentID, table: Mapping[str, Any
     import games
     from games.extensive import enumerate_info_states
 
-    env = games.make(game_id)
-    player = int(env.unwrapped.player(agent)) if hasattr(env.unwrapped, "player") else None
-    if player is None:
+    if games.spec(game_id).exact_model != "openspiel":
         raise ConfigError(f"{game_id} is not an OpenSpiel game; only tabular members of those can be exported")
+    env = games.make(game_id)
+    player = int(env.unwrapped.player(agent))
     space, _ = masked_observation_space(env.observation_space(agent))
     states = enumerate_info_states(env.unwrapped.game)[player]
     missing = [key for key, _, _ in states if key not in table]

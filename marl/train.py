@@ -52,7 +52,6 @@ data never depends on when evaluations happen. See `marl.config` for ``eval_oppo
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import math
 import os
@@ -65,12 +64,15 @@ import numpy as np
 
 from games.io import atomic_write_text, json_safe
 from marl.buffers import EPISODE_ID
-from marl.config import TrainConfig, apply_overrides, dump_train_config, load_yaml_text, parse_overrides
-from marl.config import train_config_from_dict, train_config_to_dict
-from marl.core import AgentID, Policy, SelfCollecting, Transitions, UniformRandomPolicy
+from marl.config import TrainConfig, dump_train_config, train_config_from_dict, train_config_to_dict
+from marl.core import AgentID, DescribesProtocol, Policy, SelfCollecting, Transitions, UsesExecutor
+from marl.envs import flat_obs_space, game_handle, seed_int
 from marl.errors import CheckpointError, ConfigError, MarlError
+from marl.metrics import EVAL_STREAM, MetricsLog, MetricsWindow, evaluate_greedy, learner_key
+from marl.play import UniformRandomPolicy
+from marl.schema import apply_overrides, load_yaml_text, parse_overrides
 
-__all__ = ["RESUME_KEYS", "RunLearners", "Trainer", "resume", "train"]
+__all__ = ["RESUME_KEYS", "TrainedRun", "Trainer", "load_policies", "resume", "train"]
 
 CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.jsonl"
@@ -87,104 +89,9 @@ RESUME_KEYS = ("num_env_steps", "eval_every", "eval_episodes", "checkpoint_every
 # (SARSA, n-step returns, GAE) must never see an episode of a new segment continue an old one.
 _SEGMENT_ID_BITS = 32
 
-# Distinct streams of SeedSequence([seed, stream, ...]) for the run's random parts.
-_LEARNER_STREAM, _COLLECTOR_STREAM, _EVAL_STREAM = 1, 2, 3
-
-
-def make_game(game_id: str, options: Mapping[str, Any]) -> Any:
-    """A fresh copy of registered game `game_id` with `options` (a picklable env factory with functools.partial)."""
-    import games
-
-    return games.make(game_id, **options)
-
-
-def _seed_int(*entropy: int) -> int:
-    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
-
-
-# --- the run's joint learner ---------------------------------------------------------------------
-
-
-class RunLearners:
-    """The JointLearner of a run: a parameter-sharing group and/or independent learners, plus fixed opponents."""
-
-    def __init__(self, shared: Any | None, independent: Any | None, fixed: Mapping[AgentID, Policy]) -> None:
-        """`shared` a SharedLearners, `independent` an IndependentLearners (either may be None), `fixed` opponents."""
-        self.shared = shared
-        self.independent = independent
-        self.fixed = dict(fixed)
-        self.shared_agents = list(shared.group) if shared is not None else []
-        self.independent_agents = list(independent.learners) if independent is not None else []
-        self.trained_agents = self.shared_agents + self.independent_agents
-
-    def policies(self, explore: bool = True) -> dict[AgentID, Policy]:
-        """Every agent's policy: the learners' (exploring or greedy) and the fixed opponents'."""
-        table: dict[AgentID, Policy] = dict(self.fixed)
-        if self.shared is not None:
-            table.update(self.shared.policies(explore))
-        if self.independent is not None:
-            table.update(self.independent.policies(explore))
-        return table
-
-    def observe(self, transitions: Mapping[AgentID, Transitions]) -> None:
-        """Route each agent's transitions to its learner; the fixed opponents' are dropped."""
-        if self.shared is not None:
-            self.shared.observe({a: transitions[a] for a in self.shared_agents if a in transitions})
-        if self.independent is not None:
-            self.independent.observe({a: transitions[a] for a in self.independent_agents if a in transitions})
-
-    def update(self) -> dict[str, float]:
-        """One update of every learner; keys ``"<agent or group>/<metric>"``."""
-        metrics: dict[str, float] = {}
-        if self.shared is not None:
-            metrics.update(self.shared.update())
-        if self.independent is not None:
-            metrics.update(self.independent.update())
-        return metrics
-
-    def state_dict(self) -> dict[str, Any]:
-        """The shared group's and the independent learners' states."""
-        return {
-            "shared": None if self.shared is None else self.shared.state_dict(),
-            "independent": None if self.independent is None else self.independent.state_dict(),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore both parts (the checkpoint must have been written for the same agents and learners)."""
-        try:
-            shared, independent = state["shared"], state["independent"]
-        except (KeyError, TypeError):
-            raise CheckpointError("the checkpoint's learner state needs 'shared' and 'independent' entries") from None
-        if (shared is None) != (self.shared is None) or (independent is None) != (self.independent is None):
-            raise CheckpointError("the checkpoint was written for a different split into shared and independent learners")
-        if self.shared is not None:
-            self.shared.load_state_dict(shared)
-        if self.independent is not None:
-            self.independent.load_state_dict(independent)
-
-
-def _learner_key(key: str) -> str:
-    """``"agent_0/losses/td_error"`` -> ``"losses/agent_0/td_error"`` (TensorBoard groups by the first part)."""
-    owner, _, rest = key.partition("/")
-    category, _, name = rest.partition("/")
-    if category in ("losses", "charts") and name:
-        return f"{category}/{owner}/{name}"
-    return f"charts/{owner}/{rest or owner}"
-
-
-def _flat_obs_space(space: Any, extra: int) -> Any:
-    """The Box an id-appended observation lives in: the flattened observation plus `extra` one-hot entries."""
-    from gymnasium import spaces
-
-    if isinstance(space, spaces.Dict) and "observation" in space.spaces:
-        space = space.spaces["observation"]
-    if isinstance(space, spaces.Discrete):
-        size = 1  # flattened, a Discrete observation is its index
-    elif space.shape is not None:
-        size = int(np.prod(space.shape))
-    else:
-        raise ConfigError(f"train.parameter_sharing: cannot append agent ids to observations from {space}")
-    return spaces.Box(low=-np.inf, high=np.inf, shape=(size + extra,), dtype=np.float32)
+# Streams of SeedSequence([seed, stream, ...]) for the learners and the training collectors (the
+# evaluation's is `marl.metrics.EVAL_STREAM`).
+_LEARNER_STREAM, _COLLECTOR_STREAM = 1, 2
 
 
 # --- the trainer -----------------------------------------------------------------------------------
@@ -195,49 +102,40 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, out: Path) -> None:
         """Build the game, the learners and the (empty) schedule for `config`, writing into `out`."""
-        import games
         from games.errors import GameError
 
         self.config = config
         self.out = Path(out)
-        bare, query = games.parse_id(config.game)
-        self.game_id = bare
-        self.game_options: dict[str, Any] = {**query, **config.game_options}
         try:
-            self.spec = games.spec(bare)
-            probe = games.make(bare, **self.game_options)
+            self.game = game_handle(config.game, config.game_options)
         except GameError as error:
             raise ConfigError(f"train.game: {error}") from None
-        self.agents: list[AgentID] = list(probe.possible_agents)
-        observation_spaces = {a: probe.observation_space(a) for a in self.agents}
-        self.action_spaces = {a: probe.action_space(a) for a in self.agents}
-        probe.close()
+        self.game_id = self.game.game_id
+        self.game_options: dict[str, Any] = self.game.game_options
+        self.agents: list[AgentID] = list(self.game.agents)
+        self.action_spaces = dict(self.game.action_spaces)
 
         mode = config.eval_opponent
         if mode == "auto":
-            mode = "uniform" if self.spec.kind == "zero-sum" and len(self.agents) > 1 else "learned"
+            mode = "uniform" if self.game.kind == "zero-sum" and len(self.agents) > 1 else "learned"
         self.eval_mode = mode
-        self.report_win_rate = self.spec.kind == "zero-sum" and len(self.agents) == 2
         self.learner_names: dict[str, str] = {}
         if config.trainer is not None:
-            from marl.core import GameHandle
             from marl.ctde.registry import build_trainer
 
-            handle = GameHandle(bare, dict(self.game_options), self.make_env, tuple(self.agents),
-                                observation_spaces, dict(self.action_spaces), self.spec.kind)
-            self.learners = build_trainer(config.trainer, config.trainer_config, handle,
-                                          _seed_int(config.seed, _LEARNER_STREAM), "train")
-            if hasattr(self.learners, "executor") and config.executor.kind != "local":
+            self.learners = build_trainer(config.trainer, config.trainer_config, self.game,
+                                          seed_int(config.seed, _LEARNER_STREAM), "train")
+            if isinstance(self.learners, UsesExecutor) and config.executor.kind != "local":
                 from marl.executors import make_executor
 
-                self.learners.executor = make_executor(config.executor)  # e.g. AlphaZero's self-play games
+                self.learners.executor = make_executor(config.executor)
             self.learner_names["joint"] = config.trainer
         else:
-            self._build_learners(config, observation_spaces)
+            self._build_learners(config, dict(self.game.observation_spaces))
         self._init_schedule()
 
     def _build_learners(self, config: TrainConfig, observation_spaces: dict[AgentID, Any]) -> None:
-        from marl.independent import IndependentLearners, SharedLearners
+        from marl.independent import IndependentLearners, RunLearners, SharedLearners
         from marl.learners.registry import build_learner
 
         for key, table in (("agents", config.agents), ("opponents", config.opponents)):
@@ -265,10 +163,10 @@ class Trainer:
                         )
             obs_space = observation_spaces[first]
             if config.append_agent_id:
-                obs_space = _flat_obs_space(obs_space, len(shared_group))
+                obs_space = flat_obs_space(obs_space, len(shared_group))
             name, overrides, path = config.agent_learner(first)
             learner = build_learner(
-                name, overrides, obs_space, self.action_spaces[first], _seed_int(config.seed, _LEARNER_STREAM, index[first]), path
+                name, overrides, obs_space, self.action_spaces[first], seed_int(config.seed, _LEARNER_STREAM, index[first]), path
             )
             shared = SharedLearners(shared_group, learner, append_agent_id=config.append_agent_id, name="shared")
             self.learner_names["shared"] = name
@@ -280,7 +178,7 @@ class Trainer:
                 name, overrides, path = config.agent_learner(agent)
                 learners[agent] = build_learner(
                     name, overrides, observation_spaces[agent], self.action_spaces[agent],
-                    _seed_int(config.seed, _LEARNER_STREAM, index[agent]), path,
+                    seed_int(config.seed, _LEARNER_STREAM, index[agent]), path,
                 )
                 self.learner_names[agent] = name
             independent = IndependentLearners(learners)
@@ -299,7 +197,7 @@ class Trainer:
         self.last_eval_step: int | None = None
         self.checkpoint_step: int | None = None
         self.metrics_bytes = 0  # length of metrics.jsonl at the last checkpoint
-        self._window = _Window()
+        self._window = MetricsWindow()
         self._collector: Any = None
         self._session_start = time.perf_counter()
 
@@ -307,9 +205,7 @@ class Trainer:
 
     def make_env(self) -> Any:
         """A fresh copy of the game."""
-        import games
-
-        return games.make(self.game_id, **self.game_options)
+        return self.game.make_env()
 
     @classmethod
     def create(cls, config: TrainConfig, out: str | os.PathLike[str] | None = None) -> "Trainer":
@@ -377,7 +273,7 @@ class Trainer:
             torch.set_rng_state(torch.as_tensor(rng["torch"], dtype=torch.uint8))
             np.random.set_state(("MT19937", np.asarray(rng["numpy_keys"], dtype=np.uint32), int(rng["numpy_pos"]),
                                  int(rng["numpy_has_gauss"]), float(rng["numpy_cached_gaussian"])))
-            self._window = _Window.from_state(tensors["window"])
+            self._window = MetricsWindow.from_state(tensors["window"])
             self.env_steps = int(meta["env_steps"])
             self.segment = int(meta["segment"])
             self.wall_time_before = float(meta["wall_time"])
@@ -414,14 +310,14 @@ class Trainer:
     def _new_collector(self) -> Any:
         from marl.collector import VectorCollector
 
-        seed = _seed_int(self.config.seed, _COLLECTOR_STREAM, self.segment)
+        seed = seed_int(self.config.seed, _COLLECTOR_STREAM, self.segment)
         if self.config.executor.kind == "ray":
-            # Env copies in Ray actors, policies shipped to them each call; same interface and data format.
+            # Env copies in Ray actors (built from the handle's picklable factory), policies shipped to
+            # them each call; same interface and data format.
             from marl.executors.ray_collector import RayVectorCollector
 
-            factory = functools.partial(make_game, self.game_id, dict(self.game_options))  # picklable, unlike self.make_env
-            return RayVectorCollector(factory, self.config.num_envs, seed, self.config.executor)
-        return VectorCollector(self.make_env, self.config.num_envs, seed)
+            return RayVectorCollector(self.game.make_env, self.config.num_envs, seed, self.config.executor)
+        return VectorCollector(self.game.make_env, self.config.num_envs, seed)
 
     def run(self, *, progress: bool = True, on_eval: Callable[[int, dict[str, float]], None] | None = None) -> dict[str, Any]:
         """Train to ``num_env_steps`` (progress bar on stderr when `progress` and stderr is a terminal); the summary."""
@@ -430,8 +326,7 @@ class Trainer:
         config = self.config
         self.out.mkdir(parents=True, exist_ok=True)
         self._session_start = time.perf_counter()
-        metrics_file = open(self.out / METRICS_FILE, "ab")
-        writer = self._tensorboard()
+        log = MetricsLog(self.out / METRICS_FILE, self.out / TENSORBOARD_DIR, self.env_steps)
         bar = tqdm(total=config.num_env_steps, initial=min(self.env_steps, config.num_env_steps), unit="step",
                    desc="train", file=sys.stderr, dynamic_ncols=True, leave=False, disable=None if progress else True)
         self._postfix(bar, None)
@@ -440,38 +335,36 @@ class Trainer:
                 evaluated = self._iteration(bar)
                 row_due = self.env_steps >= self.next_log
                 if row_due or evaluated:
-                    self._write_row(metrics_file, writer, evaluated)
+                    self._write_row(log, evaluated)
                     if row_due:
                         self.next_log = self._after(self.env_steps, config.log_every)
                     self._postfix(bar, self._window.last_sps)
                     if evaluated and on_eval is not None:
                         on_eval(self.env_steps, dict(self.last_eval))
                 if self.next_checkpoint is not None and self.env_steps >= self.next_checkpoint:
-                    self._checkpoint(metrics_file)
+                    self._checkpoint(log)
                     self.next_checkpoint = self._after(self.env_steps, config.checkpoint_every)
             final_eval = config.eval_episodes > 0 and self.last_eval_step != self.env_steps
             if final_eval:
                 self.evaluate()
             if final_eval or self._window.has_data():
-                self._write_row(metrics_file, writer, final_eval)
+                self._write_row(log, final_eval)
                 if final_eval and on_eval is not None:
                     on_eval(self.env_steps, dict(self.last_eval))
             if self.checkpoint_step != self.env_steps:
-                self._checkpoint(metrics_file)
+                self._checkpoint(log)
         except _Diverged as diverged:
             summary = self._summary("diverged", str(diverged))
             atomic_write_text(self.out / SUMMARY_FILE, json.dumps(json_safe(summary), indent=2) + "\n")
             raise MarlError(str(diverged)) from None
         finally:
             bar.close()
-            metrics_file.close()
-            if writer is not None:
-                writer.close()
+            log.close()
             if self._collector is not None:
                 self._collector.close()
                 self._collector = None
         summary = self._summary("finished", None)
-        if hasattr(self.learners, "describe_protocol"):  # DIAL / RIAL: the learned protocol in words
+        if isinstance(self.learners, DescribesProtocol):
             summary["protocol"] = self.learners.describe_protocol()
         atomic_write_text(self.out / SUMMARY_FILE, json.dumps(json_safe(summary), indent=2) + "\n")
         return summary
@@ -497,7 +390,7 @@ class Trainer:
     def _after_update(self, update: Mapping[str, float], episodes: Any, done: int) -> bool:
         """Check and record one update's metrics and finished episodes; evaluate when due (True if it did)."""
         config = self.config
-        metrics = {_learner_key(k): float(v) for k, v in update.items()}
+        metrics = {learner_key(k): float(v) for k, v in update.items()}
         for key, value in metrics.items():
             if key.startswith("losses/") and not math.isfinite(value):
                 raise _Diverged(self._divergence_message(key, value))
@@ -549,74 +442,29 @@ class Trainer:
         """Greedy policies over ``eval_episodes`` episodes: ``eval/<agent>/mean_return`` (and ``win_rate``), means.
 
         ``learned``: all trained agents play together (fixed opponents as configured).
-        ``uniform``: each trained agent plays against uniform-random others. The win rate (two-
-        player zero-sum games) is the fraction of episodes the agent's return beat its opponent's.
+        ``uniform``: each trained agent plays against uniform-random others (`marl.metrics.evaluate_greedy`).
+        A `SelfCollecting` trainer evaluates itself.
         """
-        from marl.collector import VectorCollector
-
         config = self.config
         if isinstance(self.learners, SelfCollecting):
-            result = {k: float(v) for k, v in self.learners.evaluate(config.eval_episodes, _seed_int(config.seed, _EVAL_STREAM)).items()}
+            result = {k: float(v) for k, v in self.learners.evaluate(config.eval_episodes, seed_int(config.seed, EVAL_STREAM)).items()}
             if "eval/mean_return" not in result:
                 raise MarlError(f"{config.trainer}: evaluate() returned no eval/mean_return")
-            self.last_eval = result
-            self.last_eval_step = self.env_steps
-            return result
-        greedy = self.learners.policies(explore=False)
-        uniform = {a: UniformRandomPolicy(self.action_spaces[a]) for a in self.agents}
-        trained = self.learners.trained_agents
-        if self.eval_mode == "learned":
-            passes = [(trained, greedy)]
         else:
-            passes = [([agent], {**uniform, agent: greedy[agent]}) for agent in trained]
-        result: dict[str, float] = {}
-        lengths: list[float] = []
-        means: list[float] = []
-        num_envs = max(1, min(config.num_envs, config.eval_episodes))
-        for scored, table in passes:
-            collector = VectorCollector(self.make_env, num_envs, _seed_int(config.seed, _EVAL_STREAM))
-            try:
-                collector.collect_episodes(table, config.eval_episodes)
-                stats = collector.episode_stats()
-            finally:
-                collector.close()
-            lengths.extend(stats.lengths)
-            for agent in scored:
-                returns = np.asarray(stats.returns[agent], dtype=np.float64)
-                result[f"eval/{agent}/mean_return"] = float(returns.mean())
-                means.append(float(returns.mean()))
-                if self.report_win_rate:
-                    (other,) = [a for a in self.agents if a != agent]
-                    theirs = np.asarray(stats.returns[other], dtype=np.float64)
-                    result[f"eval/{agent}/win_rate"] = float(np.mean(returns > theirs))
-        result["eval/mean_return"] = float(np.mean(means))
-        result["eval/mean_length"] = float(np.mean(lengths))
+            result = evaluate_greedy(self.game, self.learners.policies(explore=False), self.learners.trained_agents,
+                                     self.eval_mode, config.eval_episodes, config.num_envs, config.seed)
         self.last_eval = result
         self.last_eval_step = self.env_steps
         return result
 
     # --- output ----------------------------------------------------------------------------------
 
-    def _tensorboard(self) -> Any:
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-        except ImportError:  # the tensorboard package is optional
-            return None
-        # purge_step drops events a killed session logged after the checkpoint we resume from.
-        return SummaryWriter(str(self.out / TENSORBOARD_DIR), purge_step=self.env_steps or None)
-
-    def _write_row(self, file: Any, writer: Any, evaluated: bool) -> None:
+    def _write_row(self, log: MetricsLog, evaluated: bool) -> None:
         row: dict[str, Any] = {"env_steps": self.env_steps, "wall_time": self.wall_time}
         row.update(self._window.flush(time.perf_counter()))
         if evaluated:
             row.update(self.last_eval)
-        # One write per row: a kill leaves at most a partial last line, which resume cuts away.
-        file.write((json.dumps(json_safe(row)) + "\n").encode("utf-8"))
-        file.flush()
-        if writer is not None:
-            for key, value in row.items():
-                if key not in ("env_steps", "wall_time") and isinstance(value, (int, float)) and math.isfinite(value):
-                    writer.add_scalar(key, value, self.env_steps)
+        log.write(row, self.env_steps)
 
     def _postfix(self, bar: Any, sps: float | None) -> None:
         parts = []
@@ -626,13 +474,12 @@ class Trainer:
             parts.append(f"eval return {self.last_eval['eval/mean_return']:.4g}")
         bar.set_postfix_str(", ".join(parts), refresh=False)
 
-    def _checkpoint(self, metrics_file: Any) -> None:
+    def _checkpoint(self, log: MetricsLog) -> None:
         import torch
 
         from marl.checkpoint import save_checkpoint
 
-        metrics_file.flush()
-        self.metrics_bytes = metrics_file.tell()
+        self.metrics_bytes = log.tell()
         keys, pos, has_gauss, cached = np.random.get_state()[1:]
         tensors = {
             "learners": self.learners.state_dict(),
@@ -689,71 +536,6 @@ class Trainer:
 
 class _Diverged(Exception):
     """Raised inside the loop on a non-finite loss, so `run` can record it before reporting a MarlError."""
-
-
-class _Window:
-    """Metrics gathered since the last row of metrics.jsonl: learner metric sums, episode stats, steps."""
-
-    def __init__(self) -> None:
-        self.last_sps: float | None = None
-        self.reset()
-
-    def reset(self) -> None:
-        """Start an empty window now."""
-        self.sums: dict[str, float] = {}
-        self.counts: dict[str, int] = {}
-        self.returns: dict[str, list[float]] = {}
-        self.lengths: list[float] = []
-        self.steps = 0
-        self.started = time.perf_counter()
-
-    def has_data(self) -> bool:
-        """Whether anything arrived since the last row."""
-        return bool(self.steps or self.sums or self.lengths)
-
-    def add_metrics(self, metrics: Mapping[str, float]) -> None:
-        """Add one update's metrics."""
-        for key, value in metrics.items():
-            self.sums[key] = self.sums.get(key, 0.0) + value
-            self.counts[key] = self.counts.get(key, 0) + 1
-
-    def add_episodes(self, stats: Any, agents: list[AgentID]) -> None:
-        """Add the training episodes that finished."""
-        for agent in agents:
-            self.returns.setdefault(agent, []).extend(float(r) for r in stats.returns.get(agent, []))
-        self.lengths.extend(float(n) for n in stats.lengths)
-
-    def flush(self, now: float) -> dict[str, float]:
-        """The window's means as a row's entries; starts a new window."""
-        row = {key: self.sums[key] / self.counts[key] for key in sorted(self.sums)}
-        if self.lengths:
-            row["charts/episodes"] = float(len(self.lengths))
-            row["charts/episode_length"] = float(np.mean(self.lengths))
-            for agent, values in self.returns.items():
-                if values:
-                    row[f"charts/{agent}/episode_return"] = float(np.mean(values))
-        elapsed = now - self.started
-        if self.steps and elapsed > 0:
-            self.last_sps = self.steps / elapsed
-            row["charts/env_steps_per_second"] = self.last_sps
-        self.reset()
-        return row
-
-    def state(self) -> dict[str, Any]:
-        """What a checkpoint keeps, so the row after a resume averages the same updates."""
-        return {"sums": dict(self.sums), "counts": dict(self.counts), "returns": {a: list(v) for a, v in self.returns.items()},
-                "lengths": list(self.lengths), "steps": self.steps}
-
-    @classmethod
-    def from_state(cls, state: Mapping[str, Any]) -> "_Window":
-        """A window restored from `state()` (its clock starts now)."""
-        window = cls()
-        window.sums = {str(k): float(v) for k, v in dict(state["sums"]).items()}
-        window.counts = {str(k): int(v) for k, v in dict(state["counts"]).items()}
-        window.returns = {str(a): [float(x) for x in v] for a, v in dict(state["returns"]).items()}
-        window.lengths = [float(x) for x in state["lengths"]]
-        window.steps = int(state["steps"])
-        return window
 
 
 # --- entry points ----------------------------------------------------------------------------------

@@ -13,29 +13,16 @@ import math
 from pathlib import Path
 from typing import Any
 
+from games.io import read_json
+from games.nash_methods import METHODS as NASH_METHODS
 from marl.cli.args import positive_int
+from marl.cli.games_cmd import add_command, add_command_group
 from marl.cli.output import emit, table
 
-# Kept in step with games.nash.METHODS (a test checks it); spelled out here so that building
-# the parser does not import numpy.
-NASH_METHODS = (
-    "auto",
-    "lp",
-    "enumerate",
-    "lemke-howson",
-    "simplicial",
-    "gnm",
-    "logit",
-    "pure",
-    "regret-matching",
-    "fictitious-play",
-    "replicator",
-)
 CFR_METHODS = ("cfr", "cfr+", "mccfr")
 
 
 # --- argument types ----------------------------------------------------------------------------------
-
 
 
 def _population_size(text: str) -> int:
@@ -77,48 +64,49 @@ def _game_source(parser: argparse.ArgumentParser, file_flag: str = "--payoffs", 
 
 def register(sub: Any) -> None:
     """Add `marl eval nash|exploitability|alpharank|correlated|elo|solve|markov`."""
-    eval_parser = sub.add_parser(
+    eval_sub = add_command_group(
+        sub,
         "eval",
-        help="equilibria, exploitability, alpha-rank, ratings",
-        description="Game-theoretic evaluation. Example: marl eval nash --game matrix/battle_of_sexes --all",
+        "equilibria, exploitability, alpha-rank, ratings",
+        "Game-theoretic evaluation. Example: marl eval nash --game matrix/battle_of_sexes --all",
     )
-    eval_sub = eval_parser.add_subparsers(dest="eval_command", metavar="SUBCOMMAND", parser_class=type(eval_parser))
-    eval_sub.required = True
 
-    p = eval_sub.add_parser(
+    p = add_command(
+        eval_sub,
         "nash",
-        help="Nash equilibria of a normal-form game",
-        description="Nash equilibria of a normal-form game: LP (zero-sum), Gambit enumeration and path "
+        "Nash equilibria of a normal-form game",
+        "Nash equilibria of a normal-form game: LP (zero-sum), Gambit enumeration and path "
         "following, pure equilibria, or learning dynamics. "
         "Example: marl eval nash --game matrix/battle_of_sexes --method enumerate --json",
+        _nash,
     )
     _game_source(p)
     p.add_argument("--method", choices=NASH_METHODS, default="auto", help="solver (default auto)")
     p.add_argument("--all", action="store_true", help="list every equilibrium the method can find")
     p.add_argument("--iterations", type=positive_int, default=None, help="iterations of the learning dynamics")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_nash)
 
-    p = eval_sub.add_parser(
+    p = add_command(
+        eval_sub,
         "exploitability",
-        help="NashConv and exploitability of a policy",
-        description="NashConv (sum of best-response gains) and exploitability (NashConv / players) of a "
+        "NashConv and exploitability of a policy",
+        "NashConv (sum of best-response gains) and exploitability (NashConv / players) of a "
         "policy. For normal-form games the policy file is {\"profile\": [[p0 probabilities], [p1 ...]]}; "
         "for OpenSpiel games it is a tabular policy file (as written by `marl eval solve`). "
         "Example: marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json",
+        _exploitability,
     )
     _game_source(p)
     p.add_argument("--policy", required=True, metavar="uniform|FILE", help="'uniform' or a policy file")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_exploitability)
 
-    p = eval_sub.add_parser(
+    p = add_command(
+        eval_sub,
         "alpharank",
-        help="alpha-rank of a normal-form game",
-        description="Alpha-rank (Omidshafiei et al. 2019): the stationary distribution of a finite-population "
+        "alpha-rank of a normal-form game",
+        "Alpha-rank (Omidshafiei et al. 2019): the stationary distribution of a finite-population "
         "Moran process over pure profiles, with its attractor classes. One population per player, or one "
         "population with --symmetric (or a payoff file holding one matrix). "
         "Example: marl eval alpharank --game matrix/battle_of_sexes --alpha 100 --json",
+        _alpharank,
     )
     _game_source(p)
     p.add_argument("--alpha", type=_non_negative_float, default=100.0, help="selection intensity (default 100)")
@@ -127,58 +115,56 @@ def register(sub: Any) -> None:
         "--local", action="store_true", help="local selection model (single population: payoff against the resident only)"
     )
     p.add_argument("--symmetric", action="store_true", help="one population (the game must be symmetric)")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_alpharank)
 
-    p = eval_sub.add_parser(
+    p = add_command(
+        eval_sub,
         "correlated",
-        help="welfare-maximising (coarse) correlated equilibrium",
-        description="The correlated (or coarse correlated, --coarse) equilibrium of maximum social welfare, "
+        "welfare-maximising (coarse) correlated equilibrium",
+        "The correlated (or coarse correlated, --coarse) equilibrium of maximum social welfare, "
         "by linear programming. Example: marl eval correlated --game matrix/chicken --json",
+        _correlated,
     )
     _game_source(p)
     p.add_argument("--coarse", action="store_true", help="coarse correlated equilibrium (CCE) instead of CE")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_correlated)
 
-    p = eval_sub.add_parser(
+    p = add_command(
+        eval_sub,
         "elo",
-        help="Elo ratings from a results matrix",
-        description="Elo ratings (Bradley-Terry on the Elo scale, mean 0) with standard deviations, from a JSON "
+        "Elo ratings from a results matrix",
+        "Elo ratings (Bradley-Terry on the Elo scale, mean 0) with standard deviations, from a JSON "
         "file {\"wins\": [[...]], \"draws\": [[...]], \"names\": [...]} where wins[i][j] counts wins of i over j "
         "(draws and names are optional). Example: marl eval elo --results results.json --json",
+        _elo,
     )
     p.add_argument("--results", required=True, metavar="FILE", help="the results file (JSON)")
     p.add_argument("--prior-sd", type=_positive_float, default=1000.0, help="sd of the Gaussian prior (default 1000)")
     p.add_argument("--offset", type=float, default=0.0, help="mean rating to report (default 0; 1500 for chess)")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_elo)
 
-    p = eval_sub.add_parser(
+    p = add_command(
+        eval_sub,
         "solve",
-        help="CFR / CFR+ / MCCFR on an OpenSpiel game",
-        description="Run OpenSpiel's CFR, CFR+ or external-sampling MCCFR and write the average policy to a "
+        "CFR / CFR+ / MCCFR on an OpenSpiel game",
+        "Run OpenSpiel's CFR, CFR+ or external-sampling MCCFR and write the average policy to a "
         "file (usable with `marl eval exploitability --policy FILE`). "
         "Example: marl eval solve --game openspiel/kuhn_poker --method cfr+ --iterations 100 --out kuhn.json",
+        _solve,
     )
     p.add_argument("--game", required=True, metavar="ID", help="an OpenSpiel game id (openspiel/...)")
     p.add_argument("--method", choices=CFR_METHODS, default="cfr+", help="solver (default cfr+)")
     p.add_argument("--iterations", type=positive_int, default=100, help="iterations (default 100)")
     p.add_argument("--out", required=True, metavar="FILE", help="where to write the average policy")
     p.add_argument("--seed", type=int, default=0, help="random seed (MCCFR; default 0)")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_solve)
 
-    p = eval_sub.add_parser(
+    p = add_command(
+        eval_sub,
         "markov",
-        help="Shapley value iteration on a zero-sum Markov game",
-        description="Values and maximin policies of a two-player zero-sum Markov game by Shapley's value "
+        "Shapley value iteration on a zero-sum Markov game",
+        "Values and maximin policies of a two-player zero-sum Markov game by Shapley's value "
         "iteration. Example: marl eval markov --game markov/soccer --epsilon 1e-8 --json",
+        _markov,
     )
-    _game_source(p, "--file", "a Markov game JSON file (see games.markov)")
+    _game_source(p, "--file", "a Markov game JSON file (see games.markov_model)")
     p.add_argument("--epsilon", type=_positive_float, default=1e-8, help="value accuracy (default 1e-8)")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_markov)
 
 
 # --- game resolution ----------------------------------------------------------------------------------------
@@ -245,27 +231,6 @@ def _single_matrix_file(path: str) -> bool:
                 continue
             return len(cells[0].split()) == 1
     return False
-
-
-def _read_json(path: str, error: type, what: str) -> Any:
-    """Parse a JSON file, turning every failure into `error` naming the file."""
-    file = Path(path)
-    if not file.exists():
-        raise error(f"{what} {path}: no such file")
-    if not file.is_file():
-        raise error(f"{what} {path}: not a regular file")
-    try:
-        text = file.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise error(f"{what} {path}: not a UTF-8 text file") from None
-    except OSError as e:
-        raise error(f"{what} {path}: cannot read the file ({e.strerror})") from None
-    if not text.strip():
-        raise error(f"{what} {path}: the file is empty")
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as e:
-        raise error(f"{what} {path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
 
 
 def _game_name(args: argparse.Namespace, game: Any) -> str:
@@ -345,7 +310,7 @@ def _exploitability(args: argparse.Namespace) -> int:
             if args.policy == "uniform":
                 markov_profile: Any = uniform_profile(markov)
             else:
-                document = _read_json(args.policy, PolicyError, "policy file")
+                document = read_json(args.policy, PolicyError, "policy file")
                 if not isinstance(document, dict) or "profile" not in document:
                     raise PolicyError(
                         f"policy file {args.policy}: expected {{\"profile\": [...]}} with one [states x actions] "
@@ -363,7 +328,7 @@ def _exploitability(args: argparse.Namespace) -> int:
     if args.policy == "uniform":
         profile: Any = [[1.0 / n] * n for n in game.num_actions]
     else:
-        document = _read_json(args.policy, PolicyError, "policy file")
+        document = read_json(args.policy, PolicyError, "policy file")
         if not isinstance(document, dict) or "profile" not in document:
             raise PolicyError(
                 f"policy file {args.policy}: expected a JSON object {{\"profile\": [[...], ...]}} with one "
@@ -473,7 +438,7 @@ def _elo(args: argparse.Namespace) -> int:
     from games.errors import PayoffError
     from games.ratings import fit_elo
 
-    data = _read_json(args.results, PayoffError, "results file")
+    data = read_json(args.results, PayoffError, "results file")
     if not isinstance(data, dict) or "wins" not in data:
         raise PayoffError(f"results file {args.results}: expected a JSON object with a 'wins' matrix")
     unknown = sorted(set(data) - {"wins", "draws", "names"})

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import Any, Callable
 
 from marl.cli.args import positive_int
 from marl.cli.output import emit, table
@@ -22,47 +22,56 @@ def parse_options(pairs: list[str] | None) -> dict[str, str]:
     return options
 
 
+def add_command_group(sub: Any, name: str, help: str, description: str) -> Any:
+    """Add `marl NAME SUBCOMMAND ...` to `sub`; returns the subparsers that its subcommands join."""
+    parser = sub.add_parser(name, help=help, description=description)
+    group = parser.add_subparsers(dest=f"{name}_command", metavar="SUBCOMMAND", parser_class=type(parser))
+    group.required = True
+    return group
+
+
+def add_command(group: Any, name: str, help: str, description: str, handler: Callable[[argparse.Namespace], int]) -> Any:
+    """Add a subcommand with a `--json` flag that runs `handler`; returns its parser for its own arguments."""
+    parser = group.add_parser(name, help=help, description=description)
+    parser.add_argument("--json", action="store_true", help="print one JSON document")
+    parser.set_defaults(handler=handler)
+    return parser
+
 
 def register(sub: Any) -> None:
     """Add `marl games list|info|play`."""
-    games_parser = sub.add_parser(
+    games_sub = add_command_group(
+        sub,
         "games",
-        help="list, describe and play the registered games",
-        description="The game registry. Example: marl games play openspiel/kuhn_poker --episodes 100",
+        "list, describe and play the registered games",
+        "The game registry. Example: marl games play openspiel/kuhn_poker --episodes 100",
     )
-    games_sub = games_parser.add_subparsers(dest="games_command", metavar="SUBCOMMAND", parser_class=type(games_parser))
-    games_sub.required = True
+    add_command(games_sub, "list", "list every game id", "List every registered game. Example: marl games list --json", _list)
 
-    p = games_sub.add_parser(
-        "list", help="list every game id", description="List every registered game. Example: marl games list --json"
-    )
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_list)
-
-    p = games_sub.add_parser(
+    p = add_command(
+        games_sub,
         "info",
-        help="describe one game",
-        description="Players, moves, payoff structure, exact model and options of a game. "
+        "describe one game",
+        "Players, moves, payoff structure, exact model and options of a game. "
         "Options go in the id (openspiel/kuhn_poker?players=3) or as --option key=value. "
         "Example: marl games info openspiel/kuhn_poker --option players=3",
+        _info,
     )
     p.add_argument("game", metavar="ID")
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="a game option (repeatable)")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_info)
 
-    p = games_sub.add_parser(
+    p = add_command(
+        games_sub,
         "play",
-        help="play seeded uniform-random episodes",
-        description="Play uniform-random episodes (legal actions only) and print the mean return per "
+        "play seeded uniform-random episodes",
+        "Play uniform-random episodes (legal actions only) and print the mean return per "
         "agent and the mean episode length. Example: marl games play matrix/rps --episodes 1000 --seed 1",
+        _play,
     )
     p.add_argument("game", metavar="ID")
     p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default 10)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="a game option (repeatable)")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_play)
 
 
 def _list(args: argparse.Namespace) -> int:

@@ -163,7 +163,7 @@ def _run(args: argparse.Namespace) -> int:
     from league.errors import LeagueConfigError, LeagueError
     from league.loop import League
     from league.selfplay import is_selfplay_config
-    from marl.config import load_yaml
+    from marl.schema import load_yaml
     from marl.errors import ConfigError
 
     try:

@@ -56,7 +56,7 @@ from marl.learners.ddpg import (
     ActionScaling, FrozenMLP, ReplaySchedule, adam, build_mlp, check_off_policy_config, frozen_copy,
     learner_state, load_learner_state, mean_metrics, polyak_update, require_float, seeded_generators,
 )
-from marl.learners.ppo import transitions_from_state, transitions_state
+from marl.buffers import transitions_from_state, transitions_state
 from marl.networks import encode_obs, obs_size
 
 __all__ = ["JointRows", "MADDPG", "MADDPGConfig", "MADDPGPolicy", "align_agents", "gumbel_softmax_straight_through"]

@@ -3,7 +3,7 @@
 One actor shared by every agent (parameter sharing: the agent's one-hot id appended to its
 observation) acts on local observations only; one critic V(s, id_i) sees the global state
 s = (o_1..o_N), the concatenation of every agent's observation, and the agent's id. Values are
-normalised (`marl.learners.ppo.ValueNormalizer`), as MAPPO does.
+normalised (`marl.normalization.ValueNormalizer`), as MAPPO does.
 
 One iteration, PPO's steps (A13.179) with the centralised critic:
 
@@ -33,15 +33,16 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from marl.buffers import ENV_INDEX, EPISODE_ID, concat_transitions, gae
+from marl.buffers import ENV_INDEX, EPISODE_ID, concat_transitions, gae, transitions_from_state, transitions_state
+from marl.normalization import ValueNormalizer
 from marl.core import AgentID, GameHandle, Policy, Transitions
+from marl.ctde.spaces import shared_spaces
 from marl.ctde.maddpg import JointRows
 from marl.errors import CheckpointError, ConfigError
 from marl.independent import AgentIdPolicy, append_agent_ids
 from marl.learners.ppo import (
-    ACTIVATIONS, ActorCriticPolicy, DiagonalGaussian, ValueNormalizer, check_bool, check_int, check_number,
-    clipped_surrogate_loss, clipped_value_loss, explained_variance, normalize_advantages, transitions_from_state,
-    transitions_state,
+    ACTIVATIONS, ActorCriticPolicy, DiagonalGaussian, check_bool, check_int, check_number,
+    clipped_surrogate_loss, clipped_value_loss, explained_variance, normalize_advantages,
 )
 from marl.networks import MaskedCategorical, encode_obs, mlp, obs_size
 
@@ -108,15 +109,7 @@ class MAPPO:
         self.game = game
         self.agents: list[AgentID] = list(game.agents)
         self.trained_agents = list(self.agents)
-        first = self.agents[0]
-        for agent in self.agents[1:]:
-            if game.observation_spaces[agent] != game.observation_spaces[first] or game.action_spaces[agent] != game.action_spaces[first]:
-                raise ConfigError(
-                    f"train.trainer: mappo shares one actor, but {agent} and {first} have different observation or "
-                    "action spaces"
-                )
-        self.observation_space = game.observation_spaces[first]
-        self.action_space = game.action_spaces[first]
+        self.observation_space, self.action_space = shared_spaces(game, "mappo", "one actor")
         if not isinstance(self.action_space, (spaces.Discrete, spaces.Box)):
             raise ConfigError(f"train.trainer: mappo needs Discrete or Box actions, got {self.action_space}")
         self.discrete = isinstance(self.action_space, spaces.Discrete)

@@ -62,10 +62,11 @@ from torch import nn
 from marl.buffers import ENV_INDEX, EPISODE_ID
 from marl.core import AgentID, GameHandle, Policy, Transitions
 from marl.ctde.maddpg import JointRows
+from marl.ctde.spaces import shared_spaces
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.independent import AgentIdPolicy
 from marl.learners.ddpg import FrozenMLP, build_mlp, polyak_update, require_float, require_int, seeded_generators
-from marl.learners.ppo import ValueNormalizer, merge_moments
+from marl.normalization import ValueNormalizer, merge_moments
 from marl.networks import encode_obs, obs_size
 
 __all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "RecurrentAgentNet", "RecurrentQMIXPolicy", "VDNMixer"]
@@ -393,12 +394,7 @@ class QMIX:
         self.game = game
         self.agents: list[AgentID] = list(game.agents)
         self.trained_agents = list(self.agents)
-        first = self.agents[0]
-        for agent in self.agents[1:]:
-            if game.observation_spaces[agent] != game.observation_spaces[first] or game.action_spaces[agent] != game.action_spaces[first]:
-                raise ConfigError(f"train.trainer: qmix shares one agent network, but {agent} and {first} have different spaces")
-        self.observation_space = game.observation_spaces[first]
-        self.action_space = game.action_spaces[first]
+        self.observation_space, self.action_space = shared_spaces(game, "qmix", "one agent network")
         if not isinstance(self.action_space, spaces.Discrete):
             raise ConfigError(f"train.trainer: qmix needs Discrete actions, got {self.action_space}")
         n = len(self.agents)

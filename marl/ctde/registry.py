@@ -71,7 +71,7 @@ def _resolve(name: Any, key_path: str) -> tuple[type, type]:
 
 def trainer_config(name: str, overrides: Mapping[str, Any] | None, key_path: str = "") -> Any:
     """The config dataclass of trainer `name` with `overrides` applied and validated (errors name the key path)."""
-    from marl.config import from_dict
+    from marl.schema import from_dict
 
     _, config_class = _resolve(name, key_path)
     where = f"{key_path}.trainer_config" if key_path else "trainer_config"

@@ -1,12 +1,25 @@
-"""Executors by config: `make_executor(ExecutorConfig)` -> `LocalExecutor` or `RayExecutor` (``ray`` imported only there)."""
+"""Executors by config: `make_executor(ExecutorConfig)` -> `LocalExecutor` or `RayExecutor` (``ray`` imported only there).
+
+An executor is a `marl.core.Executor`: ``map(fn, jobs)`` runs independent jobs and returns
+their results in job order.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable, Iterable, TypeVar
 
-from marl.core import LocalExecutor
+__all__ = ["LocalExecutor", "make_executor"]
 
-__all__ = ["make_executor"]
+J = TypeVar("J")
+R = TypeVar("R")
+
+
+class LocalExecutor:
+    """Runs jobs one after another in this process."""
+
+    def map(self, fn: Callable[[J], R], jobs: Iterable[J]) -> list[R]:
+        """`[fn(job) for job in jobs]`."""
+        return [fn(job) for job in jobs]
 
 
 def make_executor(config: Any) -> Any:

@@ -155,7 +155,7 @@ def learner_config(
     For tabular learners `num_actions` fills ``TabularConfig.num_actions`` (None while only
     validating a config file: a placeholder is used, since the game decides it later).
     """
-    from marl.config import from_dict
+    from marl.schema import from_dict
 
     _, config_class, entry = resolve(name, key_path)
     where = f"{key_path}.learner_config" if key_path else "learner_config"

@@ -6,26 +6,13 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
-from marl.cli import main
-
-
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    try:
-        code = main(list(argv))
-    except SystemExit as exit_:
-        code = int(exit_.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:
-    code, out, err = run(capsys, *argv, "--json")
-    assert code == 0, err
-    return json.loads(out)
+if TYPE_CHECKING:
+    from tests.cli.conftest import CLI
 
 
 def write(tmp_path: Path, name: str, content: str | dict) -> str:
@@ -37,8 +24,8 @@ def write(tmp_path: Path, name: str, content: str | dict) -> str:
 # --- nash -----------------------------------------------------------------------------------------
 
 
-def test_nash_json_shape_battle_of_sexes(capsys: pytest.CaptureFixture[str]) -> None:
-    document = run_json(capsys, "eval", "nash", "--game", "matrix/battle_of_sexes", "--all")
+def test_nash_json_shape_battle_of_sexes(cli: CLI) -> None:
+    document = cli.json("eval", "nash", "--game", "matrix/battle_of_sexes", "--all")
     assert set(document) == {"method", "complete", "equilibria", "note"}
     assert document["method"] == "enumerate" and document["complete"] is True
     strategies = sorted(tuple(map(tuple, e["strategies"])) for e in document["equilibria"])
@@ -46,121 +33,127 @@ def test_nash_json_shape_battle_of_sexes(capsys: pytest.CaptureFixture[str]) -> 
     assert all(len(e["payoffs"]) == 2 for e in document["equilibria"])
 
 
-def test_nash_lp_on_rps_and_text_table(capsys: pytest.CaptureFixture[str]) -> None:
-    document = run_json(capsys, "eval", "nash", "--game", "matrix/biased_rps", "--method", "lp")
+def test_nash_lp_on_rps_and_text_table(cli: CLI) -> None:
+    document = cli.json("eval", "nash", "--game", "matrix/biased_rps", "--method", "lp")
     np.testing.assert_allclose(document["equilibria"][0]["strategies"][0], [1 / 16, 5 / 8, 5 / 16], atol=1e-9)
     assert document["equilibria"][0]["payoffs"][0] == pytest.approx(0.0, abs=1e-9)
-    code, out, _ = run(capsys, "eval", "nash", "--game", "matrix/prisoners_dilemma", "--method", "pure")
+    code, out, _ = cli("eval", "nash", "--game", "matrix/prisoners_dilemma", "--method", "pure")
     assert code == 0
     assert "player" in out and "strategy" in out and "defect 1" in out and "cooperate" not in out.split("\n", 3)[-1]
 
 
-def test_nash_from_payoff_files_and_iterative_methods(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_nash_from_payoff_files_and_iterative_methods(cli: CLI, tmp_path: Path) -> None:
     matrix = write(tmp_path, "mp.json", {"payoffs": [[1, -1], [-1, 1]]})
-    document = run_json(capsys, "eval", "nash", "--payoffs", matrix)
+    document = cli.json("eval", "nash", "--payoffs", matrix)
     assert document["method"] == "lp"
     np.testing.assert_allclose(document["equilibria"][0]["strategies"], [[0.5, 0.5], [0.5, 0.5]], atol=1e-9)
     csv = write(tmp_path, "bos.csv", "3 2, 0 0\n0 0, 2 3\n")
-    document = run_json(capsys, "eval", "nash", "--payoffs", csv, "--method", "fictitious-play", "--iterations", "500")
+    document = cli.json("eval", "nash", "--payoffs", csv, "--method", "fictitious-play", "--iterations", "500")
     assert document["method"] == "fictitious-play" and document["complete"] is False
     npy = tmp_path / "three.npy"
     np.save(npy, np.random.default_rng(0).integers(-2, 3, size=(3, 2, 2, 2)).astype(float))
-    document = run_json(capsys, "eval", "nash", "--payoffs", str(npy), "--method", "gnm")
+    document = cli.json("eval", "nash", "--payoffs", str(npy), "--method", "gnm")
     assert document["equilibria"] and len(document["equilibria"][0]["strategies"]) == 3
 
 
-def test_nash_on_an_openspiel_matrix_game(capsys: pytest.CaptureFixture[str]) -> None:
-    document = run_json(capsys, "eval", "nash", "--game", "openspiel/matrix_rps")
+def test_nash_on_an_openspiel_matrix_game(cli: CLI) -> None:
+    document = cli.json("eval", "nash", "--game", "openspiel/matrix_rps")
     np.testing.assert_allclose(document["equilibria"][0]["strategies"], [[1 / 3] * 3] * 2, atol=1e-9)
 
 
-def test_method_list_is_in_step_with_the_solver() -> None:
+def test_the_cli_offers_exactly_the_solver_methods(cli: CLI) -> None:
     from games.nash import METHODS
-    from marl.cli.eval_cmd import NASH_METHODS
+    from marl.cli import build_parser
 
-    assert NASH_METHODS == METHODS
+    for method in METHODS:
+        assert build_parser().parse_args(["eval", "nash", "--game", "matrix/rps", "--method", method]).method == method
+    code, _, err = cli("eval", "nash", "--game", "matrix/rps", "--method", "simplex")
+    assert code == 2 and "invalid choice: 'simplex'" in err
 
 
 # --- exploitability -------------------------------------------------------------------------------------
 
 
-def test_exploitability_uniform_rps_is_zero(capsys: pytest.CaptureFixture[str]) -> None:
-    document = run_json(capsys, "eval", "exploitability", "--game", "matrix/rps", "--policy", "uniform")
+def test_exploitability_of_rps_profiles(cli: CLI, tmp_path: Path) -> None:
+    document = cli.json("eval", "exploitability", "--game", "matrix/rps", "--policy", "uniform")
     assert {"nash_conv", "exploitability", "values", "best_response_values"} <= set(document)
     assert document["nash_conv"] == pytest.approx(0.0, abs=1e-12)
+    # Always rock against uniform: both values 0, but paper answers rock (+1) and rock cannot gain.
+    rock = write(tmp_path, "rock.json", {"profile": [[1, 0, 0], [1 / 3, 1 / 3, 1 / 3]]})
+    document = cli.json("eval", "exploitability", "--game", "matrix/rps", "--policy", rock)
+    assert document["values"] == pytest.approx([0.0, 0.0])
+    assert document["best_response_values"] == pytest.approx([0.0, 1.0])
+    assert document["nash_conv"] == pytest.approx(1.0) and document["exploitability"] == pytest.approx(0.5)
 
 
-def test_exploitability_of_a_profile_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_exploitability_of_a_profile_file(cli: CLI, tmp_path: Path) -> None:
     policy = write(tmp_path, "policy.json", {"profile": [[0.5, 0.5], [0.5, 0.5]]})
-    document = run_json(capsys, "eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", policy)
+    document = cli.json("eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", policy)
     assert document["nash_conv"] == pytest.approx(0.5) and document["exploitability"] == pytest.approx(0.25)
     assert document["best_response_values"] == pytest.approx([1.5, 1.5])
 
 
-def test_exploitability_of_kuhn_poker_uniform(capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("games.extensive")
-    document = run_json(capsys, "eval", "exploitability", "--game", "openspiel/kuhn_poker", "--policy", "uniform")
+def test_exploitability_of_kuhn_poker_uniform(cli: CLI) -> None:
+    document = cli.json("eval", "exploitability", "--game", "openspiel/kuhn_poker", "--policy", "uniform")
     assert document["nash_conv"] == pytest.approx(11 / 12)
     assert document["exploitability"] == pytest.approx(11 / 24)
 
 
-def test_solve_then_exploitability_of_the_written_policy(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    pytest.importorskip("games.extensive")
+def test_solve_then_exploitability_of_the_written_policy(cli: CLI, tmp_path: Path) -> None:
     out = tmp_path / "kuhn.json"
-    summary = run_json(
-        capsys, "eval", "solve", "--game", "openspiel/kuhn_poker", "--method", "cfr+", "--iterations", "50",
+    summary = cli.json(
+        "eval", "solve", "--game", "openspiel/kuhn_poker", "--method", "cfr+", "--iterations", "50",
         "--out", str(out),
     )
     assert out.exists() and summary["exploitability"] < 0.05
-    document = run_json(capsys, "eval", "exploitability", "--game", "openspiel/kuhn_poker", "--policy", str(out))
+    document = cli.json("eval", "exploitability", "--game", "openspiel/kuhn_poker", "--policy", str(out))
     assert document["exploitability"] == pytest.approx(summary["exploitability"], abs=1e-9)
 
 
 # --- alpha-rank, correlated, elo, markov ------------------------------------------------------------------
 
 
-def test_alpharank_json(capsys: pytest.CaptureFixture[str]) -> None:
-    document = run_json(capsys, "eval", "alpharank", "--game", "matrix/prisoners_dilemma", "--alpha", "100")
+def test_alpharank_json(cli: CLI) -> None:
+    document = cli.json("eval", "alpharank", "--game", "matrix/prisoners_dilemma", "--alpha", "100")
     assert {"pi", "profiles", "alpha", "population_size", "classes"} <= set(document)
     assert document["profiles"][int(np.argmax(document["pi"]))] == ["defect", "defect"]
     assert document["pi"][3] == 1.0 and document["population_size"] == 50 and document["alpha"] == 100.0
-    document = run_json(capsys, "eval", "alpharank", "--game", "matrix/battle_of_sexes", "--alpha", "10")
+    document = cli.json("eval", "alpharank", "--game", "matrix/battle_of_sexes", "--alpha", "10")
     assert len(document["classes"]) == 2
     np.testing.assert_allclose(document["pi"], [0.5, 0, 0, 0.5], atol=1e-12)
 
 
-def test_alpharank_single_population(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    document = run_json(capsys, "eval", "alpharank", "--game", "matrix/rps", "--symmetric", "--local")
+def test_alpharank_single_population(cli: CLI, tmp_path: Path) -> None:
+    document = cli.json("eval", "alpharank", "--game", "matrix/rps", "--symmetric", "--local")
     assert document["single_population"] is True and document["local"] is True
     assert document["profiles"] == [["rock"], ["paper"], ["scissors"]]
     # One matrix in a file: one population; M[i][j] = payoff of i against j (here: a beats b, b beats c, c beats a).
     matrix = write(tmp_path, "cycle.json", {"payoffs": [[0, 1, -1], [-1, 0, 1], [1, -1, 0]]})
-    document = run_json(capsys, "eval", "alpharank", "--payoffs", matrix, "--alpha", "5", "--population-size", "20")
+    document = cli.json("eval", "alpharank", "--payoffs", matrix, "--alpha", "5", "--population-size", "20")
     assert document["single_population"] is True and len(document["pi"]) == 3
     np.testing.assert_allclose(document["pi"], [1 / 3] * 3, atol=1e-12)
-    code, out, _ = run(capsys, "eval", "alpharank", "--game", "matrix/battle_of_sexes")
+    code, out, _ = cli("eval", "alpharank", "--game", "matrix/battle_of_sexes")
     assert code == 0 and "attractor class" in out
 
 
-def test_correlated_chicken(capsys: pytest.CaptureFixture[str]) -> None:
-    document = run_json(capsys, "eval", "correlated", "--game", "matrix/chicken")
+def test_correlated_chicken(cli: CLI) -> None:
+    document = cli.json("eval", "correlated", "--game", "matrix/chicken")
     assert document["welfare"] == pytest.approx(16 / 3) and document["coarse"] is False
     np.testing.assert_allclose(document["joint"], [[0, 1 / 3], [1 / 3, 1 / 3]], atol=1e-9)
-    document = run_json(capsys, "eval", "correlated", "--game", "matrix/chicken", "--coarse")
+    document = cli.json("eval", "correlated", "--game", "matrix/chicken", "--coarse")
     assert document["coarse"] is True and document["welfare"] >= 16 / 3 - 1e-9
 
 
-def test_elo_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_elo_json(cli: CLI, tmp_path: Path) -> None:
     results = write(tmp_path, "r.json", {"wins": [[0, 30], [10, 0]], "names": ["strong", "weak"]})
-    document = run_json(capsys, "eval", "elo", "--results", results, "--prior-sd", "1e7")
+    document = cli.json("eval", "elo", "--results", results, "--prior-sd", "1e7")
     assert document["names"] == ["strong", "weak"] and len(document["stddev"]) == 2
     assert document["ratings"][0] - document["ratings"][1] == pytest.approx(400 * np.log10(3), abs=1e-5)
-    code, out, _ = run(capsys, "eval", "elo", "--results", results)
+    code, out, _ = cli("eval", "elo", "--results", results)
     assert code == 0 and out.index("strong") < out.index("weak")
 
 
-def test_markov_from_file_and_id(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    pytest.importorskip("games.markov_solvers")
+def test_markov_from_file_and_id(cli: CLI, tmp_path: Path) -> None:
     # One matrix stage [[3, -1], [-1, 1]] then the end: the value is (3*1 - 1) / (3 + 1 + 1 + 1) = 1/3.
     game = {
         "gamma": 0.9,
@@ -173,9 +166,9 @@ def test_markov_from_file_and_id(capsys: pytest.CaptureFixture[str], tmp_path: P
             {"name": "end", "terminal": True},
         ],
     }
-    document = run_json(capsys, "eval", "markov", "--file", write(tmp_path, "stage.json", game))
+    document = cli.json("eval", "markov", "--file", write(tmp_path, "stage.json", game))
     assert document["value"] == pytest.approx(1 / 3)
-    code, out, _ = run(capsys, "eval", "markov", "--game", "markov/soccer", "--epsilon", "1e-4")
+    code, out, _ = cli("eval", "markov", "--game", "markov/soccer", "--epsilon", "1e-4")
     assert code == 0 and "value" in out
 
 
@@ -237,9 +230,9 @@ def _bad_cases(tmp_path: Path) -> list[list[str]]:
     ]
 
 
-def test_bad_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_bad_input_is_one_line_and_exit_2(cli: CLI, tmp_path: Path) -> None:
     for argv in _bad_cases(tmp_path):
-        code, out, err = run(capsys, *argv)
+        code, out, err = cli(*argv)
         assert code == 2, (argv, out, err)
         assert "Traceback" not in err and "Traceback" not in out, argv
         lines = err.strip().splitlines()
@@ -247,18 +240,18 @@ def test_bad_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str], tm
         assert "error" in lines[0], (argv, err)
 
 
-def test_error_messages_say_what_is_wrong(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_error_messages_say_what_is_wrong(cli: CLI, tmp_path: Path) -> None:
     cases = _bad_cases(tmp_path)
     messages = {}
     for argv in cases:
-        _, _, err = run(capsys, *argv)
+        _, _, err = cli(*argv)
         messages[" ".join(argv[1:3]) + " " + Path(argv[-1]).name] = err
     assert "general-sum" in messages["nash --game lp"]
-    policy = run(capsys, "eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", cases[15][-1])[2]
+    policy = cli("eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", cases[15][-1])[2]
     assert "3 strategies, expected 2" in policy
-    actions = run(capsys, "eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", cases[16][-1])[2]
+    actions = cli("eval", "exploitability", "--game", "matrix/battle_of_sexes", "--policy", cases[16][-1])[2]
     assert "player 0" in actions
-    unknown = run(capsys, "eval", "nash", "--game", "matrix/rsp")[2]
+    unknown = cli("eval", "nash", "--game", "matrix/rsp")[2]
     assert "did you mean" in unknown and "matrix/rps" in unknown
 
 

@@ -5,50 +5,43 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import TYPE_CHECKING
 
 import pytest
 
-from marl.cli import main
+if TYPE_CHECKING:
+    from tests.cli.conftest import CLI
 
 
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    try:
-        code = main(list(argv))
-    except SystemExit as exit_:
-        code = int(exit_.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_games_list_json(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "games", "list", "--json")
+def test_games_list_json(cli: CLI) -> None:
+    code, out, _ = cli("games", "list", "--json")
     assert code == 0
     ids = {g["id"] for g in json.loads(out)["games"]}
     assert {"matrix/rps", "openspiel/kuhn_poker", "mpe/simple_spread", "switch_riddle"} <= ids
 
 
-def test_games_info_with_options(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "games", "info", "openspiel/kuhn_poker", "--option", "players=3", "--json")
+def test_games_info_with_options(cli: CLI) -> None:
+    code, out, _ = cli("games", "info", "openspiel/kuhn_poker", "--option", "players=3", "--json")
     assert code == 0
     info = json.loads(out)
     assert info["players"] == 3 and info["agents"] == ["player_0", "player_1", "player_2"]
     assert info["moves"] == "turn-based" and info["exact_model"] == "openspiel"
 
 
-def test_games_play_is_seeded_and_correct_for_matching_pennies(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "games", "play", "matrix/matching_pennies", "--episodes", "4000", "--seed", "3", "--json")
+def test_games_play_is_seeded_and_correct_for_matching_pennies(cli: CLI) -> None:
+    code, out, _ = cli("games", "play", "matrix/matching_pennies", "--episodes", "4000", "--seed", "3", "--json")
     assert code == 0
     first = json.loads(out)
     # uniform play of matching pennies: each player's expected return is 0, payoffs are +-1
     assert abs(first["mean_return"]["player_0"]) < 4 * 1 / 4000**0.5
     assert first["mean_return"]["player_0"] == -first["mean_return"]["player_1"]
     assert first["mean_length"] == 1.0
-    _, again, _ = run(capsys, "games", "play", "matrix/matching_pennies", "--episodes", "4000", "--seed", "3", "--json")
+    _, again, _ = cli("games", "play", "matrix/matching_pennies", "--episodes", "4000", "--seed", "3", "--json")
     assert json.loads(again) == first
 
 
-def test_games_play_text_output(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "games", "play", "openspiel/kuhn_poker", "--episodes", "20")
+def test_games_play_text_output(cli: CLI) -> None:
+    code, out, _ = cli("games", "play", "openspiel/kuhn_poker", "--episodes", "20")
     assert code == 0 and "player_0" in out and "mean episode length" in out
 
 
@@ -63,8 +56,8 @@ def test_games_play_text_output(capsys: pytest.CaptureFixture[str]) -> None:
         (["games", "play", "openspiel/kuhn_poker", "--option", "players=x"], "players"),
     ],
 )
-def test_bad_input_is_one_line_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str], needle: str) -> None:
-    code, out, err = run(capsys, *argv)
+def test_bad_input_is_one_line_exit_2(cli: CLI, argv: list[str], needle: str) -> None:
+    code, out, err = cli(*argv)
     assert code == 2
     assert len(err.strip().splitlines()) == 1, err
     assert needle in err and "Traceback" not in err

@@ -6,13 +6,13 @@ import warnings
 
 import numpy as np
 import pytest
+from open_spiel.python.egt import alpharank as openspiel_alpharank
 from scipy.special import logsumexp
 
 from games.alpharank import _chain, _gth_linear, _gth_log, _tables, alpharank, log_fixation_constant, stationary_distribution
 from games.errors import PayoffError, SolverError
 from games.normal_form import NormalFormGame, matrix_game
 
-openspiel_alpharank = pytest.importorskip("open_spiel.python.egt.alpharank")
 
 
 def _openspiel_pi(tables: list[np.ndarray], alpha: float, m: int, local: bool = True) -> np.ndarray:

@@ -12,7 +12,6 @@ from hypothesis import strategies as st
 from games.errors import PayoffError, PolicyError, SolverError
 from games.nash import (
     METHODS,
-    _project_floored_simplex,
     correlated_equilibrium,
     correlated_gains,
     fictitious_play,
@@ -23,6 +22,7 @@ from games.nash import (
     solve_nash,
     zero_sum_lp,
 )
+from games.nash_dynamics import project_floored_simplex
 from games.normal_form import NormalFormGame, matrix_game
 
 
@@ -364,7 +364,7 @@ def test_projected_replicator_keeps_the_floor_and_solves_prisoners_dilemma() -> 
 
 
 def test_floored_simplex_projection() -> None:
-    y = _project_floored_simplex(np.array([0.9, 0.2, -0.1]), 0.05)
+    y = project_floored_simplex(np.array([0.9, 0.2, -0.1]), 0.05)
     # The projection is max(x - theta, floor) with theta making the sum 1: theta = 0.075 gives
     # [0.825, 0.125, max(-0.175, 0.05)] = [0.825, 0.125, 0.05].
     np.testing.assert_allclose(y, [0.825, 0.125, 0.05], atol=1e-12)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pyspiel
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
 
@@ -249,14 +250,12 @@ def test_catalogue_names_and_unknown() -> None:
 def test_biased_rps_is_openspiel_matrix_brps() -> None:
     game = matrix_game("biased_rps")
     np.testing.assert_array_equal(game.payoffs[0], [[0, -25, 50], [25, 0, -5], [-50, 5, 0]])
-    pyspiel = pytest.importorskip("pyspiel")
     brps = pyspiel.load_game("matrix_brps")
     np.testing.assert_array_equal(game.payoffs[0], brps.row_utilities())
     np.testing.assert_array_equal(game.payoffs[1], brps.col_utilities())
 
 
 def test_every_catalogue_game_matches_openspiel() -> None:
-    pyspiel = pytest.importorskip("pyspiel")
     for name in MATRIX_GAMES:
         ours = matrix_game(name)
         theirs = pyspiel.load_game(OPENSPIEL_NAMES[name])

@@ -16,6 +16,7 @@ from open_spiel.python import policy as os_policy
 from open_spiel.python.algorithms import expected_game_score
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
 
+import games
 from games.errors import GameOptionError, UnknownGameError
 from games.openspiel_env import (
     OpenSpielAECEnv,
@@ -441,11 +442,7 @@ def test_env_attributes_and_rendering():
 
 
 def test_catalog_builds_openspiel_games():
-    registry = pytest.importorskip("games.registry")
-    try:
-        env = registry.make("openspiel/kuhn_poker?players=3")
-        goofspiel = registry.make("openspiel/goofspiel")
-    except ModuleNotFoundError as error:  # the catalog imports modules other engineers own
-        pytest.skip(f"catalog not importable yet: {error}")
+    env = games.make("openspiel/kuhn_poker?players=3")
+    goofspiel = games.make("openspiel/goofspiel")
     assert isinstance(env, OpenSpielAECEnv) and env.num_agents == 3
     assert isinstance(goofspiel, OpenSpielParallelEnv) and goofspiel.game.num_distinct_actions() == 4

@@ -6,7 +6,6 @@ import numpy as np
 import pyspiel
 import pytest
 
-import games
 from games.errors import GameError
 from games.openspiel_env import observation_vector
 from games.tactics import connect_four_winning_moves, winning_moves

@@ -264,7 +264,6 @@ def test_snapshot_threshold_and_step_budget():
     assert not main.should_snapshot("main", population, rates, {"main": 500})
     strong = rates.with_row("main", {i: 0.75 for i in ids})
     assert main.should_snapshot("main", population, strong, {"main": 500})
-    assert main.snapshot_due(population, strong, {"main": 500, "mx": 0}) == ["main"]
 
 
 def test_matchmaker_state_round_trip_gives_same_samples():
@@ -325,7 +324,7 @@ def test_league_flow_from_payoff_table():
     rates = WinRates.from_payoffs(table, population)
     first = maker.next_matches(population, rates)
     assert [(m.learner, m.opponent) for m in first] == [("main", population[0].id)]
-    assert maker.snapshot_due(population, rates, {"main": 100}) == ["main"]
+    assert maker.should_snapshot("main", population, rates, {"main": 100})  # the step budget
     population.add(Member(population.next_id(), 0, MAIN_AGENT, 1, [0.0, 1.0], 0.0, info=snapshot_info(learner)))
     assert maker.record_snapshot("main", 100) is False
     table.grow((2, 2))

@@ -12,7 +12,7 @@ import torch
 
 from league.errors import LeagueConfigError
 from league.selfplay import SelfPlayLeague, config_from_dict
-from marl.config import load_yaml
+from marl.schema import load_yaml
 
 PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
 SELFPLAY_PRESETS = sorted(p.name for p in PRESETS.glob("*.yaml") if "selfplay:" in p.read_text())

@@ -10,7 +10,8 @@ from gymnasium import spaces
 import games
 from games.openspiel_env import OpenSpielParallelEnv, load_game
 from marl.collector import VectorCollector
-from marl.core import Transitions, UniformRandomPolicy
+from marl.core import Transitions
+from marl.play import UniformRandomPolicy
 from marl.errors import ConfigError, MarlError
 
 torch.set_num_threads(1)

@@ -1,4 +1,4 @@
-"""marl.config and marl.learners.registry: strict validation whose errors name the key path."""
+"""marl.schema, marl.config and marl.learners.registry: strict validation whose errors name the key path."""
 
 from __future__ import annotations
 
@@ -8,17 +8,10 @@ from typing import Literal, Optional
 
 import pytest
 
-from marl.config import (
-    TrainConfig,
-    apply_overrides,
-    from_dict,
-    load_train_config,
-    load_yaml,
-    parse_overrides,
-    train_config_from_dict,
-)
+from marl.config import TrainConfig, load_train_config, train_config_from_dict
 from marl.errors import ConfigError
 from marl.learners import registry
+from marl.schema import apply_overrides, from_dict, load_yaml, parse_overrides, validate
 
 
 def train_data(**train) -> dict:
@@ -150,7 +143,6 @@ def test_root_of_the_file_is_the_train_section() -> None:
 
 
 def test_deep_learner_configs_are_checked_field_by_field() -> None:
-    pytest.importorskip("marl.learners.dqn")
     assert error_of(train_data(game="gym/CartPole-v1", learner="dqn", learner_config={"learning_rate": "fast"})).startswith(
         "train.learner_config.learning_rate: expected float, got 'fast'"
     )
@@ -187,7 +179,6 @@ def test_build_learner_checks_the_spaces() -> None:
 def test_build_learner_reports_a_learner_that_does_not_fit_the_game() -> None:
     from gymnasium import spaces
 
-    pytest.importorskip("marl.learners.dqn")
     with pytest.raises(ConfigError, match=r"^train.agents.a.learner: dqn cannot be built for .* action space Box"):
         registry.build_learner("dqn", {}, spaces.Box(-1, 1, (3,)), spaces.Box(-1, 1, (1,)), 0, "train.agents.a")
 

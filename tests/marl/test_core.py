@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from marl.core import DiscretePolicy, LocalExecutor, Policy, UniformRandomPolicy, policy_table
+from marl.core import DiscretePolicy, Policy
+from marl.executors import LocalExecutor
+from marl.play import UniformRandomPolicy, policy_table
 
 
 def test_uniform_policy_never_picks_illegal_actions_and_is_uniform_over_legal_ones() -> None:

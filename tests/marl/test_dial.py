@@ -9,7 +9,7 @@ import torch
 import games
 from games.switch_riddle import horizon
 from marl.checkpoint import load_checkpoint, save_checkpoint
-from marl.config import from_dict
+from marl.schema import from_dict
 from marl.core import GameHandle, SelfCollecting
 from marl.ctde import dial as dial_module
 from marl.ctde.dial import DIAL, DIALConfig, RIAL, RIALConfig, dru

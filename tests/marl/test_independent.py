@@ -9,7 +9,8 @@ from gymnasium import spaces
 
 import games
 from marl.collector import VectorCollector
-from marl.core import JointLearner, UniformRandomPolicy
+from marl.core import JointLearner
+from marl.play import UniformRandomPolicy
 from marl.errors import CheckpointError, ConfigError
 from marl.independent import AgentIdPolicy, IndependentLearners, SharedLearners, append_agent_ids
 from marl.learners.tabular import TabularConfig, TabularQLearning

@@ -18,11 +18,11 @@ from marl.errors import CheckpointError, ConfigError
 from marl.learners.ppo import (
     PPO,
     PPOConfig,
-    ValueNormalizer,
     clipped_surrogate_loss,
     clipped_value_loss,
     explained_variance,
 )
+from marl.normalization import ValueNormalizer
 
 torch.set_num_threads(1)
 

@@ -7,16 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import ray
 import torch
 
-ray = pytest.importorskip("ray")
-
-from marl.checkpoint import load_checkpoint  # noqa: E402
-from marl.collector import VectorCollector  # noqa: E402
-from marl.config import ExecutorConfig, train_config_from_dict  # noqa: E402
-from marl.core import UniformRandomPolicy  # noqa: E402
-from marl.executors.ray_collector import RayVectorCollector, shard_sizes  # noqa: E402
-from marl.train import make_game, train  # noqa: E402
+from marl.checkpoint import load_checkpoint
+from marl.collector import VectorCollector
+from marl.config import ExecutorConfig, train_config_from_dict
+from marl.envs import make_game
+from marl.executors.ray_collector import RayVectorCollector, shard_sizes
+from marl.play import UniformRandomPolicy
+from marl.train import train
 
 torch.set_num_threads(1)
 

@@ -10,13 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import ray
 
-ray = pytest.importorskip("ray")
-
-from marl.config import ExecutorConfig  # noqa: E402
-from marl.errors import ConfigError, MarlError  # noqa: E402
-from marl.executors import make_executor  # noqa: E402
-from marl.executors.ray import RayExecutor  # noqa: E402
+from marl.config import ExecutorConfig
+from marl.errors import ConfigError, MarlError
+from marl.executors import make_executor
+from marl.executors.ray import RayExecutor
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -6,13 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-ray = pytest.importorskip("ray")
-
-import games  # noqa: E402
-from games.extensive import enumerate_info_states, tabularize  # noqa: E402
-from marl.core import UniformRandomPolicy  # noqa: E402
-from marl.errors import ConfigError  # noqa: E402
-from marl.rllib_env import MarlMultiAgentEnv, RLModulePolicy, export_table_for_rllib  # noqa: E402
+import games
+from games.extensive import enumerate_info_states, tabularize
+from marl.errors import ConfigError
+from marl.play import UniformRandomPolicy
+from marl.rllib_env import MarlMultiAgentEnv, RLModulePolicy, export_table_for_rllib
 
 torch.set_num_threads(1)
 

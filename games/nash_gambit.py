@@ -1,0 +1,231 @@
+"""The Nash methods that run Gambit (pygambit): enumeration, Lemke-Howson, simplicial subdivision, gnm, logit.
+
+Equilibrium enumeration (enummixed; enumpoly for more than two players), Lemke-Howson (lcp),
+simplicial subdivision (simpdiv), the global Newton method (gnm) and the logit QRE path are
+Gambit's; this module turns a `NormalFormGame` into a Gambit game, chooses exact or float
+arithmetic, turns Gambit's profiles into `Equilibrium`s and checks the approximate methods'
+answers by NashConv. pygambit is imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import itertools
+from fractions import Fraction
+from typing import Any, Sequence
+
+import numpy as np
+
+from games.errors import SolverError
+from games.nash_base import (
+    Equilibrium,
+    NashResult,
+    deviation_values,
+    game_label,
+    make_equilibrium,
+    payoff_scale,
+    profile_nash_conv,
+)
+from games.normal_form import NormalFormGame
+
+# Gambit's exact rational arithmetic is used where it is cheap: integer payoffs in games up to
+# 8x8, any payoffs up to 4x4. Rationals make degenerate games come out exactly (no near-duplicate
+# vertices); floats are much faster on larger games.
+_RATIONAL_INTEGER_CELLS = 64
+_RATIONAL_ANY_CELLS = 16
+# Gambit's approximate methods (simpdiv, gnm, logit) stop at a relative regret of 1e-7..1e-8;
+# a returned point whose NashConv exceeds this fraction of the payoff range is not accepted.
+APPROXIMATE_TOL = 1e-6
+_GNM_RETRIES = 3
+
+
+def _rational_expected_values(payoffs: np.ndarray, strategies: Sequence[Sequence[Fraction]]) -> list[float]:
+    """Every player's expected payoff in exact rationals (payoff floats converted exactly), as floats.
+
+    A sum over the profile's support; used for gambit's rational profiles, whose games are small.
+    """
+    support = [[(a, x) for a, x in enumerate(row) if x != 0] for row in strategies]
+    totals = [Fraction(0)] * len(strategies)
+    for joint in itertools.product(*support):
+        actions = tuple(a for a, _ in joint)
+        weight = Fraction(1)
+        for _, x in joint:
+            weight *= x
+        for p in range(len(totals)):
+            totals[p] += weight * Fraction(float(payoffs[(p, *actions)]))
+    return [float(v) + 0.0 for v in totals]
+
+
+def _gambit_game(game: NormalFormGame):
+    import pygambit
+
+    return pygambit.Game.from_arrays(*[game.payoffs[p] for p in range(game.num_players)], title=game.name or "marl")
+
+
+def _use_rational(game: NormalFormGame) -> bool:
+    cells = int(np.prod(game.num_actions))
+    integral = bool(np.all(game.payoffs == np.round(game.payoffs))) and float(np.abs(game.payoffs).max()) < 1e9
+    return cells <= _RATIONAL_ANY_CELLS or (integral and cells <= _RATIONAL_INTEGER_CELLS)
+
+
+def _from_gambit(game: NormalFormGame, gambit_game: Any, profiles: Sequence[Any]) -> list[Equilibrium]:
+    """Gambit profiles -> Equilibrium list, duplicates (float round-off) removed, order kept."""
+    players = list(gambit_game.players)
+    out: list[Equilibrium] = []
+    seen: set[tuple[float, ...]] = set()
+    for profile in profiles:
+        exact = [[profile[s] for s in player.strategies] for player in players]
+        strategies = [np.array([float(x) for x in row]) for row in exact]
+        equilibrium = make_equilibrium(game, strategies)
+        if all(isinstance(x, Fraction) for row in exact for x in row):
+            # A rational profile's payoffs are computed in rationals too, so an exact equilibrium
+            # reports exact values (battle of the sexes: 6/5 -> 1.2, not float round-off's 1.2000000000000002).
+            equilibrium.payoffs = _rational_expected_values(game.payoffs, exact)
+        key = tuple(np.round(np.concatenate(equilibrium.strategies), 9))
+        if key not in seen:
+            seen.add(key)
+            out.append(equilibrium)
+    return out
+
+
+def _run_gambit(method: str, game: NormalFormGame, call: Any) -> Any:
+    """Run a pygambit solver, turning its exceptions into SolverError."""
+    try:
+        return call()
+    except (RuntimeError, ValueError, ArithmeticError) as error:
+        raise SolverError(f"gambit's {method} failed on game {game_label(game)}: {error}") from None
+
+
+def _degenerate_at(game: NormalFormGame, equilibria: Sequence[Equilibrium]) -> bool:
+    """True when some listed equilibrium shows the bimatrix game is degenerate.
+
+    A bimatrix game is nondegenerate when no mixed strategy with support size k has more than k
+    pure best responses; an equilibrium where a player has more pure best responses than the
+    opponent's support size is a witness of degeneracy.
+    """
+    tol = 1e-9 * payoff_scale(game)
+    for e in equilibria:
+        for p in range(2):
+            values = deviation_values(game.payoffs, e.strategies, p)
+            best_responses = int(np.sum(values >= values.max() - tol))
+            if best_responses > int(np.sum(e.strategies[1 - p] > 1e-12)):
+                return True
+    return False
+
+
+def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashResult:
+    """The "enumerate" method: every extreme equilibrium (gambit enummixed; enumpoly for N > 2)."""
+    import pygambit
+
+    g = _gambit_game(game)
+    if game.num_players == 2:
+        exact = _use_rational(game) if rational is None else rational
+        found = _run_gambit("enummixed", game, lambda: pygambit.nash.enummixed_solve(g, rational=exact))
+        equilibria = _from_gambit(game, g, found.equilibria)
+        arithmetic = "exact rational" if exact else "floating-point"
+        if _degenerate_at(game, equilibria):
+            note = (
+                f"the game is degenerate: the {len(equilibria)} listed equilibria are the extreme points of the "
+                "equilibrium components (every convex combination of extreme equilibria that share a "
+                f"component is also an equilibrium); gambit enummixed, {arithmetic} arithmetic"
+            )
+        else:
+            note = f"all {len(equilibria)} equilibria (gambit enummixed, {arithmetic} arithmetic)"
+        return NashResult("enumerate", True, equilibria, note)
+    found = _run_gambit(
+        "enumpoly", game, lambda: pygambit.nash.enumpoly_solve(g, use_strategic=True, maxregret=1e-8)
+    )
+    equilibria = _from_gambit(game, g, found.equilibria)
+    note = (
+        f"{len(equilibria)} equilibria from gambit enumpoly (every support profile, isolated equilibria "
+        "on each); in degenerate games a component that is not isolated may be represented by some of "
+        "its points only"
+    )
+    return NashResult("enumerate", True, equilibria, note)
+
+
+def lemke_howson(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> NashResult:
+    """The "lemke-howson" method (gambit lcp): one equilibrium, or every one reachable with `all_equilibria`."""
+    import pygambit
+
+    if game.num_players != 2:
+        raise SolverError(f"lemke-howson applies to two-player games; game {game_label(game)} has {game.num_players} players")
+    g = _gambit_game(game)
+    exact = _use_rational(game) if rational is None else rational
+    stop_after = None if all_equilibria else 1
+    found = _run_gambit(
+        "lcp", game, lambda: pygambit.nash.lcp_solve(g, rational=exact, use_strategic=True, stop_after=stop_after)
+    )
+    equilibria = _from_gambit(game, g, found.equilibria)
+    if all_equilibria:
+        note = f"{len(equilibria)} equilibria reachable by Lemke-Howson paths from every starting label (gambit lcp)"
+    else:
+        note = "one equilibrium by Lemke-Howson (gambit lcp)"
+    return NashResult("lemke-howson", False, equilibria, note)
+
+
+def _verified(game: NormalFormGame, equilibria: list[Equilibrium]) -> tuple[list[Equilibrium], int]:
+    """Keep the profiles whose NashConv is within the approximate methods' accuracy; count the rest.
+
+    Gambit's path-following methods stop at a regret tolerance and can, on degenerate games,
+    return a point that is not an equilibrium (gnm does on rock-paper-scissors with its default
+    perturbation), so their output is checked rather than trusted.
+    """
+    tol = APPROXIMATE_TOL * payoff_scale(game)
+    kept = [e for e in equilibria if profile_nash_conv(game, e.strategies) <= tol]
+    return kept, len(equilibria) - len(kept)
+
+
+def _dropped_note(dropped: int) -> str:
+    return f"; {dropped} point(s) that failed the NashConv check were dropped" if dropped else ""
+
+
+def simplicial(game: NormalFormGame) -> NashResult:
+    """The "simplicial" method: one approximate equilibrium by simplicial subdivision (gambit simpdiv)."""
+    import pygambit
+
+    g = _gambit_game(game)
+    start = g.mixed_strategy_profile(rational=True)  # uniform
+    found = _run_gambit("simpdiv", game, lambda: pygambit.nash.simpdiv_solve(start))
+    equilibria, dropped = _verified(game, _from_gambit(game, g, found.equilibria))
+    note = "one approximate equilibrium by simplicial subdivision from the uniform profile (gambit simpdiv)"
+    return NashResult("simplicial", False, equilibria, note + _dropped_note(dropped))
+
+
+def gnm(game: NormalFormGame) -> NashResult:
+    """The "gnm" method: equilibria on a global Newton path (gambit gnm), retried from random perturbations."""
+    import pygambit
+
+    g = _gambit_game(game)
+    rng = np.random.default_rng(0)  # fixed: the same game always gives the same answer
+    dropped = 0
+    for attempt in range(1 + _GNM_RETRIES):
+        if attempt == 0:
+            perturbation: Any = g  # gambit's default: 1 on each player's first strategy
+        else:
+            # A random perturbation has a unique maximiser per player (almost surely) and
+            # starts the path elsewhere, which gets round degenerate first strategies.
+            perturbation = g.mixed_strategy_profile(rational=False)
+            for strategy in g.strategies:
+                perturbation[strategy] = float(rng.random())
+        found = _run_gambit("gnm", game, lambda: pygambit.nash.gnm_solve(perturbation))
+        equilibria, bad = _verified(game, _from_gambit(game, g, found.equilibria))
+        dropped += bad
+        if equilibria:
+            which = "the default perturbation" if attempt == 0 else f"random perturbation {attempt} (seed 0)"
+            note = f"{len(equilibria)} equilibria on the global Newton path of {which} (gambit gnm)"
+            return NashResult("gnm", False, equilibria, note + _dropped_note(dropped))
+    raise SolverError(
+        f"gambit's gnm found no equilibrium of game {game_label(game)} from {1 + _GNM_RETRIES} perturbations; "
+        "try --method logit or simplicial"
+    )
+
+
+def logit(game: NormalFormGame) -> NashResult:
+    """The "logit" method: the limit of the logit quantal response path (gambit logit)."""
+    import pygambit
+
+    g = _gambit_game(game)
+    found = _run_gambit("logit", game, lambda: pygambit.nash.logit_solve(g, use_strategic=True))
+    equilibria, dropped = _verified(game, _from_gambit(game, g, found.equilibria))
+    note = "the limit of the principal branch of the logit quantal response correspondence (gambit logit)"
+    return NashResult("logit", False, equilibria, note + _dropped_note(dropped))
