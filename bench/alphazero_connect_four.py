@@ -1,6 +1,6 @@
 """AlphaZero (preset alphazero_connect_four) on connect four against pyspiel's MCTSBot (200 simulations, random rollouts).
 
-Target (issue 9): >= 80% wins against the C++ `pyspiel.MCTSBot` (UCT c = 2, 200 simulations,
+Target: >= 80% wins against the C++ `pyspiel.MCTSBot` (UCT c = 2, 200 simulations,
 one random rollout per leaf, solver on, as OpenSpiel's AlphaZero evaluation sets it up) within
 2 hours of training. This bench trains the preset's learner for ``--minutes`` of wall time on
 one core (the time budget of the run, which is far below 2 hours) and, every
@@ -26,7 +26,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import RESULTS, write_results  # noqa: E402
+from bench.common import RESULTS, pyplot, save_figure, write_results  # noqa: E402
 from marl.config import train_config_from_dict  # noqa: E402
 from marl.train import Trainer  # noqa: E402
 
@@ -121,46 +121,31 @@ def evaluate_checkpoints(paths: list[Path], simulations: list[int], games: int, 
     return rows
 
 
-def plot_checkpoints(rows: list[dict], path: Path) -> None:
-    """Win rate against MCTSBot(200) over training minutes (the checkpoints' wall time), one line per search size."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def _win_rate_figure(lines: list[tuple[list[float], list[float], str]], path: Path, xlabel: str, title: str) -> None:
+    """Win rate against MCTSBot(200) over training minutes, one line per (minutes, win rates, label), the 0.8 target drawn."""
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
-    for count in sorted({r["eval_simulations"] for r in rows}):
-        points = sorted((r["wall_time"] / 60, r["win_rate_vs_mcts200"]) for r in rows if r["eval_simulations"] == count)
-        ax.plot(*zip(*points), marker="o", label=f"our search: {count} simulations")
+    for minutes, win_rates, label in lines:
+        ax.plot(minutes, win_rates, marker="o", label=label)
     ax.axhline(0.8, color="grey", linestyle="--", label="target 0.8")
     ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel("training minutes (wall time of `marl train`, 1 core)")
-    ax.set_ylabel("win rate vs MCTSBot(200 sims)")
-    ax.set_title("AlphaZero connect four, saved checkpoints")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, ax, path, xlabel, "win rate vs MCTSBot(200 sims)", title)
+
+
+def plot_checkpoints(rows: list[dict], path: Path) -> None:
+    """Win rate against MCTSBot(200) over training minutes (the checkpoints' wall time), one line per search size."""
+    lines = []
+    for count in sorted({r["eval_simulations"] for r in rows}):
+        points = sorted((r["wall_time"] / 60, r["win_rate_vs_mcts200"]) for r in rows if r["eval_simulations"] == count)
+        lines.append(([m for m, _ in points], [w for _, w in points], f"our search: {count} simulations"))
+    _win_rate_figure(lines, path, "training minutes (wall time of `marl train`, 1 core)", "AlphaZero connect four, saved checkpoints")
 
 
 def plot(results: list[dict], path: Path) -> None:
     """Win rate against MCTSBot(200) over training minutes, one line per seed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for r in results:
-        ax.plot([p["train_seconds"] / 60 for p in r["curve"]], [p["win_rate_vs_mcts200"] for p in r["curve"]],
-                marker="o", label=f"seed {r['seed']}")
-    ax.axhline(0.8, color="grey", linestyle="--", label="target 0.8")
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel("training minutes (1 core, evaluation excluded)")
-    ax.set_ylabel("win rate vs MCTSBot(200 sims)")
-    ax.set_title("AlphaZero connect four")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    lines = [([p["train_seconds"] / 60 for p in r["curve"]], [p["win_rate_vs_mcts200"] for p in r["curve"]], f"seed {r['seed']}")
+             for r in results]
+    _win_rate_figure(lines, path, "training minutes (1 core, evaluation excluded)", "AlphaZero connect four")
 
 
 def main() -> None:

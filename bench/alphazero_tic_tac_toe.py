@@ -1,7 +1,7 @@
 """AlphaZero (preset alphazero_tic_tac_toe, run by `marl train`'s Trainer) against exact minimax play on tic-tac-toe.
 
-Must show (issue 9): after < 20 min of training, no loss in 100 games against perfect play as
-the first player and 100 as the second. The perfect player picks uniformly among its
+Target: after < 20 min of training, no loss in 100 games against perfect play as the first
+player and 100 as the second. The perfect player picks uniformly among its
 minimax-optimal moves (so the 100 games differ); our player is the best network's greedy
 search (``eval_simulations`` PUCT simulations, no noise, most visited move). The curve: at every
 evaluation of the run, 20 + 20 games against minimax, with the training wall time (evaluation
@@ -31,16 +31,16 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import RESULTS, write_results  # noqa: E402
+from bench.common import RESULTS, pyplot, save_figure, write_results  # noqa: E402
 from marl.config import train_config_from_dict  # noqa: E402
-from marl.learners.alphazero import AlphaZeroPolicy  # noqa: E402
+from marl.planning.alphazero import AlphaZeroPolicy  # noqa: E402
 from marl.train import Trainer  # noqa: E402
 
 PRESET = Path(__file__).resolve().parents[1] / "configs" / "train" / "alphazero_tic_tac_toe.yaml"
 
 
 class Minimax:
-    """Exact values of every tic-tac-toe state (memoised negamax over the state's string) and a perfect player."""
+    """A perfect tic-tac-toe player: player 0's minimax return of every state it meets, memoised on the state's string."""
 
     def __init__(self) -> None:
         """An empty memo."""
@@ -49,20 +49,23 @@ class Minimax:
     def value(self, state: pyspiel.State) -> float:
         """The return of player 0 under optimal play from `state`."""
         key = str(state)
-        if key not in self.memo:
-            if state.is_terminal():
-                self.memo[key] = state.returns()[0]
-            else:
-                children = [self.value(state.child(a)) for a in state.legal_actions()]
-                self.memo[key] = max(children) if state.current_player() == 0 else min(children)
-        return self.memo[key]
+        known = self.memo.get(key)
+        if known is not None:
+            return known
+        if state.is_terminal():
+            result = state.returns()[0]
+        else:
+            best = max if state.current_player() == 0 else min
+            result = best(self.value(state.child(action)) for action in state.legal_actions())
+        self.memo[key] = result
+        return result
 
     def optimal_actions(self, state: pyspiel.State) -> list[int]:
-        """Every legal action that keeps the mover's minimax value."""
-        sign = 1.0 if state.current_player() == 0 else -1.0
-        values = {a: sign * self.value(state.child(a)) for a in state.legal_actions()}
-        best = max(values.values())
-        return [a for a, v in values.items() if v == best]
+        """Every legal action that keeps the mover's minimax value, in pyspiel's order of legal actions."""
+        mover = state.current_player()
+        outcome = {action: self.value(state.child(action)) for action in state.legal_actions()}
+        target = max(outcome.values()) if mover == 0 else min(outcome.values())
+        return [action for action, value in outcome.items() if value == target]
 
 
 def play_vs_minimax(policy_for, solver: Minimax, game: pyspiel.Game, our_player: int, games: int, seed: int) -> dict[str, int]:
@@ -154,23 +157,15 @@ def control_only(seeds: list[int], games: int) -> dict:
 
 def plot(results: list[dict], path: Path) -> None:
     """Losses against minimax (of 2 x games_curve games) over training minutes, one line per seed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in results:
         xs = [p["train_seconds"] / 60 for p in r["curve"]]
         losses = [(p["vs_minimax_first"]["loss"] + p["vs_minimax_second"]["loss"])
                   / (sum(p["vs_minimax_first"].values()) + sum(p["vs_minimax_second"].values())) for p in r["curve"]]
         ax.plot(xs, losses, marker="o", label=f"seed {r['seed']}")
-    ax.set_xlabel("training minutes (1 core, evaluation excluded)")
-    ax.set_ylabel("fraction of games lost vs minimax (X and O)")
-    ax.set_title("AlphaZero tic-tac-toe vs perfect play")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, ax, path, "training minutes (1 core, evaluation excluded)",
+                "fraction of games lost vs minimax (X and O)", "AlphaZero tic-tac-toe vs perfect play")
 
 
 def main() -> None:

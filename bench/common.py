@@ -1,4 +1,4 @@
-"""Shared helpers of the benchmarks: machine description and the results file format."""
+"""Shared helpers of the benchmarks: machine description, the results file format, figures."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def machine() -> dict[str, Any]:
 
 
 def write_results(name: str, command: str, seeds: list[int], results: dict[str, Any]) -> Path:
-    """Write `bench/results/NAME.json` in the format DESIGN.md fixes, atomically."""
+    """Write `bench/results/NAME.json` in the format docs/design.md fixes, atomically."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     document = {
         "benchmark": name,
@@ -54,3 +54,23 @@ def write_results(name: str, command: str, seeds: list[int], results: dict[str, 
     tmp.write_text(json.dumps(document, indent=2) + "\n")
     os.replace(tmp, path)
     return path
+
+
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend (figures written to files, no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig: Any, ax: Any, path: Path, xlabel: str, ylabel: str, title: str) -> None:
+    """Label `ax`, add its legend and write `fig` to `path` (PNG, 100 dpi)."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)

@@ -3,12 +3,12 @@
 Runs the preset's self-play league of PPO learners (main agent, main exploiter, league exploiter)
 in a temporary directory and records, per round, every learner's greedy win rate against uniform
 random play (both seats, the preset's episodes), and at the end the Elo of every member fitted to
-the sampled payoff table, with the main agent's successive snapshots listed in order. The anchor
-is the issue's bar (>= 95% against uniform; successive main snapshots rising in Elo); RLlib's
+the sampled payoff table, with the main agent's successive snapshots listed in order. The bar is
+>= 95% against uniform, with successive main snapshots rising in Elo; RLlib's
 league example keeps no payoff table to compare with. For scale, the same run measures a one-ply
 tactical player against uniform play in each seat (``one_ply_reference``): it takes an immediate
 win, else plays a uniformly drawn move that hands the opponent no immediate win (else any move),
-optionally preferring the centre. It scores about the issue's 95% bar, so a learner that meets the
+optionally preferring the centre. It scores about the 95% bar, so a learner that meets the
 bar plays at least one-ply tactics in both seats. ``--rounds`` / ``--steps-per-round`` shorten the
 run (recorded in the JSON).
 

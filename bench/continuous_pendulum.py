@@ -7,10 +7,9 @@ scores the final greedy policy on `--final-episodes` more. Evaluation uses its o
 it never touches the training data or its random streams. Every run sees the same sequence of
 evaluation start states (the evaluation collector's seed does not depend on the algorithm or the
 training seed), so curves can be compared point by point; the start states differ from point to
-point, because one fixed set of five can be unrepresentative: the first version of this script
-scored every point on the five starts of one seed, all of which hang the pendulum 1.1–3.1 rad
-from upright, and every algorithm levelled off near −255 there while the same policies scored
-about −140 on 100 random starts.
+point, because one fixed set of five can be unrepresentative (the five starts of one seed can all
+hang the pendulum far from upright, where a policy that scores about −140 on 100 random starts
+scores near −255).
 
 Targets: SAC and TD3 at least −200, DDPG at least −250, within 20k env steps (a uniformly random
 policy scores about −1200; a good swing-up about −150). Every seed's curve, its first step at or

@@ -6,9 +6,9 @@ runs), in chunks: after every chunk the run is resumed with a larger ``num_env_s
 is exact), until it reaches ``--steps`` or has used ``--cpu-budget`` seconds of CPU time. Every
 chunk ends in a checkpoint, which is an episode boundary (the collector restarts, `marl.train`),
 so ``--chunk`` is part of a run's recipe: the same seed with another chunk size is another run
-(the recorded runs use 100k; the short runs of 2026-12-13 used the default, 50k). The
-curve is the greedy evaluation (``eval/mean_return``, the mean per-agent return over 20
-episodes) the Trainer logs every ``eval_every`` steps. Those are the same 20 episodes at every
+(each results file records the command, chunk size included). The curve is the greedy
+evaluation (``eval/mean_return``, the mean per-agent return over 20 episodes) the Trainer logs
+every ``eval_every`` steps. Those are the same 20 episodes at every
 evaluation (the Trainer's fixed evaluation seed), so one seed's curve can sit a point above or below
 its policies' true mean; ``--final-episodes`` evaluates the last policy on that many fresh episodes
 (``final_policy``), the figure the targets are judged by (a star at the curve's end in the
@@ -49,7 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.common import RESULTS, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-# run name -> (preset, game, target per-agent return within 2M env steps from issue 5)
+# run name -> (preset, game, target per-agent return within 2M env steps)
 RUNS: dict[str, tuple[str, str, float]] = {
     "maddpg_spread": ("maddpg_simple_spread.yaml", "mpe/simple_spread", -12.0),
     "mappo_spread": ("mappo_simple_spread.yaml", "mpe/simple_spread", -11.0),
@@ -83,7 +83,7 @@ def random_anchor(config) -> float:
     return float(np.mean([np.mean(stats.returns[a]) for a in trainer.agents]))
 
 
-def _apply_sets(train: dict, assignments: list[str]) -> None:
+def apply_sets(train: dict, assignments: list[str]) -> None:
     """`--set KEY=VALUE` overrides of the preset's `train:` section (dotted keys, YAML values)."""
     import yaml
 
@@ -120,7 +120,7 @@ def run(name: str, seed: int, steps: int, cpu_budget: float, chunk: int, out_roo
     preset, game, target = RUNS[name]
     data = yaml.safe_load((ROOT / "configs" / "train" / preset).read_text(encoding="utf-8"))
     data["train"].update({"seed": seed, "num_env_steps": min(chunk, steps), "checkpoint_every": 0})
-    _apply_sets(data["train"], sets or [])
+    apply_sets(data["train"], sets or [])
     label = name if tag is None else f"{name}-{tag}"
     out = out_root / f"{label}_s{seed}"
     command = " ".join(["bench/ctde_mpe.py", *sys.argv[1:]])

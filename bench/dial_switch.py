@@ -1,6 +1,6 @@
 """DIAL and RIAL (`marl.ctde.dial`, A13.264) on the switch riddle beside the paper's numbers.
 
-Anchors (shared/ANCHORS.md, Foerster et al. 2016): rewards normalised by the oracle value (n = 3:
+Anchors (Foerster et al. 2016): rewards normalised by the oracle value (n = 3:
 0.7407, n = 4: 0.7806); the best policy without communication reaches 0.711 (n = 3) and 0.732
 (n = 4); DIAL reaches the optimum (1.0) for n = 3 within 5k training steps and is near-optimal
 for n = 4 within tens of thousands; RIAL lies between.

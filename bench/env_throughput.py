@@ -60,18 +60,37 @@ def raw_openspiel(name: str) -> Callable[[float, int], tuple[int, float]]:
     return run
 
 
-def aec_loop(make_env: Callable[[], Any]) -> Callable[[float, int], tuple[int, float]]:
-    """Drive a PettingZoo AECEnv with uniform random legal actions."""
+def timed_episodes(make_env: Callable[[], Any], prepare: Callable[[Any], Callable[[np.random.Generator], int]]
+                   ) -> Callable[[float, int], tuple[int, float]]:
+    """Reset and play episodes of one env for `seconds`; returns (steps, elapsed).
+
+    ``prepare(env)`` gives the function that plays one episode of the freshly reset env and
+    returns its steps; episode k resets with ``seed + k``, every action draws from one
+    generator seeded with `seed`.
+    """
 
     def run(seconds: float, seed: int) -> tuple[int, float]:
         env = make_env()
         rng = np.random.default_rng(seed)
+        play = prepare(env)
         steps = 0
         episode = 0
         start = time.perf_counter()
         while time.perf_counter() - start < seconds:
             env.reset(seed=seed + episode)
             episode += 1
+            steps += play(rng)
+        return steps, time.perf_counter() - start
+
+    return run
+
+
+def aec_loop(make_env: Callable[[], Any]) -> Callable[[float, int], tuple[int, float]]:
+    """Drive a PettingZoo AECEnv with uniform random legal actions."""
+
+    def prepare(env: Any) -> Callable[[np.random.Generator], int]:
+        def play(rng: np.random.Generator) -> int:
+            steps = 0
             for _agent in env.agent_iter():
                 observation, _reward, termination, truncation, _info = env.last()
                 if termination or truncation:
@@ -80,30 +99,29 @@ def aec_loop(make_env: Callable[[], Any]) -> Callable[[float, int], tuple[int, f
                 legal = np.flatnonzero(observation["action_mask"])
                 env.step(int(legal[rng.integers(len(legal))]))
                 steps += 1
-        return steps, time.perf_counter() - start
+            return steps
 
-    return run
+        return play
+
+    return timed_episodes(make_env, prepare)
 
 
 def parallel_loop(make_env: Callable[[], Any]) -> Callable[[float, int], tuple[int, float]]:
     """Drive a PettingZoo ParallelEnv with uniform random discrete actions; counts joint steps."""
 
-    def run(seconds: float, seed: int) -> tuple[int, float]:
-        env = make_env()
-        rng = np.random.default_rng(seed)
+    def prepare(env: Any) -> Callable[[np.random.Generator], int]:
         sizes = {a: env.action_space(a).n for a in env.possible_agents}
-        steps = 0
-        episode = 0
-        start = time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            env.reset(seed=seed + episode)
-            episode += 1
+
+        def play(rng: np.random.Generator) -> int:
+            steps = 0
             while env.agents:
                 env.step({a: int(rng.integers(sizes[a])) for a in env.agents})
                 steps += 1
-        return steps, time.perf_counter() - start
+            return steps
 
-    return run
+        return play
+
+    return timed_episodes(make_env, prepare)
 
 
 def cases() -> dict[str, tuple[Callable, Callable]]:

@@ -78,6 +78,7 @@ def _thin(curve: list[dict], keep: int = 400) -> list[dict]:
 
 
 def plot(results: dict, path: Path) -> None:
+    """One panel per game: the curves of every run."""
     import matplotlib
 
     matplotlib.use("Agg")

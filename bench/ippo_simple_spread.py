@@ -5,8 +5,10 @@ record runs already made with that preset (``--runs DIR ...``: their ``metrics.j
 Either way every run's evaluation curve (greedy mean per-agent return, the preset's 100 episodes
 every 200k env steps) is kept, and its final checkpoint is evaluated once more on
 ``--final-episodes`` fresh greedy episodes (seeds 10**6 + k, none of them seen in training), the
-figure compared with the target: ≥ −12 within 2M env steps for IPPO, ≥ −11 for MAPPO and QMIX
-(issue 5) (random −28.2, scripted assignment −7.7). Results go to ``bench/results/<name>.json``,
+figure compared with the target: ≥ −12 within 2M env steps for IPPO, ≥ −11 for MAPPO and QMIX.
+The JSON's ``reference_points`` (random −28.2, scripted assignment −7.7) are quoted constants,
+not measured here (docs/benchmarks.md, "The simple_spread reference points"); the measured random
+return is `bench/ctde_mpe.py`'s ``random_anchor``. Results go to ``bench/results/<name>.json``,
 ``<name>`` the preset's stem.
 
     python bench/ippo_simple_spread.py --seeds 0 1            # trains, then records
@@ -26,7 +28,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import RESULTS, write_results  # noqa: E402
+from bench.common import RESULTS, pyplot, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PRESET = ROOT / "configs" / "train" / "ippo_simple_spread.yaml"
@@ -94,17 +96,13 @@ def record(run: Path, episodes: int) -> dict:
 
 def plot(runs: list[dict], path: Path) -> None:
     """Evaluation curves, one line per seed, with the target and the reference points."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     figure, axis = plt.subplots(figsize=(6.4, 4.0))
     for run in runs:
         axis.plot([p["env_steps"] for p in run["curve"]], [p["eval_mean_return"] for p in run["curve"]], marker="o",
                   label=f"seed {run['seed']}, γ {run['gamma']} (final {run['final']['mean_return']:.2f})")
     axis.axhline(TARGET, color="grey", linestyle="--", label=f"target {TARGET:g}")
-    axis.axhline(-7.7, color="green", linestyle=":", label="scripted assignment −7.7")
+    axis.axhline(-7.7, color="green", linestyle=":", label="scripted assignment −7.7 (quoted)")
     axis.set_xlabel("env steps")
     axis.set_ylabel("greedy mean return per agent")
     axis.set_title(f"{PRESET.stem} (mpe/simple_spread)")

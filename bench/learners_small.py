@@ -1,4 +1,4 @@
-"""The learners issue's small classic checks, through `marl train`'s presets, recorded with their curves.
+"""Small classic checks of the per-agent learners, through `marl train`'s presets, recorded with their curves.
 
 * ``cliff``: tabular Q-learning (A13.124) on gym/CliffWalking-v1, preset
   ``tabular_q_cliffwalking.yaml``. The greedy policy is optimal when its episode returns −13 (up,
@@ -19,6 +19,7 @@ Every preset is run as `marl.train.Trainer` runs it (metrics JSONL, evaluation e
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import tempfile
@@ -104,13 +105,11 @@ def biased_rps(seed: int) -> dict:
                        train_frequency=4, target_update_interval=50, epsilon_decay_steps=1_000, buffer_size=10_000, loss="mse")
     learner = DQN(config, env.observation_space("player_0"), env.action_space("player_0"), seed=seed)
     collector = VectorCollector(make_env, 8, seed=seed)
-    observations = [np.zeros(6, np.float32)]
-    for mine in range(3):
-        for theirs in range(3):
-            o = np.zeros(6, np.float32)
-            o[mine], o[3 + theirs] = 1.0, 1.0
-            observations.append(o)
-    observations = np.stack(observations)
+    # Every observation the game can show: zeros in the first round, then the previous joint
+    # action (our one-hot in entries 0-2, the opponent's in 3-5), ours varying slowest.
+    observations = np.zeros((10, 6), np.float32)
+    for row, (mine, theirs) in enumerate(itertools.product(range(3), range(3)), start=1):
+        observations[row, [mine, 3 + theirs]] = 1.0
     curve = []
     for step in range(1, 1201):
         data = collector.collect({"player_0": learner.policy(True), "player_1": Fixed(opponent_strategy)}, 1)

@@ -245,6 +245,7 @@ def first_time_at_most(curve: list[dict[str, Any]], threshold: float, step_key: 
 
 
 def summarize(run: dict[str, Any], budget: float, checkpoints: list[float], step_key: str) -> dict[str, Any]:
+    """A run's curve reduced to its figures within `budget` seconds: the value there, the best, checkpoints, thresholds."""
     curve = run["curve"]
     within = [p for p in curve if p["wall_time"] <= budget]
     last = within[-1] if within else None
@@ -261,6 +262,7 @@ def summarize(run: dict[str, Any], budget: float, checkpoints: list[float], step
 
 
 def fmt(value: float | None) -> str:
+    """An exploitability in a fixed-width column (``-`` when absent)."""
     return "   -    " if value is None else f"{value:.2e}"
 
 
@@ -268,6 +270,7 @@ def fmt(value: float | None) -> str:
 
 
 def plot(results: dict[str, Any], path: Path) -> None:
+    """Exploitability over wall time, one panel per game, one line per side."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -310,6 +313,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
 
 
 def main() -> None:
+    """Run every side on every game, print the table, write the JSON and the figure."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--kuhn-seconds", type=float, default=30.0, help="wall-time budget per side on Kuhn poker")
     parser.add_argument("--leduc-seconds", type=float, default=300.0, help="wall-time budget per side on Leduc poker")

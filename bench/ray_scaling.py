@@ -108,10 +108,12 @@ def with_node(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def row_jobs(seats: list, episodes: int) -> list[dict[str, Any]]:
+    """One job per member of seat 0: its row of the payoff table against every member of seat 1."""
     return [{"game": GAME, "row": row, "columns": seats[1], "episodes": episodes, "seed": i} for i, row in enumerate(seats[0])]
 
 
 def timed(executor: Any, fn: Any, jobs: list, repeats: int) -> tuple[list[float], Any]:
+    """The wall seconds of each of `repeats` ``executor.map(fn, jobs)`` calls, and the last call's results."""
     seconds, result = [], None
     for _ in range(repeats):
         start = time.perf_counter()
@@ -176,6 +178,7 @@ def multi_node(nodes: int, jobs: list) -> dict[str, Any]:
 
 
 def main() -> None:
+    """Time the local and the Ray executors on the same jobs; write the JSON."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--members", type=int, default=16)
     parser.add_argument("--episodes", type=int, default=100, help="sampled episodes per matchup")

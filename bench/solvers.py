@@ -4,7 +4,7 @@
 (b) exact exploitability of a torch MLP policy on Leduc poker through `games.extensive.exploitability`
     (one batched policy call per player, table, pyspiel C++ best response) against pyspiel's own
     `TabularBestResponseMDP` and `exploitability` on the same policy already in tabular form
-    (ANCHORS: ≈58 ms and ≈180 ms here); target ratio ≤ 1.5x;
+    (quoted anchors, not measured here: ≈58 ms and ≈180 ms); target ratio ≤ 1.5x;
 (c) alpha-rank of a 50x50 single-population meta-game: `games.alpharank.alpharank` against
     `open_spiel.python.egt.alpharank.compute` (local selection model, which both implement);
 (d) Shapley value iteration on Littman's soccer (763 states), for the record.
@@ -164,7 +164,7 @@ def bench_alpharank(repeats: int, seed: int) -> dict[str, Any]:
             seconds, computed = timed(
                 lambda: openspiel_alpharank.compute([meta_game], m=m, alpha=alpha, use_local_selection_model=True)
             )
-        # OpenSpiel evaluates exp(m * alpha * Delta) directly (ANCHORS: it overflows at large alpha).
+        # OpenSpiel evaluates exp(m * alpha * Delta) directly, which overflows at large alpha.
         overflow_warnings += sum("overflow" in str(w.message) for w in caught)
         theirs_t.append(seconds)
         theirs_pi = np.asarray(computed[2])

@@ -22,6 +22,10 @@ Env steps are parallel steps of one env copy (each moves all three agents), for 
 the JSON keeps both.
 
     python bench/train_throughput.py [--marl-steps 40000] [--rllib-iterations 6] [--raw-seconds 10] [--repeats 3]
+    python bench/train_throughput.py --sides raw marl --marl-steps 1600 --raw-seconds 1 --repeats 1 --dry-run  # smoke
+
+``--sides`` runs some of the sides only (the ratios between absent sides are left out);
+``--dry-run`` prints the results instead of writing ``bench/results/train_throughput.json``.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.common import write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
+SIDES = ("raw", "marl", "rllib", "raw_marl_env", "rllib_marl_env", "rllib_default_runners")
 
 
 def make_env(kind: str):
@@ -158,6 +163,8 @@ def main() -> None:
     parser.add_argument("--raw-seconds", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sides", nargs="+", choices=SIDES, default=list(SIDES), help="which sides to run (default: all)")
+    parser.add_argument("--dry-run", action="store_true", help="print the results; write no results file")
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
@@ -173,35 +180,48 @@ def main() -> None:
         # is not read as the env adapter's doing alone.
         "raw_marl_env": lambda: raw(args.raw_seconds, args.seed, "marl"),
         "rllib_marl_env": lambda: rllib(args.rllib_iterations, args.seed, "marl"),
-        # PPO's default sampling set-up: two remote env runners (the set-up of ANCHORS.md's
-        # 170-200 env-steps/s, there with RLlib's default batch and network as well).
+        # PPO's default sampling set-up: two remote env runners (the set-up behind the quoted
+        # 170-200 env-steps/s for RLlib PPO, there with RLlib's default batch and network as well).
         "rllib_default_runners": lambda: rllib(args.rllib_iterations, args.seed, "mpe2", env_runners=2),
     }
+    sides = {name: side for name, side in sides.items() if name in args.sides}
     runs: dict[str, list[dict]] = {name: [] for name in sides}
     for repeat in range(args.repeats):
         for name, side in sides.items():
             runs[name].append(side())
             print(repeat, name, {k: v for k, v in runs[name][-1].items() if k != "iterations"}, flush=True)
-    results: dict = {"repeats": args.repeats, "runs": runs}
-    median = {name: statistics.median(r["env_steps_per_second"] for r in rs) for name, rs in runs.items()}
-    steady = statistics.median(r["steady_env_steps_per_second_median"] for r in runs["rllib"])
-    results["median_env_steps_per_second"] = median
-    results["median_first_update_seconds"] = {
-        name: statistics.median(r["first_update_seconds"] for r in runs[name])
-        for name in ("marl", "rllib", "rllib_marl_env", "rllib_default_runners")}
-    results["ratios"] = {
-        "marl_over_rllib": median["marl"] / median["rllib"],
-        "marl_over_rllib_steady": median["marl"] / steady,
-        "marl_over_raw": median["marl"] / median["raw"],
-        "rllib_over_raw": median["rllib"] / median["raw"],
-        "marl_over_rllib_marl_env": median["marl"] / median["rllib_marl_env"],
-        "marl_over_raw_marl_env": median["marl"] / median["raw_marl_env"],
-        "marl_over_rllib_default_runners": median["marl"] / median["rllib_default_runners"],
-        "per_repeat_marl_over_rllib": [m["env_steps_per_second"] / r["env_steps_per_second"]
-                                       for m, r in zip(runs["marl"], runs["rllib"])],
-    }
+    results = summarize(runs)
+    results = {"repeats": args.repeats, "runs": runs, **results}
+    if args.dry_run:
+        print(json.dumps({k: v for k, v in results.items() if k != "runs"}, indent=2))
+        return
     path = write_results("train_throughput", "python " + " ".join(sys.argv), [args.seed], results)
     print(json.dumps(results["ratios"], indent=2), f"\nwrote {path}")
+
+
+def summarize(runs: dict[str, list[dict]]) -> dict:
+    """Medians per side and the ratios between the sides that ran."""
+    median = {name: statistics.median(r["env_steps_per_second"] for r in rs) for name, rs in runs.items()}
+    out: dict = {"median_env_steps_per_second": median}
+    out["median_first_update_seconds"] = {
+        name: statistics.median(r["first_update_seconds"] for r in runs[name])
+        for name in ("marl", "rllib", "rllib_marl_env", "rllib_default_runners") if name in runs}
+    steady = (statistics.median(r["steady_env_steps_per_second_median"] for r in runs["rllib"])
+              if "rllib" in runs else None)
+    ratios: dict = {}
+    for key, (a, b) in (("marl_over_rllib", ("marl", "rllib")), ("marl_over_rllib_steady", ("marl", "steady")),
+                        ("marl_over_raw", ("marl", "raw")), ("rllib_over_raw", ("rllib", "raw")),
+                        ("marl_over_rllib_marl_env", ("marl", "rllib_marl_env")),
+                        ("marl_over_raw_marl_env", ("marl", "raw_marl_env")),
+                        ("marl_over_rllib_default_runners", ("marl", "rllib_default_runners"))):
+        denominator = steady if b == "steady" else median.get(b)
+        if a in median and denominator is not None:
+            ratios[key] = median[a] / denominator
+    if "marl" in runs and "rllib" in runs:
+        ratios["per_repeat_marl_over_rllib"] = [m["env_steps_per_second"] / r["env_steps_per_second"]
+                                                for m, r in zip(runs["marl"], runs["rllib"])]
+    out["ratios"] = ratios
+    return out
 
 
 if __name__ == "__main__":

@@ -42,9 +42,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
-from games.errors import GameOptionError, MarkovGameError, PolicyError
+from games.errors import MarkovGameError, PolicyError
 from games.io import atomic_write_text, read_json
-from games.validation import check_names, discrete_action, is_sequence, nested_to_array
+from games.validation import check_env_options, check_names, is_sequence, joint_action, nested_to_array
 
 PROBABILITY_TOL = 1e-9
 
@@ -484,16 +484,8 @@ class MarkovGameEnv(ParallelEnv):
     metadata = {"render_modes": ["human", "ansi"], "name": "markov_game_v0", "is_parallelizable": True}
 
     def __init__(self, game: MarkovGame, max_steps: int = 100, render_mode: str | None = None) -> None:
-        if isinstance(max_steps, bool) or not isinstance(max_steps, numbers.Integral):
-            raise GameOptionError(f"max_steps must be an integer, got {max_steps!r}")
-        if max_steps < 1:
-            raise GameOptionError(f"max_steps must be at least 1, got {max_steps}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise GameOptionError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
+        self.max_steps = check_env_options("max_steps", max_steps, render_mode, self.metadata["render_modes"])
         self.game = game
-        self.max_steps = int(max_steps)
         self.render_mode = render_mode
         self.possible_agents = list(game.players)
         self.agents: list[str] = []
@@ -541,15 +533,7 @@ class MarkovGameEnv(ParallelEnv):
         """One simultaneous move of every player -> (obs, rewards, terminations, truncations, infos)."""
         if not self.agents:
             raise PolicyError("step() called on a finished episode; call reset() first")
-        joint = []
-        for i, agent in enumerate(self.agents):
-            if agent not in actions:
-                raise PolicyError(f"no action for agent {agent!r}; every player moves each step")
-            joint.append(discrete_action(actions[agent], agent, self.game.num_actions[i]))
-        extra = sorted(set(actions) - set(self.agents))
-        if extra:
-            raise PolicyError(f"actions given for agents that are not playing: {extra}")
-        joint_t = tuple(joint)
+        joint_t = joint_action(actions, self.agents, self.game.num_actions, "step")
         stage = self.game.rewards[(slice(None), self._state, *joint_t)]
         self._last = (joint_t, stage)
         self._state = self._sample(self.game.transitions[(self._state, *joint_t)])

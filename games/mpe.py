@@ -8,7 +8,7 @@ agents they give, and the payoff structure) and is what `games.catalog` register
 mpe2 is imported only inside `make_mpe`: the registry imports this module to list games, and
 listing must not pay for pygame and the physics engine.
 
-Two things worth knowing about mpe2 (see ANCHORS.md):
+Two things worth knowing about mpe2:
 
 - Episodes end by *truncation* at ``max_cycles`` (unless a scenario's ``terminate_on_success``
   is switched on): learners must bootstrap at the time limit.

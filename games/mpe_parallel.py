@@ -36,23 +36,29 @@ class MPEParallelEnv(ParallelEnv):
 
     @property
     def unwrapped(self) -> Any:
+        """The raw mpe2 scenario env."""
         return self._raw
 
     @property
     def num_agents(self) -> int:
+        """Agents still in the episode."""
         return len(self.agents)
 
     @property
     def max_num_agents(self) -> int:
+        """Agents the scenario has."""
         return len(self.possible_agents)
 
     def observation_space(self, agent: str) -> Any:
+        """mpe2's observation space of `agent`."""
         return self._raw.observation_space(agent)
 
     def action_space(self, agent: str) -> Any:
+        """mpe2's action space of `agent`."""
         return self._raw.action_space(agent)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Start an episode -> (observations, infos)."""
         raw = self._raw
         raw.reset(seed=seed, options=options)
         self.agents = raw.agents[:]
@@ -60,6 +66,7 @@ class MPEParallelEnv(ParallelEnv):
         return observations, dict(**raw.infos)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """Every live agent acts once -> (obs, rewards, terminations, truncations, infos)."""
         raw = self._raw
         if not self.agents:
             return {}, {}, {}, {}, {}
@@ -91,12 +98,15 @@ class MPEParallelEnv(ParallelEnv):
         return np.clip(action, space.low, space.high).astype(space.dtype, copy=False)
 
     def state(self) -> Any:
+        """mpe2's global state."""
         return self._raw.state()
 
     def render(self) -> Any:
+        """mpe2's rendering."""
         return self._raw.render()
 
     def close(self) -> None:
+        """Close the raw env."""
         self._raw.close()
 
     def __str__(self) -> str:

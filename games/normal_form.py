@@ -31,9 +31,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
-from games.errors import GameOptionError, PayoffError, PolicyError, UnknownGameError
+from games.errors import PayoffError, PolicyError, UnknownGameError
 from games.io import read_json, read_text
-from games.validation import check_names, discrete_action, is_sequence, nested_to_array
+from games.validation import check_env_options, check_names, is_sequence, joint_action, nested_to_array
 
 # Probability vectors from solvers carry round-off; these tolerances accept it and nothing more.
 PROBABILITY_SUM_TOL = 1e-6
@@ -273,16 +273,8 @@ class RepeatedMatrixEnv(ParallelEnv):
     metadata = {"render_modes": ["human", "ansi"], "name": "repeated_matrix_v0", "is_parallelizable": True}
 
     def __init__(self, game: NormalFormGame, rounds: int = 1, render_mode: str | None = None) -> None:
-        if isinstance(rounds, bool) or not isinstance(rounds, numbers.Integral):
-            raise GameOptionError(f"rounds must be an integer, got {rounds!r}")
-        if rounds < 1:
-            raise GameOptionError(f"rounds must be at least 1, got {rounds}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise GameOptionError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
+        self.rounds = check_env_options("rounds", rounds, render_mode, self.metadata["render_modes"])
         self.game = game
-        self.rounds = int(rounds)
         self.render_mode = render_mode
         self.possible_agents = list(game.players)
         self.agents: list[str] = []
@@ -323,15 +315,7 @@ class RepeatedMatrixEnv(ParallelEnv):
         """Play one round: every live agent's action -> (obs, rewards, terminations, truncations, infos)."""
         if not self.agents:
             raise PolicyError("step() called on a finished game; call reset() first")
-        joint = []
-        for p, agent in enumerate(self.agents):
-            if agent not in actions:
-                raise PolicyError(f"no action for agent {agent!r}; every player moves each round")
-            joint.append(discrete_action(actions[agent], agent, self.game.num_actions[p]))
-        extra = sorted(set(actions) - set(self.agents))
-        if extra:
-            raise PolicyError(f"actions given for agents that are not playing: {extra}")
-        joint_t = tuple(joint)
+        joint_t = joint_action(actions, self.agents, self.game.num_actions, "round")
         stage = self.game.payoffs[(slice(None),) + joint_t]
         self._round += 1
         self._last_joint = joint_t

@@ -253,8 +253,8 @@ class _OpenSpielBase:
     def _make_observer(self, game: pyspiel.Game, size: int) -> Any:
         # OpenSpiel's observer writes the same tensor as information_state_tensor /
         # observation_tensor (its default observation types are defined as those, and the test
-        # suite checks it step by step) straight into a float32 buffer, which halves the cost of
-        # observe() compared with converting the Python list those methods return.
+        # suite checks it step by step) straight into a float32 buffer, so observe() does not convert
+        # the Python list those methods return.
         perfect_recall = self._tensor_method == "information_state_tensor"
         try:
             observer = make_observation(game, pyspiel.IIGObservationType(perfect_recall=perfect_recall))
@@ -329,8 +329,8 @@ class _OpenSpielBase:
         while state.is_chance_node():
             u = rng.random()
             chosen = -1
-            # Inverse-CDF sampling in plain Python: for a handful of outcomes this is several
-            # times faster than rng.choice, and chance nodes come every episode.
+            # Inverse-CDF sampling in plain Python: for a handful of outcomes this is cheaper than
+            # rng.choice, and chance nodes come every episode.
             for action, prob in state.chance_outcomes():
                 if prob > 0.0:
                     chosen = action

@@ -9,12 +9,12 @@ Each check raises the error type its caller passes (`PayoffError`, `MarkovGameEr
 from __future__ import annotations
 
 import numbers
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, Callable
 
 import numpy as np
 
-from games.errors import PolicyError
+from games.errors import GameOptionError, PolicyError
 
 
 def is_sequence(value: Any) -> bool:
@@ -126,3 +126,32 @@ def discrete_action(action: Any, agent: str, n: int) -> int:
     if not 0 <= int(action) < n:
         raise PolicyError(f"action {int(action)} of agent {agent!r} is out of range [0, {n})")
     return int(action)
+
+
+def check_env_options(name: str, value: Any, render_mode: str | None, render_modes: Sequence[str]) -> int:
+    """An env's length option `name` as an int >= 1, after checking `render_mode`; else GameOptionError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise GameOptionError(f"{name} must be an integer, got {value!r}")
+    if value < 1:
+        raise GameOptionError(f"{name} must be at least 1, got {value}")
+    if render_mode is not None and render_mode not in render_modes:
+        raise GameOptionError(f"render_mode must be one of {list(render_modes)} or None, got {render_mode!r}")
+    return int(value)
+
+
+def joint_action(
+    actions: Mapping[str, Any], agents: Sequence[str], num_actions: Sequence[int], period: str
+) -> tuple[int, ...]:
+    """Every live agent's discrete action in agent order; PolicyError for a missing, extra or bad one.
+
+    `period` names what every player moves in ("step", "round") for the missing-action message.
+    """
+    joint = []
+    for i, agent in enumerate(agents):
+        if agent not in actions:
+            raise PolicyError(f"no action for agent {agent!r}; every player moves each {period}")
+        joint.append(discrete_action(actions[agent], agent, num_actions[i]))
+    extra = sorted(set(actions) - set(agents))
+    if extra:
+        raise PolicyError(f"actions given for agents that are not playing: {extra}")
+    return tuple(joint)

@@ -13,12 +13,13 @@ A config file looks like::
       learner_config: {alpha: 0.01}   # that learner's config overrides (checked by its class)
       steps_per_generation: 20000     # the learner's own decisions per response
       greedy: true                    # member = greedy policy (false: final exploring policy)
-      warm_start: false               # not implemented yet: true is rejected
 
 Every section and key is optional. Unknown keys and wrong types are rejected with the key's
 path in the message ("league.generations: expected int, got 'ten'"); YAML is read with
 ``yaml.safe_load`` only. `config_to_dict` gives the fully resolved config that a league
-directory stores as ``config.yaml``.
+directory stores as ``config.yaml``. The meta-solver and oracle names are those of the
+registries `league.meta_solvers.META_SOLVERS` and `league.oracles.ORACLES`; this module imports
+the RL oracles so that their registrations are in place.
 """
 
 from __future__ import annotations
@@ -28,14 +29,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from league import rl_oracle, rllib_oracle  # noqa: F401  (each registers its oracle)
+from league.backends import BACKENDS, INITIAL_POLICIES
 from league.errors import LeagueConfigError
+from league.meta_solvers import META_SOLVERS as _META_SOLVER_REGISTRY
+from league.oracles import ORACLES as _ORACLE_REGISTRY
 from marl.config import ExecutorConfig
 from marl.errors import ConfigError
 from marl.schema import from_dict
 
-META_SOLVERS = ("nash", "uniform", "alpharank", "prd")
-ORACLES = ("exact_br", "rl_br", "rllib_ppo")
-INITIAL_POLICIES = ("uniform", "first_action", "random")
+META_SOLVERS = tuple(_META_SOLVER_REGISTRY)
+ORACLES = tuple(_ORACLE_REGISTRY)
 POPULATION_MODES = ("auto", "per_seat", "shared")
 # The exact (non-iterative) methods of games.nash.solve_nash; iterative ones would make the
 # meta-strategy approximate without saying so.
@@ -103,14 +107,12 @@ class RLConfig:
     ``rl.learner_config.<key>``). A `learner_config` given in YAML replaces the default mapping
     as a whole (it is not merged key by key), so name every override the learner needs; the
     default suits tabular_q only. `greedy`: the new member is the learner's greedy policy
-    (else its final exploring one). `warm_start` (start from the previous response's learner)
-    is part of the schema but not implemented yet: true is rejected.
+    (else its final exploring one). Each response trains a new learner.
     """
 
     learner: str = "tabular_q"
     learner_config: dict = field(default_factory=_default_learner_config)
     steps_per_generation: int = field(default=20_000, metadata={"min": 1})
-    warm_start: bool = False
     greedy: bool = True
 
 
@@ -151,10 +153,10 @@ def _check_game(config: Config) -> None:
         spec.resolve_options(options)
     except GameError as error:
         raise LeagueConfigError(f"league.game: {error}") from None
-    if config.league.oracle == "exact_br" and spec.exact_model not in ("normal-form", "openspiel", "markov"):
+    if spec.exact_model not in BACKENDS:
         raise LeagueConfigError(
-            f"league.game: {bare!r} has exact model {spec.exact_model!r}; the exact_br oracle needs a "
-            "normal-form or OpenSpiel game"
+            f"league.game: {bare!r} has exact model {spec.exact_model!r}; a PSRO league needs a "
+            f"{', '.join(BACKENDS)} game"
         )
     if config.league.oracle == "rl_br" and spec.exact_model != "openspiel":
         raise LeagueConfigError(
@@ -166,8 +168,6 @@ def _check_rl(config: Config) -> None:
     """Validate the `rl` section against the learner registry (only when the rl_br oracle uses it)."""
     if config.league.oracle != "rl_br":
         return
-    if config.rl.warm_start:
-        raise LeagueConfigError("rl.warm_start: warm starts are not implemented yet (each response trains from scratch)")
     from marl.learners.registry import learner_config
 
     try:

@@ -2,10 +2,14 @@
 
 Two kinds implement it: ``psro`` (`league.loop.League`: PSRO and fictitious play over exact or
 learned best responses) and ``selfplay`` (`league.selfplay.SelfPlayLeague`: RL learners with
-matchmaking roles). A league directory records its kind and format version in ``league.json``
-(`write_manifest` / `read_manifest`), so the CLI dispatches on what the directory declares; a
-config file declares its kind with a top-level ``kind:`` key, or by its one root section
-(``league:`` is ``psro``, ``selfplay:`` is ``selfplay``).
+matchmaking roles). `KINDS` declares each kind: its engine, its config loader, the root section
+of its config files, the key path of its step budget and whether it runs jobs on an executor.
+
+A league directory records its kind and format version in ``league.json`` (`write_manifest` /
+`read_manifest`), so the CLI dispatches on what the directory declares. A directory without the
+manifest was written before manifests existed; its state file names its kind (``state.json``:
+psro, ``league.pt``: selfplay), format version 1. A config file declares its kind with a
+top-level ``kind:`` key, or by its one root section (``league:`` is psro, ``selfplay:`` is selfplay).
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
@@ -20,13 +25,29 @@ from league.errors import LeagueConfigError, LeagueStateError
 
 MANIFEST_FILE = "league.json"
 
-# kind -> "module:Class" of its engine; imported on use so that the CLI loads only the one it runs.
-KINDS: dict[str, str] = {
-    "psro": "league.loop:League",
-    "selfplay": "league.selfplay:SelfPlayLeague",
+
+@dataclass(frozen=True)
+class Kind:
+    """What the CLI needs to know of a league kind; the "module:name" strings are imported on use."""
+
+    engine: str  # "module:Class" implementing LeagueEngine
+    config_loader: str  # "module:function": raw config data -> the validated config
+    root: str  # the root section of its config files
+    single_root: bool  # whether every key sits under `root` (then --set paths may leave it out)
+    budget: str  # key path of its number of steps (what --generations sets)
+    step: str  # what one step is called in its summaries and history ("generation", "round")
+    executor: str | None  # key path of its executor section (None: it trains in this process)
+    legacy_state: str  # the state file of its directories written before league.json
+
+
+KINDS: dict[str, Kind] = {
+    "psro": Kind("league.loop:League", "league.config:config_from_dict", "league", False, "league.generations",
+                 "generation", "executor", "state.json"),
+    "selfplay": Kind("league.selfplay:SelfPlayLeague", "league.selfplay:config_from_dict", "selfplay", True,
+                     "selfplay.rounds", "round", None, "league.pt"),
 }
 # The root section of a config file of each kind.
-ROOT_SECTIONS: dict[str, str] = {"psro": "league", "selfplay": "selfplay"}
+ROOT_SECTIONS: dict[str, str] = {name: kind.root for name, kind in KINDS.items()}
 
 Callback = Callable[[Any, dict[str, Any]], None]
 
@@ -37,6 +58,8 @@ class LeagueEngine(Protocol):
 
     kind: str  # a key of KINDS
     format_version: int  # of what `save` writes; `load` refuses other versions in one line
+    config: Any  # the league's validated config
+    history: list[dict[str, Any]]  # one entry per step, as `step` returned them
 
     @classmethod
     def create(cls, config: Any, out: str | os.PathLike[str], executor: Any = None) -> "LeagueEngine":
@@ -63,12 +86,28 @@ class LeagueEngine(Protocol):
         """Write the league's plots and ``report.md`` under `out` (via `league.report`); return the files."""
 
 
-def engine_class(kind: str) -> type:
-    """The engine class of `kind` (LeagueConfigError naming the kinds for an unknown one)."""
+def kind_info(kind: str) -> Kind:
+    """The declaration of `kind` (LeagueConfigError naming the kinds for an unknown one)."""
     if kind not in KINDS:
         raise LeagueConfigError(f"kind: unknown league kind {kind!r} (choose from {', '.join(KINDS)})")
-    module, name = KINDS[kind].split(":")
+    return KINDS[kind]
+
+
+def _resolve(reference: str) -> Any:
+    module, name = reference.split(":")
     return getattr(importlib.import_module(module), name)
+
+
+def engine_class(kind: str) -> type:
+    """The engine class of `kind` (LeagueConfigError naming the kinds for an unknown one)."""
+    return _resolve(kind_info(kind).engine)
+
+
+def config_from_data(kind: str, data: Any) -> Any:
+    """The validated config of `kind` from a config file's data (the ``kind:`` key, if any, left out)."""
+    if isinstance(data, Mapping) and "kind" in data:
+        data = {key: value for key, value in data.items() if key != "kind"}
+    return _resolve(kind_info(kind).config_loader)(data)
 
 
 def config_kind(data: Any, source: str = "the config") -> str:
@@ -97,12 +136,20 @@ def write_manifest(out: str | os.PathLike[str], kind: str, format_version: int) 
 
 
 def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
-    """``{"kind", "format_version"}`` of the league directory `out` (LeagueStateError if it declares none)."""
+    """``{"kind", "format_version"}`` of the league directory `out` (LeagueStateError if it is none).
+
+    A directory without ``league.json`` whose state file is one kind's `Kind.legacy_state` is
+    that kind's format version 1.
+    """
     path = Path(out) / MANIFEST_FILE
     if not Path(out).is_dir():
-        raise LeagueStateError(f"{out}: no such league directory")
+        raise LeagueStateError(f"{out} is not a league directory (no such directory)")
     if not path.exists():
-        raise LeagueStateError(f"{out}: not a league directory of this version of marl (no {MANIFEST_FILE})")
+        for name, kind in KINDS.items():
+            if (Path(out) / kind.legacy_state).is_file():
+                return {"kind": name, "format_version": 1}
+        files = ", ".join([MANIFEST_FILE, *(kind.legacy_state for kind in KINDS.values())])
+        raise LeagueStateError(f"{out} is not a league directory (none of {files})")
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as error:

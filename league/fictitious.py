@@ -50,9 +50,11 @@ def best_pure_action(values: Sequence[float], scale: float) -> int:
     raise AssertionError("unreachable: the maximum is within its own threshold")
 
 
-def applicable(kind: str, num_players: int, meta_solver: str, oracle: str, deduplicate: bool) -> bool:
-    """Whether a league with these settings is fictitious play on a two-player normal-form game."""
-    return kind == "normal-form" and num_players == 2 and meta_solver == "uniform" and oracle == "exact_br" and deduplicate
+def applicable(payoff_tensor: np.ndarray | None, meta_solver: str, oracle: str, deduplicate: bool) -> bool:
+    """Whether a league with these settings on a game with this payoff tensor (None: the game has states)
+    is fictitious play on a two-player normal-form game."""
+    return (payoff_tensor is not None and payoff_tensor.shape[0] == 2 and meta_solver == "uniform"
+            and oracle == "exact_br" and deduplicate)
 
 
 @dataclass
@@ -84,7 +86,7 @@ def run_block(
     seat_of_population = [p.seats[0] for p in populations]
 
     # Per population: members' policies, the summed policy S_q (counts times policies), total count.
-    policies = [[[float(x) for x in m.policy] for m in p.members] for p in populations]
+    policies = [[[float(x) for x in m.policy.probabilities] for m in p.members] for p in populations]
     sums = []
     totals = []
     for population, members in zip(populations, policies):

@@ -1,12 +1,12 @@
-"""The resumable league loop: PSRO generations over exact models, saved after every generation.
+"""The PSRO league engine (kind "psro"): generations over an exact game, saved after every generation.
 
 One generation (Lanctot et al. 2017; seed A13.262 for the self-play view):
 
 1. every population's oracle answers the meta-strategy mixture of the other seats
-   (`league.psro.Oracle`, run through the executor);
+   (`league.oracles`, run through the executor);
 2. the answers join their populations (an exact duplicate adds a copy instead of a member);
-3. the payoff table grows and its new entries are evaluated (executor jobs);
-4. the meta-solver turns the table into the next meta-strategy;
+3. the payoff table grows and its new entries are evaluated (executor jobs, `league.backends`);
+4. the meta-solver turns the table into the next meta-strategy (`league.meta_solvers`);
 5. the exploitability of that meta-strategy (its reach-weighted mixture) is measured exactly;
 6. the state is written atomically (`league.state`).
 
@@ -15,7 +15,11 @@ Fictitious play on a two-player normal-form game may run many generations per st
 
 Generation 0 is the initial population. Randomness comes only from one `np.random.Generator`
 seeded by the config, whose state is saved with the league, so a league killed at any point and
-resumed ends bit-for-bit where an uninterrupted run ends (wall times aside).
+loaded again ends bit-for-bit where an uninterrupted run ends (wall times aside).
+
+`League` implements `league.engine.LeagueEngine`: its directory declares kind "psro", format
+version 1, in ``league.json``. Directories without the manifest (``state.json`` only) are the
+same format and load as version 1.
 """
 
 from __future__ import annotations
@@ -28,17 +32,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from league.config import Config, config_from_dict, dump_config, load_config_text, with_overrides
-from league.errors import LeagueError, LeagueStateError
-from league.payoffs import PayoffTable, new_blocks, payoff_block_job
+from league import fictitious
+from league.backends import exploitability_job, make_backend, payoff_block_job
+from league.config import Config, config_from_dict, dump_config, with_overrides
+from league.engine import read_manifest, write_manifest
+from league.errors import LeagueConfigError, LeagueError, LeagueStateError
+from league.meta_solvers import solve_meta_game
+from league.oracles import ResponseRequest, make_oracle
+from league.payoffs import PayoffTable, new_blocks
 from league.population import Member, Population, check_distribution
-from league.psro import (
-    ExactGame,
-    ResponseRequest,
-    exploitability_job,
-    make_oracle,
-    solve_meta_game,
-)
 from league.state import LeagueDirectory, LeagueState
 
 Callback = Callable[["League", dict[str, Any]], None]
@@ -47,13 +49,14 @@ Callback = Callable[["League", dict[str, Any]], None]
 class League:
     """A PSRO league over an exact model: populations, payoff table, meta-strategy and history."""
 
-    def __init__(self, config: Config, directory: LeagueDirectory | None = None, executor: Any = None) -> None:
-        from marl.core import LocalExecutor
+    kind = "psro"
+    format_version = 1
 
+    def __init__(self, config: Config, directory: LeagueDirectory | None = None, executor: Any = None) -> None:
         self.config = config
         self.directory = directory
-        self.executor = executor if executor is not None else LocalExecutor()
-        self.game = ExactGame(config.league.game)
+        self._executor = executor
+        self.game = make_backend(config.league.game)
         self.oracle = make_oracle(config.league.oracle, config)
         self.rng = np.random.default_rng(config.league.seed)
         self.seat_population: list[int] = []
@@ -71,22 +74,36 @@ class League:
         self._mixtures: list[Any] | None = None
         self.path: Path | None = directory.path if directory is not None else None
 
+    @property
+    def executor(self) -> Any:
+        """Where the league's jobs run: the one it was given, else the one `config.executor` names (made on first use)."""
+        if self._executor is None:
+            from marl.executors import make_executor
+
+            self._executor = make_executor(self.config.executor)
+        return self._executor
+
     # --- construction ---------------------------------------------------------------------------
 
     @classmethod
     def create(cls, config: Config, out: str | os.PathLike | None = None, executor: Any = None) -> "League":
-        """A new league at generation 0; with `out` its directory is created and the state saved."""
+        """A new league at generation 0; with `out` its directory (and manifest) is created and the state saved."""
         directory = LeagueDirectory(out) if out is not None else None
         league = cls(config, directory, executor)
         shared = league._shared_population()  # every check runs before the directory is touched
         if directory is not None:
             directory.create(dump_config(config))
+            write_manifest(directory.path, cls.kind, cls.format_version)
         league._initialize(shared)
         return league
 
     @classmethod
-    def resume(cls, out: str | os.PathLike, executor: Any = None, generations: int | None = None) -> "League":
-        """Continue the league saved in `out`; `generations` raises its total. Checks everything before writing."""
+    def load(cls, out: str | os.PathLike, executor: Any = None, generations: int | None = None) -> "League":
+        """The league saved in `out`, checked, ready to step; `generations` raises its total.
+
+        Nothing is written unless `generations` is given (then the config, before the first step);
+        history lines a killed run wrote past the saved state are dropped by the next save.
+        """
         directory = LeagueDirectory(out)
         config, state = _read(directory)
         if generations is not None:
@@ -98,7 +115,6 @@ class League:
         league = cls(config, directory, executor)
         league._restore(state)
         # Everything is checked; from here on the directory may be written.
-        directory.drop_unrecorded_history()
         if generations is not None:
             directory.write_config(dump_config(config))
             if league.status == "finished" and league.stop_reason == "generations" and generations > league.generation:
@@ -193,7 +209,6 @@ class League:
                 generation=generation,
                 policy=response.policy,
                 created_at=time.time(),
-                parent=None,  # every response (exact or RL, no warm start) is computed from nothing, not from a member
                 info={**response.info, "seed": request.seed},
             )
             population.add(member)
@@ -203,11 +218,8 @@ class League:
 
     def _is_fictitious_play(self) -> bool:
         """Whether this league is fictitious play on a two-player normal-form game (league.fictitious)."""
-        from league import fictitious
-
         league = self.config.league
-        return fictitious.applicable(self.game.kind, self.game.num_players, league.meta_solver, league.oracle,
-                                     league.deduplicate)
+        return fictitious.applicable(self.game.payoff_tensor(), league.meta_solver, league.oracle, league.deduplicate)
 
     def _fictitious_block(self) -> dict[str, Any] | None:
         """Up to `league.generations_per_step` fictitious-play generations in one loop (league.fictitious).
@@ -219,11 +231,9 @@ class League:
         league = self.config.league
         if league.generations_per_step <= 1 or not self._is_fictitious_play():
             return None
-        from league import fictitious
-
         target = league.target_exploitability
         result = fictitious.run_block(
-            np.asarray(self.game.model.payoffs, dtype=np.float64),
+            self.game.payoff_tensor(),
             self.populations,
             self.seat_population,
             self.rng,
@@ -355,7 +365,8 @@ class League:
         jobs = []
         for block in blocks:
             policies = [
-                [self.populations[self.seat_population[s]][i].policy for i in block[s]] for s in range(len(block))
+                [self.game.job_policy(self.populations[self.seat_population[s]][i].policy) for i in block[s]]
+                for s in range(len(block))
             ]
             jobs.append(self.game.payoff_job(policies))
         results = self.executor.map(payoff_block_job, jobs)
@@ -399,6 +410,8 @@ class League:
     def _save(self) -> None:
         if self.directory is not None:
             self.directory.save(self.state())
+            if not self.directory.has_manifest():  # a directory written before manifests existed
+                write_manifest(self.directory.path, self.kind, self.format_version)
 
     # --- reporting -------------------------------------------------------------------------------
 
@@ -406,6 +419,7 @@ class League:
         """A JSON-ready summary: game, progress, last exploitability, populations, payoff table."""
         last = self.history[-1] if self.history else {}
         return {
+            "kind": self.kind,
             "game": self.config.league.game,
             "meta_solver": self.config.league.meta_solver,
             "oracle": self.config.league.oracle,
@@ -425,45 +439,45 @@ class League:
         }
 
 
-def run_league(
-    config: Config | dict[str, Any],
-    out: str | os.PathLike | None = None,
-    executor: Any = None,
-    callback: Callback | None = None,
-) -> League:
-    """Create a league from `config` (a Config or overrides) and run it to the end."""
-    if not isinstance(config, Config):
-        config = config_from_dict(config)
-    if out is None and config.league.out is not None:
-        out = config.league.out
-    return League.create(config, out, executor).run(callback)
+    def report(self, out: str | os.PathLike) -> list[Path]:
+        """Write the league's plots and ``report.md`` under `out` (`league.report`); return the files."""
+        from league.report import write_report
 
-
-def resume(
-    out: str | os.PathLike, executor: Any = None, callback: Callback | None = None, generations: int | None = None
-) -> League:
-    """Continue the league in `out` to its end (nothing lost: identical to an uninterrupted run)."""
-    return League.resume(out, executor, generations).run(callback)
+        return write_report(self, out)
 
 
 def _read(directory: LeagueDirectory) -> tuple[Config, LeagueState]:
-    """The checked config and state of a league directory (LeagueStateError otherwise); writes nothing."""
-    if not directory.path.is_dir() or not directory.is_league():
+    """The checked config and state of a psro league directory (LeagueStateError otherwise); writes nothing."""
+    manifest = read_manifest(directory.path)
+    if manifest["kind"] != League.kind:
+        raise LeagueStateError(f"{directory.path} holds a {manifest['kind']} league, not a {League.kind} league")
+    if manifest["format_version"] != League.format_version:
+        raise LeagueStateError(
+            f"{directory.path}: a {League.kind} league of format version {manifest['format_version']}; "
+            f"this marl reads format version {League.format_version}"
+        )
+    if not directory.is_league():
         raise LeagueStateError(f"{directory.path} is not a league directory (no state.json)")
-    text = directory.read_config_text()
     try:
-        config = load_config_text(text, str(directory.config_file))
+        config = config_from_dict(_stored_config_data(directory))
     except LeagueError as error:
         raise LeagueStateError(f"the league's config is invalid: {error}") from None
     return config, directory.load()
 
 
-def load(out: str | os.PathLike) -> League:
-    """The league saved in `out`, checked and loaded, without running or writing anything."""
-    directory = LeagueDirectory(Path(out))
-    config, state = _read(directory)
-    league = League(config, None)
-    league._restore(state)
-    # No directory: a loaded league is for reading; stepping it would not save (use resume).
-    league.path = directory.path
-    return league
+def _stored_config_data(directory: LeagueDirectory) -> Any:
+    """The data of a league directory's config.yaml, without the keys format 1 wrote that the schema has dropped.
+
+    ``rl.warm_start: false`` (the only value that was ever accepted) is such a key.
+    """
+    from marl.errors import ConfigError
+    from marl.schema import load_yaml_text
+
+    try:
+        data = load_yaml_text(directory.read_config_text(), str(directory.config_file))
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
+    rl = data.get("rl") if isinstance(data, dict) else None
+    if isinstance(rl, dict) and rl.get("warm_start") is False:
+        data = {**data, "rl": {key: value for key, value in rl.items() if key != "warm_start"}}
+    return data

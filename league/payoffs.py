@@ -1,23 +1,18 @@
-"""The payoff table of a league and the exact evaluation of matchups.
+"""The payoff table of a league, the exact models behind leagues, and the sequence form of a game tree.
 
 `PayoffTable` holds, for every matchup (one member per seat) and every seat, the mean return,
 how it was measured (exactly, or from a number of sampled episodes) and a 95% confidence
 half-width (0 for exact entries). Axis s of its arrays indexes the members that can sit in
 seat s, so a two-population game has a ``[N, n_0, n_1]`` table and a symmetric one-population
-game an ``[N, n, n]`` table. It grows as members join; only the new entries are evaluated.
+game an ``[N, n, n]`` table. It grows as members join; only the new entries are evaluated
+(`new_blocks` names them; `league.backends.payoff_block_job` evaluates them).
 
-Exact models are evaluated exactly:
-
-- normal-form games: the payoff tensor contracted with the members' strategy vectors;
-- OpenSpiel games: the *sequence form* of the game tree (realisation plans). Each member's
-  policy is turned into its realisation plan x[seq] = product of its own action probabilities
-  along the sequence, and the value of a matchup is Σ_z c(z) u(z) Π_p x_p[seq_p(z)] over
-  terminal histories z (chance reach c). This is exactly what ``pyspiel.expected_returns``
-  computes history by history (the tests check them against each other), but one tree walk
-  serves every matchup, so a whole row of the table is a single matrix product.
-
-Evaluation jobs are top-level functions of plain data (`payoff_block_job`), so that any
-`marl.core.Executor` (a local loop today, Ray tasks later) can run them.
+`SequenceForm` is the *sequence form* of a turn-based OpenSpiel game tree (realisation plans).
+Each member's policy is turned into its realisation plan x[seq] = product of its own action
+probabilities along the sequence, and the value of a matchup is Σ_z c(z) u(z) Π_p x_p[seq_p(z)]
+over terminal histories z (chance reach c). This is exactly what ``pyspiel.expected_returns``
+computes history by history (the tests check them against each other), but one tree walk
+serves every matchup, so a whole row of the table is a single matrix product.
 """
 
 from __future__ import annotations
@@ -42,7 +37,7 @@ _TREE_CACHE_SIZE = 8
 
 @lru_cache(maxsize=32)
 def exact_model(game_id: str) -> Any:
-    """The exact model behind a registered game id (NormalFormGame or pyspiel.Game), cached per process."""
+    """The exact model behind a registered game id (NormalFormGame, MarkovGame or pyspiel.Game), cached per process."""
     import games
 
     spec = games.spec(game_id)
@@ -52,16 +47,6 @@ def exact_model(game_id: str) -> Any:
             "Markov or OpenSpiel game"
         )
     return games.model(game_id)
-
-
-def model_kind(model: Any) -> str:
-    """'normal-form' for a NormalFormGame, 'markov' for a MarkovGame, 'openspiel' for a pyspiel.Game."""
-    from games.markov import MarkovGame
-    from games.normal_form import NormalFormGame
-
-    if isinstance(model, NormalFormGame):
-        return "normal-form"
-    return "markov" if isinstance(model, MarkovGame) else "openspiel"
 
 
 # --- the sequence form of an OpenSpiel game ------------------------------------------------------
@@ -249,31 +234,6 @@ def _build_sequence_form(game: Any) -> SequenceForm:
 
 
 # --- evaluation jobs ------------------------------------------------------------------------------
-
-
-def payoff_block_job(job: dict[str, Any]) -> np.ndarray:
-    """Exact expected returns [N, k_0, ..., k_{N-1}] of every matchup of the job's members.
-
-    ``job = {"game": game id, "policies": [[policy of each member in the block] for each seat]}``.
-    """
-    model = exact_model(job["game"])
-    policies = job["policies"]
-    if model_kind(model) == "normal-form":
-        values = np.asarray(model.payoffs, dtype=np.float64)
-        # Contract the last seat first so that the remaining axis numbers stay valid; each
-        # contraction replaces an action axis by a member axis at the end, hence the moveaxis.
-        for seat in reversed(range(model.num_players)):
-            strategies = np.asarray(policies[seat], dtype=np.float64).reshape(len(policies[seat]), -1)
-            values = np.tensordot(values, strategies, axes=([seat + 1], [1]))
-            values = np.moveaxis(values, -1, seat + 1)
-        return values
-    if model_kind(model) == "markov":
-        from league.markov_psro import pair_values
-
-        return pair_values(model, policies)
-    form = sequence_form(model)
-    plans = [form.realization_plans(seat, policies[seat]) for seat in range(form.num_players)]
-    return form.values(plans)
 
 
 def new_blocks(old_sizes: Sequence[int], new_sizes: Sequence[int]) -> list[list[range]]:

@@ -1,7 +1,7 @@
 """The RL best-response oracle ("rl_br"): a marl learner trained against the meta-strategy mixture.
 
 For a request of seat p, the other seats play the league's meta-strategy mixture, i.e. the
-reach-weighted behavioural table from `league.psro.mix_tables`, sampled by information-state key;
+reach-weighted behavioural table from `league.backends.mix_tables`, sampled by information-state key;
 chance is sampled from pyspiel's chance outcomes. The job drives pyspiel directly (no
 PettingZoo wrapper: one environment, no per-step wrapper overhead) and hands player p's
 transitions to any discrete-action learner of `marl.learners.registry` (tabular_q, dqn, ppo, ...),
@@ -18,20 +18,21 @@ format. The reported value is EXACT (sequence form), and so is the gap to the ex
 response (`best_response_value`), which the history keeps as ``oracle_gap``.
 
 Jobs are plain dicts run through the league's executor; everything random comes from the
-request's seed (drawn from the league RNG), so a league is reproducible and resumable. The
-learner's state does not travel between generations: ``warm_start`` is accepted by the config
-schema but rejected there until it is implemented (see league/config.py).
+request's seed (drawn from the league RNG), so a league is reproducible and resumable. Each
+response trains a new learner: nothing of a learner travels between generations.
 """
 
 from __future__ import annotations
 
 import bisect
 import itertools
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from league.errors import LeagueError
+from league.backends import OpenSpielBackend
+from league.oracles import TrainedResponseOracle, register_oracle
+from league.payoffs import exact_model
 
 #: Player-p decisions between two `observe` + `update` calls of the learner.
 _BATCH = 32
@@ -43,8 +44,6 @@ def rl_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
 
     from games.extensive import tabularize
     from games.openspiel_env import info_state_key, observation_vector
-    from league.payoffs import exact_model, sequence_form
-    from league.psro import tabular_best_response
     from marl.core import Transitions
     from marl.learners.registry import build_learner
 
@@ -53,7 +52,7 @@ def rl_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
     from gymnasium import spaces
 
     game = exact_model(job["game"])
-    form = sequence_form(game)
+    backend = OpenSpielBackend(job["game"], game)
     seat = int(job["seat"])
     opponents = job["opponents"]
     num_actions = game.num_distinct_actions()
@@ -98,6 +97,19 @@ def rl_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
 
     taken = 0
     policy = learner.policy(explore=True)
+
+    def record(pending: tuple, reward: float, next_obs: np.ndarray, terminated: bool, next_mask: np.ndarray) -> None:
+        """Buffer one of p's transitions; every _BATCH of them the learner observes, updates and acts anew."""
+        nonlocal taken, policy
+        obs, action, mask = pending
+        for key, value in zip(("obs", "actions", "rewards", "next_obs", "terminated", "legal", "next_legal"),
+                              (obs, action, reward, next_obs, terminated, mask, next_mask)):
+            buffer[key].append(value)
+        taken += 1
+        if len(buffer["actions"]) >= _BATCH:
+            flush()
+            policy = learner.policy(explore=True)
+
     while taken < steps:
         state = game.new_initial_state()
         pending: tuple[np.ndarray, int, np.ndarray] | None = None  # p's last (obs, action, mask)
@@ -121,86 +133,41 @@ def rl_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
             obs = np.asarray(observation_vector(state, seat), dtype=np.float32)
             mask = np.asarray(state.legal_actions_mask(seat), dtype=np.int8)
             if pending is not None:
-                _record(buffer, pending, reward, obs, False, mask)
-                taken += 1
-                if len(buffer["actions"]) >= _BATCH:
-                    flush()
-                    policy = learner.policy(explore=True)
+                record(pending, reward, obs, False, mask)
             action = int(policy.act(obs[None], mask[None], rng=rng)[0])
             pending, reward = (obs, action, mask), 0.0
             state.apply_action(action)
             reward += float(state.rewards()[seat])
         if pending is not None:
-            _record(buffer, pending, reward, zero_obs, True, all_legal)
-            taken += 1
-            if len(buffer["actions"]) >= _BATCH:
-                flush()
-                policy = learner.policy(explore=True)
+            record(pending, reward, zero_obs, True, all_legal)
     flush()
 
     final = learner.policy(explore=not bool(job["greedy"]))
     table = tabularize(game, {seat: final, **{s: final for s in range(game.num_players()) if s != seat}})
-    own = {key: [float(p) for p in table[key]] for key in form.keys[seat]}
-    tables = [own if s == seat else opponents[s] for s in range(game.num_players())]
-    plans = [form.realization_plans(s, [tables[s]]) for s in range(form.num_players)]
-    value = float(form.values(plans).reshape(form.num_players)[seat])
-    _, best = tabular_best_response(game, form, seat, tables)
-    return {"policy": own, "value": value, "best_response_value": float(best), "steps": taken}
+    own = {key: [float(p) for p in table[key]] for key in backend.form.keys[seat]}
+    value, best = backend.response_values(seat, own, opponents)
+    return {"policy": own, "value": value, "best_response_value": best, "steps": taken}
 
 
-def _record(buffer: dict[str, list], pending: tuple, reward: float, next_obs: np.ndarray, terminated: bool, next_mask) -> None:
-    obs, action, mask = pending
-    buffer["obs"].append(obs)
-    buffer["actions"].append(action)
-    buffer["rewards"].append(reward)
-    buffer["next_obs"].append(next_obs)
-    buffer["terminated"].append(terminated)
-    buffer["legal"].append(mask)
-    buffer["next_legal"].append(next_mask)
-
-
-class RLBestResponse:
+class RLBestResponse(TrainedResponseOracle):
     """The RL best-response oracle ("rl_br"), configured by the league's `rl` section."""
 
     name = "rl_br"
+    counter = "steps"
+    run_job = staticmethod(rl_best_response_job)
 
     def __init__(self, rl_config: Any) -> None:
         self.config = rl_config
 
-    def jobs(self, game: Any, requests: Sequence[Any]) -> list[dict[str, Any]]:
-        """The plain-data jobs for `requests` (one per request)."""
-        if game.kind == "normal-form":
-            raise LeagueError("the rl_br oracle needs an OpenSpiel game (league.game)")
+    def job_options(self) -> dict[str, Any]:
+        """The learner, its config overrides, its decisions per response and whether the member is greedy."""
         c = self.config
-        return [
-            {
-                "game": game.game_id,
-                "seat": r.seat,
-                "opponents": list(r.opponents),
-                "seed": int(r.seed),
-                "learner": c.learner,
-                "learner_config": dict(c.learner_config),
-                "steps": int(c.steps_per_generation),
-                "greedy": bool(c.greedy),
-            }
-            for r in requests
-        ]
+        return {"learner": c.learner, "learner_config": dict(c.learner_config), "steps": int(c.steps_per_generation),
+                "greedy": bool(c.greedy)}
 
-    def respond(self, game: Any, requests: Sequence[Any], executor: Any) -> list[Any]:
-        """Train one learner per request through `executor.map`; values and gaps are exact."""
-        from league.psro import Response
+    def learner(self) -> str:
+        """The marl learner's registry name."""
+        return str(self.config.learner)
 
-        results = executor.map(rl_best_response_job, self.jobs(game, requests))
-        return [
-            Response(
-                policy=r["policy"],
-                value=float(r["value"]),
-                info={
-                    "best_response_value": float(r["best_response_value"]),
-                    "oracle_gap": float(r["best_response_value"]) - float(r["value"]),
-                    "learner": self.config.learner,
-                    "steps": int(r["steps"]),
-                },
-            )
-            for r in results
-        ]
+
+register_oracle("rl_br", lambda config: RLBestResponse(config.rl))

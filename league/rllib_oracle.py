@@ -1,7 +1,7 @@
 """The RLlib PPO oracle ("rllib_ppo"): an RLlib PPO best response (new API stack) to the meta-strategy mixture.
 
 For a request of seat p, the game is `marl.rllib_env.MarlMultiAgentEnv` with every other seat
-fixed to the league's meta-strategy mixture (the reach-weighted table of `league.psro.mix_tables`,
+fixed to the league's meta-strategy mixture (the reach-weighted table of `league.backends.mix_tables`,
 played inside the env by `TablePolicy`); RLlib's PPO (seed A13.179) trains seat p's RLModule,
 RLlib's action-masking PPO module (``ActionMaskingTorchRLModule``, masks applied to the logits),
 for ``iterations`` training iterations of ``train_batch_size`` env steps. The trained module is
@@ -23,11 +23,16 @@ from the request's seed; a rerun gives the same member up to RLlib's own nondete
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
+from league.backends import OpenSpielBackend
 from league.errors import LeagueConfigError, LeagueError
+from league.oracles import TrainedResponseOracle, register_oracle
+from league.payoffs import exact_model
+from marl.errors import ConfigError
+from marl.schema import from_dict, validate
 
 __all__ = ["RLlibPPOOptions", "RLlibPPOOracle", "TablePolicy", "rllib_ppo_best_response_job"]
 
@@ -45,12 +50,14 @@ class RLlibPPOOptions:
     gamma: float = field(default=1.0, metadata={"min": 0.0, "max": 1.0})
     lambda_: float = field(default=1.0, metadata={"min": 0.0, "max": 1.0})
     entropy_coeff: float = field(default=0.01, metadata={"min": 0.0})
-    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    hidden: list[int] = field(default_factory=lambda: [64, 64], metadata={"min": 1, "min_length": 1})
     greedy: bool = True
 
     def __post_init__(self) -> None:
-        if not self.hidden or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
-            raise LeagueConfigError(f"rllib.hidden: expected a non-empty list of positive ints, got {self.hidden!r}")
+        try:
+            validate(self, "rllib")
+        except ConfigError as error:
+            raise LeagueConfigError(str(error)) from None
         if self.minibatch_size > self.train_batch_size:
             raise LeagueConfigError(
                 f"rllib.minibatch_size: {self.minibatch_size} is larger than rllib.train_batch_size {self.train_batch_size}"
@@ -59,9 +66,6 @@ class RLlibPPOOptions:
 
 def options_from_dict(data: Any) -> RLlibPPOOptions:
     """Validated options from the ``rllib:`` mapping (LeagueConfigError naming ``rllib.<key>``)."""
-    from marl.schema import from_dict
-    from marl.errors import ConfigError
-
     try:
         return from_dict(RLlibPPOOptions, data, "rllib")
     except ConfigError as error:
@@ -153,15 +157,13 @@ def rllib_ppo_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
 
     from games.extensive import tabularize
     from games.openspiel_env import agent_name
-    from league.payoffs import exact_model, sequence_form
-    from league.psro import tabular_best_response
     from marl.executors.ray import connect
     from marl.rllib_env import RLModulePolicy
 
     torch.set_num_threads(1)
     started = connect(None, 1) if not ray.is_initialized() else False
     game = exact_model(job["game"])
-    form = sequence_form(game)
+    backend = OpenSpielBackend(job["game"], game)
     seat = int(job["seat"])
     opponents = job["opponents"]
     fixed = {agent_name(s): TablePolicy(game, s, opponents[s]) for s in range(game.num_players()) if s != seat}
@@ -180,49 +182,30 @@ def rllib_ppo_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
         algo.stop()
         if started:
             ray.shutdown()
-    own = {key: [float(p) for p in table[key]] for key in form.keys[seat]}
-    tables = [own if s == seat else opponents[s] for s in range(game.num_players())]
-    plans = [form.realization_plans(s, [tables[s]]) for s in range(form.num_players)]
-    value = float(form.values(plans).reshape(form.num_players)[seat])
-    _, best = tabular_best_response(game, form, seat, tables)
-    return {"policy": own, "value": value, "best_response_value": float(best), "episodes": episodes}
+    own = {key: [float(p) for p in table[key]] for key in backend.form.keys[seat]}
+    value, best = backend.response_values(seat, own, opponents)
+    return {"policy": own, "value": value, "best_response_value": best, "episodes": episodes}
 
 
-class RLlibPPOOracle:
+class RLlibPPOOracle(TrainedResponseOracle):
     """The RLlib PPO oracle ("rllib_ppo"), configured by the league's ``rllib:`` section."""
 
     name = "rllib_ppo"
+    counter = "episodes"
+    run_job = staticmethod(rllib_ppo_best_response_job)
 
     def __init__(self, rllib_config: Any) -> None:
         self.options = rllib_config if isinstance(rllib_config, RLlibPPOOptions) else options_from_dict(rllib_config)
 
-    def jobs(self, game: Any, requests: Sequence[Any]) -> list[dict[str, Any]]:
-        """The plain-data jobs for `requests` (one per request)."""
-        if game.kind == "normal-form":
-            raise LeagueError("the rllib_ppo oracle needs an OpenSpiel game (league.game)")
+    def job_options(self) -> dict[str, Any]:
+        """The PPO options, as a plain dict."""
         import dataclasses
 
-        options = dataclasses.asdict(self.options)
-        return [
-            {"game": game.game_id, "seat": r.seat, "opponents": list(r.opponents), "seed": int(r.seed), "options": options}
-            for r in requests
-        ]
+        return {"options": dataclasses.asdict(self.options)}
 
-    def respond(self, game: Any, requests: Sequence[Any], executor: Any) -> list[Any]:
-        """Train one RLlib PPO module per request through `executor.map`; values and gaps are exact."""
-        from league.psro import Response
+    def learner(self) -> str:
+        """Always "rllib_ppo"."""
+        return "rllib_ppo"
 
-        results = executor.map(rllib_ppo_best_response_job, self.jobs(game, requests))
-        return [
-            Response(
-                policy=r["policy"],
-                value=float(r["value"]),
-                info={
-                    "best_response_value": float(r["best_response_value"]),
-                    "oracle_gap": float(r["best_response_value"]) - float(r["value"]),
-                    "learner": "rllib_ppo",
-                    "episodes": int(r["episodes"]),
-                },
-            )
-            for r in results
-        ]
+
+register_oracle("rllib_ppo", lambda config: RLlibPPOOracle(config.rllib))

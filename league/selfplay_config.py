@@ -150,7 +150,7 @@ def _check_learner(name: str, overrides: dict[str, Any], key_path: str) -> None:
     from marl.learners.registry import learner_config, learner_names
 
     if name in SEARCH_LEARNERS:
-        from marl.learners.alphazero import AlphaZeroConfig
+        from marl.planning.alphazero import AlphaZeroConfig
 
         from_dict(AlphaZeroConfig, overrides, f"{key_path}.learner_config")
         return

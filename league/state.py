@@ -2,6 +2,7 @@
 
 A league directory holds::
 
+    league.json            the manifest: kind "psro" and format version (`league.engine`)
     config.yaml            the resolved config (every key, defaults included)
     state.json             populations (metadata), counters, RNG state, meta-strategy, file checksums
     members/<id>.json      one frozen policy per member, written once when the member joins
@@ -15,8 +16,11 @@ Members and payoff arrays get new names when they change, and `state.json`, whic
 with their SHA-256, is replaced last: until it is, the previous state stays complete. The history
 is an append-only log (rewriting it every generation would cost O(generations^2)); `state.json`
 records how many of its lines belong to the state, and lines after those (a run killed between
-the two writes) are dropped on resume. Loading checks every file and checksum before anything is
-written, so a corrupt directory raises `LeagueStateError` and is left untouched.
+the two writes) are dropped by the first save after a load. Loading checks every file and
+checksum and writes nothing, so a corrupt directory raises `LeagueStateError` and is left untouched.
+
+Member files hold a policy record's JSON (`league.population.policy_to_json`); member metadata
+of states written before ``parent`` was dropped still carries ``"parent": null``, which loading ignores.
 """
 
 from __future__ import annotations
@@ -32,9 +36,10 @@ from typing import Any
 import numpy as np
 
 from games.io import atomic_write_bytes, atomic_write_text
+from league.engine import MANIFEST_FILE
 from league.errors import LeagueStateError
 from league.payoffs import PayoffTable
-from league.population import Member, Population
+from league.population import Member, Population, policy_to_json, require_fields
 
 STATE_FORMAT = "marl.league_state/1"
 MEMBER_FORMAT = "marl.league_member/1"
@@ -88,6 +93,8 @@ class LeagueDirectory:
         self._history_lines = 0
         # Running SHA-256 of the recorded history lines, so that an edited line is caught on load.
         self._history_hash = hashlib.sha256()
+        # After a load: cut history lines past the state before the next append.
+        self._trim_history = False
 
     @property
     def state_file(self) -> Path:
@@ -103,6 +110,10 @@ class LeagueDirectory:
         """True when the directory holds a league state file."""
         return self.state_file.is_file()
 
+    def has_manifest(self) -> bool:
+        """True when the directory holds its league.json."""
+        return (self.path / MANIFEST_FILE).is_file()
+
     # --- creating ---------------------------------------------------------------------------
 
     def create(self, config_yaml: str) -> None:
@@ -114,8 +125,8 @@ class LeagueDirectory:
                 raise LeagueStateError(
                     f"{self.path} already holds a league; continue it with `marl league resume {self.path}`"
                 )
-            # A start that died before its first state left only config.yaml: that may be reclaimed.
-            if any(entry.name != CONFIG_FILE for entry in self.path.iterdir()):
+            # A start that died before its first state left only config.yaml (and the manifest): that may be reclaimed.
+            if any(entry.name not in (CONFIG_FILE, MANIFEST_FILE) for entry in self.path.iterdir()):
                 raise LeagueStateError(f"{self.path} is not empty; a new league needs a new or empty directory")
         self.path.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.config_file, config_yaml)
@@ -143,7 +154,7 @@ class LeagueDirectory:
                 if member.id in self._member_files:
                     continue
                 document = {"format": MEMBER_FORMAT, "id": member.id, "population": member.population,
-                            "policy": member.policy}
+                            "policy": policy_to_json(member.policy)}
                 data = _dumps(document).encode("utf-8")
                 name = f"{member.id}.json"
                 atomic_write_bytes(members_dir / name, data)
@@ -160,6 +171,9 @@ class LeagueDirectory:
         else:
             previous = None
 
+        if self._trim_history:
+            self.drop_unrecorded_history()
+            self._trim_history = False
         if len(state.history) > self._history_lines:
             lines = "".join(_dumps(entry) + "\n" for entry in state.history[self._history_lines :])
             with open(self.path / HISTORY_FILE, "a", encoding="utf-8") as stream:
@@ -234,9 +248,7 @@ class LeagueDirectory:
             "counters": dict,
             "history_length": int,
         }
-        for key, kind in expected.items():
-            if not isinstance(document.get(key), kind) or isinstance(document.get(key), bool):
-                raise LeagueStateError(f"{where}: field {key!r} is missing or not a {kind.__name__}")
+        require_fields(document, expected, where)
         if document["status"] not in STATUSES:
             raise LeagueStateError(f"{where}: unknown status {document['status']!r}")
 
@@ -303,6 +315,7 @@ class LeagueDirectory:
         self._payoff_file = (payoff_entry["version"], payoff_entry["file"], payoff_entry["sha256"])
         self._history_lines = len(history)
         self._history_hash = history_hash
+        self._trim_history = True
         return LeagueState(
             generation=document["generation"],
             seat_population=list(seat_population),

@@ -1,4 +1,4 @@
-"""Replay and rollout storage: uniform and prioritised replay, n-step returns, GAE rollouts.
+"""Replay storage and returns: uniform and prioritised replay, n-step returns, GAE.
 
 Everything here is numpy and works on `marl.core.Transitions`, one agent's data (a shared-
 parameter group's concatenated data is one agent's too). Buffers own their arrays; a sampled
@@ -23,8 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import deque
-from dataclasses import dataclass
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -586,7 +585,7 @@ def transitions_from_state(state: dict[str, Any]) -> Transitions:
     )
 
 
-# --- GAE rollouts ------------------------------------------------------------------------------
+# --- GAE ----------------------------------------------------------------------------------
 
 
 def gae(
@@ -645,132 +644,3 @@ def gae(
     advantages = np.empty(n, dtype=np.float64)
     advantages[order] = s_adv
     return advantages, advantages + values
-
-
-@dataclass
-class RolloutBatch:
-    """A minibatch of on-policy data for a policy-gradient update."""
-
-    obs: np.ndarray
-    actions: np.ndarray
-    log_probs: np.ndarray
-    values: np.ndarray
-    advantages: np.ndarray
-    returns: np.ndarray
-    legal_mask: np.ndarray | None
-    indices: np.ndarray
-
-
-class RolloutBuffer:
-    """On-policy storage for PPO / A2C: transitions with the behaviour policy's log-probs and value estimates.
-
-    Usage per iteration: `add` each collected batch with V(obs), V(next_obs) and log π(a|s),
-    `compute()` the GAE advantages and returns (A13.172, see `gae`), iterate `minibatches`,
-    then `clear()`.
-    """
-
-    def __init__(self, gamma: float, gae_lambda: float) -> None:
-        """An empty rollout with discount `gamma` and GAE trace decay `gae_lambda`."""
-        if not 0.0 <= gamma <= 1.0 or not 0.0 <= gae_lambda <= 1.0:
-            raise ConfigError(f"gamma and gae_lambda must lie in [0, 1], got {gamma}, {gae_lambda}")
-        self.gamma = float(gamma)
-        self.gae_lambda = float(gae_lambda)
-        self.clear()
-
-    def clear(self) -> None:
-        """Forget all stored data."""
-        self._parts: list[Transitions] = []
-        self._values: list[np.ndarray] = []
-        self._next_values: list[np.ndarray] = []
-        self._log_probs: list[np.ndarray] = []
-        self._merged: Transitions | None = None
-        self.advantages: np.ndarray | None = None
-        self.returns: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return sum(len(p) for p in self._parts)
-
-    def add(self, transitions: Transitions, values: np.ndarray, next_values: np.ndarray, log_probs: np.ndarray) -> None:
-        """Store a batch with V(obs), V(next_obs) and the behaviour log-probabilities, one per row."""
-        n = _check_lengths(transitions)
-        arrays = [np.asarray(a, dtype=np.float64).reshape(-1) for a in (values, next_values, log_probs)]
-        for name, array in zip(("values", "next_values", "log_probs"), arrays):
-            if array.size != n:
-                raise ConfigError(f"rollout {name} has {array.size} entries for {n} transitions")
-        self._parts.append(transitions)
-        self._values.append(arrays[0])
-        self._next_values.append(arrays[1])
-        self._log_probs.append(arrays[2])
-        self._merged = None
-        self.advantages = self.returns = None
-
-    def _data(self) -> Transitions:
-        if not self._parts:
-            raise ConfigError("the rollout buffer is empty")
-        if self._merged is None:
-            self._merged = concat_transitions(self._parts)
-            self._parts = [self._merged]
-            self._values = [np.concatenate(self._values)]
-            self._next_values = [np.concatenate(self._next_values)]
-            self._log_probs = [np.concatenate(self._log_probs)]
-        return self._merged
-
-    def compute(self) -> tuple[np.ndarray, np.ndarray]:
-        """GAE advantages and returns of all stored rows (also kept as `.advantages`, `.returns`)."""
-        data = self._data()
-        self.advantages, self.returns = gae(
-            data.rewards,
-            self._values[0],
-            self._next_values[0],
-            data.terminated,
-            data.truncated,
-            gamma=self.gamma,
-            gae_lambda=self.gae_lambda,
-            streams=stream_ids(data),
-            episodes=data.info.get(EPISODE_ID),
-        )
-        return self.advantages, self.returns
-
-    def minibatches(self, batch_size: int, rng: np.random.Generator) -> Iterator[RolloutBatch]:
-        """One pass over the rollout in random minibatches of `batch_size` (the last may be smaller)."""
-        if batch_size <= 0:
-            raise ConfigError(f"batch_size must be positive, got {batch_size}")
-        data = self._data()
-        if self.advantages is None or self.returns is None:
-            self.compute()
-        assert self.advantages is not None and self.returns is not None
-        permutation = rng.permutation(len(data))
-        for start in range(0, len(data), batch_size):
-            idx = permutation[start : start + batch_size]
-            yield RolloutBatch(
-                obs=data.obs[idx],
-                actions=data.actions[idx],
-                log_probs=self._log_probs[0][idx],
-                values=self._values[0][idx],
-                advantages=self.advantages[idx],
-                returns=self.returns[idx],
-                legal_mask=None if data.legal_mask is None else data.legal_mask[idx],
-                indices=idx,
-            )
-
-    def state_dict(self) -> dict[str, Any]:
-        """The stored rows, values and log-probs (empty dict entries when empty)."""
-        state: dict[str, Any] = {"gamma": self.gamma, "gae_lambda": self.gae_lambda, "data": {}}
-        if self._parts:
-            data = self._data()
-            state["data"] = transitions_state(data)
-            state["values"] = self._values[0]
-            state["next_values"] = self._next_values[0]
-            state["log_probs"] = self._log_probs[0]
-        return state
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore from `state_dict()`."""
-        try:
-            gamma, lam, data = float(state["gamma"]), float(state["gae_lambda"]), state["data"]
-            self.gamma, self.gae_lambda = gamma, lam
-            self.clear()
-            if data:
-                self.add(transitions_from_state(data), state["values"], state["next_values"], state["log_probs"])
-        except (KeyError, TypeError, ValueError) as error:
-            raise CheckpointError(f"rollout buffer state is malformed: {error}") from None

@@ -4,7 +4,7 @@ What a transition is. Every transition belongs to one agent and runs from that a
 observation at one of its moves to its observation at its next move, or to the end of its
 episode. Its reward is everything the agent received in between, so reward that reaches an
 agent while it waits — in AEC games, or in a ParallelEnv while its action mask is all zero —
-is credited to its last action (DESIGN.md, "pitfalls"). In a simultaneous-move game where
+is credited to its last action (docs/design.md, "pitfalls"). In a simultaneous-move game where
 every agent moves every step this is the ordinary one-step transition. Reward an agent
 receives before its first move in an episode belongs to no action: it counts in the episode
 return (`episode_stats`) but in no transition.

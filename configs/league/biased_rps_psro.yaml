@@ -1,7 +1,7 @@
-# PSRO (double oracle) on biased rock-paper-scissors, one shared population (a symmetric game).
-# Starting from "rock", the Nash meta-solver finds the equilibrium (1/16, 5/8, 5/16) exactly
-# once all three pure strategies are in the population (generation 2). Compare rps_fsp.yaml:
-# fictitious play on this game converges like 18.6/sqrt(generations) in NashConv.
+# PSRO (double oracle) on biased rock-paper-scissors, one shared population (a symmetric game):
+# Nash meta-solver, exact best responses, starting from "rock". Once the three pure strategies
+# are members the meta-strategy is the equilibrium (1/16, 5/8, 5/16). Compare biased_rps_fsp.yaml.
+# No benchmark file.
 league:
   game: matrix/biased_rps
   meta_solver: nash

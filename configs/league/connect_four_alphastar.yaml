@@ -1,26 +1,10 @@
-# An AlphaStar-style league (Vinyals et al. 2019) on OpenSpiel connect four with PPO learners: one main
-# agent (35% self-play, 50% PFSP over all past players, 15% against forgotten players and exploiters),
-# one main exploiter (plays the main agent; reset on every snapshot) and one league exploiter (PFSP
-# over the league; reset with probability 0.25). Each learner plays both seats, half of its steps in
-# each, seeing the board from the mover's side (perspective_swap exchanges the piece planes for
-# player 1), through a small conv network shared by policy and value, its learning rate annealed to 0
-# over about the main agent's own moves in 20 rounds. Each round is split into 8 matches against fresh
-# draws. Snapshots join when a learner beats its opponents 70% of the time or after 60k of its moves;
-# every new pair is sampled over 40 episodes. Each round reports every learner's greedy win rate
-# against uniform random play (both seats, and each seat), and the member Elo from the payoff table.
-# The anchor is not part of AlphaStar's league. Half of the main agent's matches go to a fixed
-# opponent that plays uniformly at random but takes an immediate win when it has one; the other half
-# follow the AlphaStar mixture above. Without it the main agent stayed short of 95% against uniform
-# play, mostly as player 1. Its policy collapsed onto stacking the centre column (policy entropy
-# 1.27 in round 1, 0.08 by round 5), and it left horizontal and diagonal threats open: self-play
-# opponents never made such threats, and uniform play punished them only sometimes. None of these
-# lifted player 1 above 0.78-0.93: an entropy bonus of 0.1, a share of games against uniform play,
-# a larger conv network, 40-round runs.
-# Measured (bench/connect_four_alphastar.py --seed 0 / --seed 1, about 25 min each on 2 cores, two runs side by
-# side; bench/results/connect_four_alphastar.json, connect_four_alphastar_seed1.json): the final main
-# agent wins 0.966 / 0.985 of 1000 greedy games against uniform play (as player 0 0.972 / 0.994, as
-# player 1 0.960 / 0.976). Its successive snapshots rise in Elo in 8 of 9 steps (-322 -> 360, -553 -> 646).
-# With a 0.3 anchor share: 0.943 / 0.971.
+# An AlphaStar-style league (Vinyals et al. 2019) of PPO learners on OpenSpiel connect four: a main
+# agent (35% self-play, 50% PFSP over past players, 15% against forgotten players and exploiters), a
+# main exploiter and a league exploiter, each playing both seats (perspective_swap shows the board from
+# the mover's side). Half of the main agent's matches go to an anchor outside AlphaStar's league: a
+# uniform-random player that takes an immediate win when it has one (winning_random).
+# Result: docs/benchmarks.md, "Connect four AlphaStar league";
+#   bench/results/connect_four_alphastar.json, connect_four_alphastar_seed1.json.
 selfplay:
   game: openspiel/connect_four
   learner: ppo

@@ -1,16 +1,7 @@
-# A mixed league on OpenSpiel connect four: an AlphaZero main agent (A13.217, marl.learners.alphazero)
-# and two PPO exploiters, AlphaStar roles as in connect_four_alphastar.yaml. The main agent spends its
-# steps_per_round on its own self-play games with PUCT search (the opponent the matchmaker draws for it
-# is not used for its training); the main exploiter trains against the latest main agent (reset on
-# every snapshot) and the league exploiter by PFSP over the league (reset with probability 0.25).
-# PPO learners meet an AlphaZero member's policy head in training (the collector gives observations),
-# while every payoff entry and vs-uniform evaluation plays AlphaZero members with greedy search
-# (eval_simulations) from the game state. Sized to run a few rounds in minutes.
-# Measured (seed 0, this file as is, nice 10 on the 2-core dev machine beside two other training runs):
-# 3 rounds in 69 s. Round-3 greedy win rates vs uniform (40 games): main (AlphaZero, with search) 0.925,
-# main exploiter 0.875, league exploiter 0.900. The round-3 AlphaZero snapshot won all its payoff entries
-# (20 games each) against every PPO snapshot, in both seats; the main exploiter's round-2 snapshot, moving
-# first, beat the main agent's round-2 snapshot.
+# A mixed league on OpenSpiel connect four: an AlphaZero main agent (A13.217, PUCT search on its own
+# self-play games) and two PPO exploiters in AlphaStar roles as in connect_four_alphastar.yaml. Payoff
+# entries and evaluations against uniform play use greedy search (eval_simulations) for AlphaZero
+# members. Sized to run a few rounds in minutes. No benchmark file.
 selfplay:
   game: openspiel/connect_four
   learner: ppo

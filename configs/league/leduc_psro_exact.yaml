@@ -1,6 +1,6 @@
-# PSRO (double oracle) on Leduc poker: exact payoffs, exact best responses, Nash meta-solver.
-# Measured on the 2-core dev machine (busy), `marl league run`: exploitability 0.047 at generation 159
-# (40 s), 0.0096 at 257 (82 s), 2.0e-10 at 376 (145 s), where the target stops it.
+# PSRO (double oracle) on Leduc poker: exact payoffs, exact best responses, Nash meta-solver,
+# run until exploitability 1e-9.
+# Result: docs/benchmarks.md, "Exact PSRO on Kuhn and Leduc"; bench/results/psro_exact.json.
 league:
   game: openspiel/leduc_poker
   meta_solver: nash

@@ -1,7 +1,8 @@
 # Prioritised fictitious self-play (f_hard, p = 2) on MPE simple_tag, a mixed game: three adversaries
 # (one PPO learner, parameters shared, agent id appended) chase one good agent (another PPO learner).
-# Each side draws its opponents from the other side's population by PFSP over the win rates read off
-# the sampled payoff table (a side "wins" an episode when its mean return beats the other's).
+# Each side draws its opponents from the other side's population by PFSP over the win rates of the
+# sampled payoff table (a side wins an episode when its mean return beats the other's).
+# No benchmark file.
 selfplay:
   game: mpe/simple_tag
   learner: ppo

@@ -1,19 +1,8 @@
 # AlphaZero (A13.217) on OpenSpiel connect four: one network plays both sides with PUCT search
 # (marl.planning.mcts) and learns from (s, p_MCTS, z) replay; evaluation is greedy search against
-# uniform random play (eval/win_rate_vs_random). bench/alphazero_connect_four.py trains it and plays
-# the result against pyspiel's MCTSBot (200 simulations, random rollouts).
-# Measured (seed 0, 1 core of the 2-core dev machine): 197k self-play moves in 15 min (886 CPU-s);
-# win rate vs MCTSBot(200) 0.50 / 0.30 / 0.65 / 0.65 (20 games) at 3 / 6 / 9 / 12 min, 0.55 (40 games)
-# at 15 min: below the 0.8 target, which allows 2 hours of training. A second run meant for 2 hours
-# (`bench/alphazero_connect_four.py --minutes 120 --eval-minutes 15 --eval-games 40`, seed 0; it shared
-# the machine, 1,845 CPU-s in its first 45 min) was stopped at 45 min because its curve was flat:
-# 0.60 / 0.45 / 0.575 at 15 / 30 / 45 min (40 games each; bench/results/alphazero_connect_four_partial.json).
-# A third run, `marl train` of this preset with checkpoints (seed 0, 1 core, machine shared), its
-# checkpoints evaluated with `bench/alphazero_connect_four.py --checkpoints ... --eval-simulations 100 400`
-# (40 games each; bench/results/alphazero_connect_four_checkpoints.json, .png): at 12 / 27 / 41 / 57 /
-# 72 min, our search with 100 simulations 0.525 / 0.525 / 0.55 / 0.65 / 0.70, with 400 simulations
-# 0.65 / 0.675 / 0.60 / 0.70 / 0.85. The 72-min network on 100 more games (other seeds;
-# alphazero_connect_four_checkpoint_final.json): 0.80 with 400 simulations, 0.74 with 200 (the bot's).
+# uniform play. bench/alphazero_connect_four.py plays its checkpoints against pyspiel's MCTSBot.
+# Result: docs/benchmarks.md, "AlphaZero on connect four";
+#   bench/results/alphazero_connect_four_checkpoints.json.
 train:
   game: openspiel/connect_four
   trainer: alphazero

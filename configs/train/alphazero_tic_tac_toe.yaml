@@ -1,10 +1,7 @@
 # AlphaZero (A13.217) on OpenSpiel tic-tac-toe: one network plays both sides with PUCT search
-# (marl.planning.mcts), learns from (s, p_MCTS, z) replay; evaluation is greedy search against
-# uniform random play (eval/win_rate_vs_random). bench/alphazero_tic_tac_toe.py trains this preset
-# and plays the result against an exact minimax player (results in bench/results/alphazero_tic_tac_toe.json).
-# Measured (seeds 0 and 1, 1 core of the 2-core dev machine): 60k self-play moves in 3.5-6 min; then no loss in
-# 100 games as X and 100 as O against minimax (all draws); the untrained network with the same search loses
-# 86 and 53 of 100 as O (bench/results/alphazero_tic_tac_toe_control.json).
+# (marl.planning.mcts) and learns from (s, p_MCTS, z) replay; evaluation is greedy search against
+# uniform play. bench/alphazero_tic_tac_toe.py plays the result against an exact minimax player.
+# Result: docs/benchmarks.md, "AlphaZero on tic-tac-toe"; bench/results/alphazero_tic_tac_toe.json.
 train:
   game: openspiel/tic_tac_toe
   trainer: alphazero

@@ -1,5 +1,7 @@
 # DDPG (A13.184) on Pendulum-v1 with Gaussian exploration noise (0.1 of the action half-range),
 # a 100k replay and learning rates of 1e-3 (after CleanRL's ddpg_continuous_action).
+# Related result (128x128 networks): docs/benchmarks.md, "SAC, TD3 and DDPG on Pendulum";
+#   bench/results/continuous_pendulum.json.
 train:
   game: gym/Pendulum-v1
   learner: ddpg

@@ -1,7 +1,8 @@
 # The MADDPG paper's DDPG baseline on simple_adversary (physical deception; 1 adversary, 2 good
-# agents): the same trainer, data and recipe as maddpg_simple_adversary.yaml with each critic
-# seeing only its own observation and action (centralized_critic: false). Trained and played
-# head to head against the MADDPG run by bench/ctde_head_to_head.py. Not benchmarked yet.
+# agents): maddpg_simple_adversary.yaml with each critic seeing only its own observation and
+# action (centralized_critic: false). bench/ctde_head_to_head.py trains it (1M env steps) and plays
+# it against the MADDPG run.
+# Result: docs/benchmarks.md, "MADDPG and DDPG head to head"; bench/results/ctde_head_to_head.json.
 train:
   game: mpe/simple_adversary
   game_options:

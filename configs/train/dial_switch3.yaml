@@ -1,12 +1,7 @@
-# DIAL (A13.264) on the 3-prisoner switch riddle, the paper's settings: 32 parallel episodes per
-# training step, GRU(128) x 2, DRU sigma 2, RMSProp lr 5e-4, gamma 1, epsilon 0.05, target copy
-# every 100 steps, gradient elements clipped to 10, shared parameters.
-# Env steps: one training step = 32 episode slots x T = 6 days = 192 env steps (marl/ctde/dial.py),
-# so num_env_steps 960000 = 5000 training steps; eval every 19200 = 100 steps, 1000 sampled
-# test episodes plus the exact value over all 729 schedules (eval/exact_normalized_return).
-# Measured (2-core dev machine, seeds 0/1/2, bench/results/dial_dial3.json): exact normalised test reward
-# >= 0.95 first at training step 400 / 600 / 700, above no-communication (0.711) at 300 / 500 / 600,
-# 1.0 (optimal) at 5000 for all three; 150-240 s per run. `python bench/dial_switch.py train --which dial3 --seed S`.
+# DIAL (A13.264) on the 3-prisoner switch riddle with the paper's settings. One training step is
+# 32 episode slots x 6 days = 192 env steps, so 960000 env steps are 5000 training steps; each
+# evaluation adds the exact value over all 729 schedules (eval/exact_normalized_return).
+# Result: docs/benchmarks.md, "DIAL and RIAL on the switch riddle"; bench/results/dial_dial3.json.
 train:
   game: switch_riddle?n=3
   trainer: dial

@@ -1,7 +1,7 @@
-# Double DQN (A13.144, A13.151) on CartPole-v1, hyperparameters after CleanRL's dqn.py scaled to
-# 100k env steps: a 10k replay, a gradient step every 10 env steps, hard target copies every
-# 50 gradient steps (500 env steps), epsilon decaying to 0.05 over the first 25k steps.
-# Measured (seed 0, 2-core dev machine): greedy return 107 at 50k env steps, 378 at 80k, 500 at 100k; 155 s.
+# Double DQN (A13.144, A13.151) on CartPole-v1, after CleanRL's dqn.py scaled to 100k env steps: a
+# 10k replay, a gradient step every 10 env steps, hard target copies every 50 gradient steps,
+# epsilon decaying to 0.05 over the first 25k steps. bench/dqn_cartpole.py runs a dueling 3-step
+# variant instead (docs/benchmarks.md, "DQN on CartPole"); no benchmark file for this preset.
 train:
   game: gym/CartPole-v1
   learner: dqn

@@ -1,7 +1,6 @@
-# Expected SARSA (A13.134) on CliffWalking: bootstraps from the epsilon-greedy expectation, which
-# removes SARSA's sampling noise in the target, so a large step size (alpha 0.9) is stable. It
-# settles on the path one row above the cliff edge (greedy return -15): safer than Q-learning's.
-# Measured (seed 0): greedy return -15 at every evaluation from 5k steps on; 4 s.
+# Expected SARSA (A13.134) on CliffWalking: bootstrapping from the epsilon-greedy expectation removes
+# SARSA's sampling noise in the target, so a large step size (alpha 0.9) is stable; it settles on
+# the path one row above the cliff edge (greedy return -15). No benchmark file.
 train:
   game: gym/CliffWalking-v1
   learner: expected_sarsa

@@ -1,6 +1,7 @@
-# MADDPG (A13.263) in a mixed game: MPE simple_adversary (1 adversary, 2 good agents; the good
-# agents share a reward, the adversary has its own), every agent with its own centralised critic.
-# Original recipe (MADDPGConfig defaults). Not benchmarked yet.
+# MADDPG (A13.263) in a mixed game: MPE simple_adversary (1 adversary, 2 good agents sharing a
+# reward), every agent with its own centralised critic; the original recipe (MADDPGConfig defaults).
+# bench/ctde_head_to_head.py trains it (1M env steps) and plays it against its DDPG baseline.
+# Result: docs/benchmarks.md, "MADDPG and DDPG head to head"; bench/results/ctde_head_to_head.json.
 train:
   game: mpe/simple_adversary
   game_options:

@@ -1,10 +1,8 @@
-# MADDPG (A13.263) on MPE simple_speaker_listener: the speaker sees the goal colour and only
-# speaks, the listener only moves; both receive the same reward. Original recipe (MADDPGConfig
-# defaults). Target (issue 5): >= -13 per agent (random -42.5; no communication -16.9), and the
-# DDPG baseline (ddpg_speaker_listener.yaml) lower. Measured: bench/results/ctde_mpe.json.
-# Measured (bench/ctde_mpe.py run maddpg_speaker_listener --seed S --steps 2000000, 3 seeds):
-# final policies on 500 episodes -9.99 / -9.69 / -12.76 (random -34.7 / -37.9 / -38.6): >= -13 on
-# every seed. The DDPG baseline, same runs: -16.51 / -16.45 / -16.23.
+# MADDPG (A13.263) on MPE simple_speaker_listener: the speaker sees the goal colour and only speaks,
+# the listener only moves; both receive the same reward. The original recipe (MADDPGConfig defaults);
+# its DDPG baseline is ddpg_speaker_listener.yaml.
+# Result: docs/benchmarks.md, "MADDPG and DDPG on simple_speaker_listener";
+#   bench/results/ctde_mpe_maddpg_speaker_listener_s*.json.
 train:
   game: mpe/simple_speaker_listener
   game_options:

@@ -1,13 +1,7 @@
-# MAPPO on MPE simple_spread (3 agents, 25-step episodes ending by truncation): one actor shared
-# by the agents (one-hot id appended), a centralised critic on all three observations, value
-# normalisation; lr 7e-4, 10 epochs, entropy 0.01 (MAPPOConfig defaults) with 8 envs.
-# Target (issue 5): >= -11 per agent within 2M env steps (random -28.2).
-# gamma 0.95 (the 25-step episodes' horizon; 0.99 is MAPPOConfig's default).
-# Measured, 3 seeds at 2M env steps (`marl train ... --set seed=S --set eval_every=200000 --set
-# eval_episodes=100`, recorded by bench/ippo_simple_spread.py --preset, bench/results/mappo_simple_spread.json):
-# >= -11 first at 1.4M / 1.0M / 1.8M (100-episode evaluations); final policies on 1000 fresh
-# episodes -9.45 / -9.05 / -9.59 (+- 0.13). With gamma 0.99 (bench/ctde_mpe.py, seed 0, stopped at
-# 500k): -22.1 at 50k, -20.2 at 250k, -18.1 at 500k.
+# MAPPO on MPE simple_spread (3 agents, 25-step episodes ending by truncation): one actor shared by
+# the agents (one-hot id appended), a centralised critic on all three observations, value
+# normalisation; MAPPOConfig defaults (lr 7e-4, 10 epochs, entropy 0.01) with 8 envs and gamma 0.95.
+# Result: docs/benchmarks.md, "MAPPO on simple_spread"; bench/results/mappo_simple_spread.json.
 train:
   game: mpe/simple_spread?N=3
   game_options:

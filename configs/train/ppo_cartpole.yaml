@@ -1,6 +1,6 @@
 # PPO (A13.179) on CartPole-v1 with CleanRL's ppo.py settings: 4 envs x 128 steps per rollout,
-# 4 epochs of 4 minibatches, entropy bonus 0.01, learning rate annealed to 0.
-# Measured (seed 0, 2-core dev machine): greedy return 449 at 100k env steps, 481 at 200k; 146 s.
+# 4 epochs of 4 minibatches, entropy bonus 0.01, learning rate annealed to 0. No benchmark file for
+# this preset: bench/ppo_cartpole.py runs its own 8-env configuration (docs/benchmarks.md, "PPO on CartPole").
 train:
   game: gym/CartPole-v1
   learner: ppo

@@ -1,8 +1,6 @@
-# PPO (A13.179) as the first player of OpenSpiel connect four against a fixed uniform-random
-# second player. Illegal moves are masked out of the policy (the action mask comes with every
-# observation); evaluation reports the greedy policy's win rate against uniform play.
-# Measured (seed 0, 2-core dev machine): greedy win rate against uniform 0.92 at 40k moves, 0.97-0.99
-# from 120k on; 131 s for the 400k moves.
+# PPO (A13.179) as the first player of OpenSpiel connect four against a fixed uniform-random second
+# player; illegal moves are masked out of the policy, evaluation is the greedy win rate against uniform.
+# Result: docs/benchmarks.md, "Small learner checks"; bench/results/learners_small.json.
 train:
   game: openspiel/connect_four
   learner: ppo

@@ -1,8 +1,6 @@
-# PPO (A13.179) as the SECOND player of OpenSpiel connect four against a fixed uniform-random
-# first player (same recipe as ppo_connect_four.yaml).
-# Measured (seed 0, 2-core dev machine, 100 greedy eval games each): win rate against uniform
-# 0.85 at 40k moves, 0.91 at 80k, 0.86-0.95 from then on, 0.93 at 400k; 191 s for the 400k moves.
-# (First player, ppo_connect_four.yaml, same run: 0.92 at 40k, 0.94-0.98 from 120k, 0.96 at 400k.)
+# PPO (A13.179) as the second player of OpenSpiel connect four against a fixed uniform-random first
+# player (the recipe of ppo_connect_four.yaml).
+# Result: docs/benchmarks.md, "Small learner checks"; bench/results/learners_small.json.
 train:
   game: openspiel/connect_four
   learner: ppo

@@ -1,6 +1,6 @@
 # REINFORCE with a learned baseline (A13.166, A13.170) on CartPole-v1: one update per 8 complete
-# episodes from one env (so no episode in progress is ever discarded), the common undiscounted
-# weighting of the log-probabilities, advantages standardised per update.
+# episodes from one env, the undiscounted weighting of the log-probabilities, advantages
+# standardised per update. No benchmark file.
 train:
   game: gym/CartPole-v1
   learner: reinforce

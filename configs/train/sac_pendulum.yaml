@@ -1,7 +1,7 @@
-# SAC (A13.193) on Pendulum-v1 with an auto-tuned temperature; after CleanRL's sac_continuous_action
+# SAC (A13.193) on Pendulum-v1 with an auto-tuned temperature, after CleanRL's sac_continuous_action
 # (critic learning rate 1e-3), with a 100k replay and 1000 uniform-random steps first.
-# Measured (seed 0, 2-core dev machine): greedy return -131 at 4k env steps, -120 to -123 from 6k on;
-# 540 s (each env step is a gradient step on 256x256 networks, about 40 per second on this CPU).
+# Related result (128x128 networks): docs/benchmarks.md, "SAC, TD3 and DDPG on Pendulum";
+#   bench/results/continuous_pendulum.json.
 train:
   game: gym/Pendulum-v1
   learner: sac

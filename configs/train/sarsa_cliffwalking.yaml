@@ -1,7 +1,6 @@
-# SARSA (A13.131) on CliffWalking: on-policy, so with epsilon-greedy exploration it learns the
-# safe path along the top row (greedy return -17) rather than Q-learning's cliff-edge path (-13).
-# alpha 0.3: with 0.5 the greedy policy of the noisier table can fall back into a loop late on.
-# Measured (seed 0): greedy return -15 at 5k steps, then -17 at every evaluation from 10k on; 3 s.
+# SARSA (A13.131) on CliffWalking: on-policy, so with epsilon-greedy exploration it learns the safe
+# path along the top row (greedy return -17) rather than Q-learning's cliff-edge path (-13); alpha 0.3
+# keeps the greedy policy of the noisier table out of loops. No benchmark file.
 train:
   game: gym/CliffWalking-v1
   learner: sarsa

@@ -1,6 +1,6 @@
-# Tabular Q-learning (A13.124) on CliffWalking: learns the optimal path along the cliff edge
-# (return -13, 13 steps) with epsilon-greedy exploration (epsilon 0.1, alpha 0.5).
-# Measured (seed 0, 2-core dev machine): greedy return -13 at every evaluation from 5k steps on; 3 s.
+# Tabular Q-learning (A13.124) on CliffWalking: learns the optimal path along the cliff edge (return
+# -13, 13 steps) with epsilon-greedy exploration (epsilon 0.1, alpha 0.5).
+# Result: docs/benchmarks.md, "Small learner checks"; bench/results/learners_small.json.
 train:
   game: gym/CliffWalking-v1
   learner: tabular_q

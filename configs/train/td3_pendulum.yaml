@@ -1,5 +1,7 @@
 # TD3 (A13.185) on Pendulum-v1: clipped double-Q, delayed actor updates, target smoothing; after
 # CleanRL's td3_continuous_action with a 100k replay and learning rates of 1e-3.
+# Related result (128x128 networks): docs/benchmarks.md, "SAC, TD3 and DDPG on Pendulum";
+#   bench/results/continuous_pendulum.json.
 train:
   game: gym/Pendulum-v1
   learner: td3

@@ -11,7 +11,7 @@ import argparse
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from games.io import read_json
 from games.nash_methods import METHODS as NASH_METHODS
@@ -52,14 +52,72 @@ def _positive_float(text: str) -> float:
 # --- registration -----------------------------------------------------------------------------------------
 
 
-def _game_source(parser: argparse.ArgumentParser, file_flag: str = "--payoffs", file_help: str | None = None) -> None:
-    group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--game", metavar="ID", help="a registered game id (see `marl games list`)")
-    group.add_argument(
-        file_flag,
-        metavar="FILE",
-        help=file_help or "a payoff file: .json {\"payoffs\": ...}, .npy [N, A_0, ..] or .csv (see games.normal_form)",
-    )
+def _eval_command(
+    eval_sub: Any,
+    name: str,
+    handler: Callable[[argparse.Namespace], int],
+    file_flag: str | None = "--payoffs",
+    file_help: str | None = None,
+) -> argparse.ArgumentParser:
+    """`add_command` with the texts of `_TEXT[name]`; with a `file_flag`, the game comes from --game ID or that file."""
+    help, description = _TEXT[name]
+    parser = add_command(eval_sub, name, help, description, handler)
+    if file_flag is not None:
+        group = parser.add_mutually_exclusive_group(required=True)
+        group.add_argument("--game", metavar="ID", help="a registered game id (see `marl games list`)")
+        group.add_argument(
+            file_flag,
+            metavar="FILE",
+            help=file_help or "a payoff file: .json {\"payoffs\": ...}, .npy [N, A_0, ..] or .csv (see games.normal_form)",
+        )
+    return parser
+
+
+# The help line and the description of each `marl eval` subcommand.
+_TEXT: dict[str, tuple[str, str]] = {
+    "nash": (
+        "Nash equilibria of a normal-form game",
+        "Nash equilibria of a normal-form game: LP (zero-sum), Gambit enumeration and path "
+        "following, pure equilibria, or learning dynamics. "
+        "Example: marl eval nash --game matrix/battle_of_sexes --method enumerate --json"
+    ),
+    "exploitability": (
+        "NashConv and exploitability of a policy",
+        "NashConv (sum of best-response gains) and exploitability (NashConv / players) of a "
+        "policy. For normal-form games the policy file is {\"profile\": [[p0 probabilities], [p1 ...]]}; "
+        "for OpenSpiel games it is a tabular policy file (as written by `marl eval solve`). "
+        "Example: marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json"
+    ),
+    "alpharank": (
+        "alpha-rank of a normal-form game",
+        "Alpha-rank (Omidshafiei et al. 2019): the stationary distribution of a finite-population "
+        "Moran process over pure profiles, with its attractor classes. One population per player, or one "
+        "population with --symmetric (or a payoff file holding one matrix). "
+        "Example: marl eval alpharank --game matrix/battle_of_sexes --alpha 100 --json"
+    ),
+    "correlated": (
+        "welfare-maximising (coarse) correlated equilibrium",
+        "The correlated (or coarse correlated, --coarse) equilibrium of maximum social welfare, "
+        "by linear programming. Example: marl eval correlated --game matrix/chicken --json"
+    ),
+    "elo": (
+        "Elo ratings from a results matrix",
+        "Elo ratings (Bradley-Terry on the Elo scale, mean 0) with standard deviations, from a JSON "
+        "file {\"wins\": [[...]], \"draws\": [[...]], \"names\": [...]} where wins[i][j] counts wins of i over j "
+        "(draws and names are optional). Example: marl eval elo --results results.json --json"
+    ),
+    "solve": (
+        "CFR / CFR+ / MCCFR on an OpenSpiel game",
+        "Run OpenSpiel's CFR, CFR+ or external-sampling MCCFR and write the average policy to a "
+        "file (usable with `marl eval exploitability --policy FILE`). "
+        "Example: marl eval solve --game openspiel/kuhn_poker --method cfr+ --iterations 100 --out kuhn.json"
+    ),
+    "markov": (
+        "Shapley value iteration on a zero-sum Markov game",
+        "Values and maximin policies of a two-player zero-sum Markov game by Shapley's value "
+        "iteration. Example: marl eval markov --game markov/soccer --epsilon 1e-8 --json"
+    ),
+}
 
 
 def register(sub: Any) -> None:
@@ -71,44 +129,15 @@ def register(sub: Any) -> None:
         "Game-theoretic evaluation. Example: marl eval nash --game matrix/battle_of_sexes --all",
     )
 
-    p = add_command(
-        eval_sub,
-        "nash",
-        "Nash equilibria of a normal-form game",
-        "Nash equilibria of a normal-form game: LP (zero-sum), Gambit enumeration and path "
-        "following, pure equilibria, or learning dynamics. "
-        "Example: marl eval nash --game matrix/battle_of_sexes --method enumerate --json",
-        _nash,
-    )
-    _game_source(p)
+    p = _eval_command(eval_sub, "nash", _nash)
     p.add_argument("--method", choices=NASH_METHODS, default="auto", help="solver (default auto)")
     p.add_argument("--all", action="store_true", help="list every equilibrium the method can find")
     p.add_argument("--iterations", type=positive_int, default=None, help="iterations of the learning dynamics")
 
-    p = add_command(
-        eval_sub,
-        "exploitability",
-        "NashConv and exploitability of a policy",
-        "NashConv (sum of best-response gains) and exploitability (NashConv / players) of a "
-        "policy. For normal-form games the policy file is {\"profile\": [[p0 probabilities], [p1 ...]]}; "
-        "for OpenSpiel games it is a tabular policy file (as written by `marl eval solve`). "
-        "Example: marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json",
-        _exploitability,
-    )
-    _game_source(p)
+    p = _eval_command(eval_sub, "exploitability", _exploitability)
     p.add_argument("--policy", required=True, metavar="uniform|FILE", help="'uniform' or a policy file")
 
-    p = add_command(
-        eval_sub,
-        "alpharank",
-        "alpha-rank of a normal-form game",
-        "Alpha-rank (Omidshafiei et al. 2019): the stationary distribution of a finite-population "
-        "Moran process over pure profiles, with its attractor classes. One population per player, or one "
-        "population with --symmetric (or a payoff file holding one matrix). "
-        "Example: marl eval alpharank --game matrix/battle_of_sexes --alpha 100 --json",
-        _alpharank,
-    )
-    _game_source(p)
+    p = _eval_command(eval_sub, "alpharank", _alpharank)
     p.add_argument("--alpha", type=_non_negative_float, default=100.0, help="selection intensity (default 100)")
     p.add_argument("--population-size", type=_population_size, default=50, help="population size m (default 50)")
     p.add_argument(
@@ -116,54 +145,24 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--symmetric", action="store_true", help="one population (the game must be symmetric)")
 
-    p = add_command(
-        eval_sub,
-        "correlated",
-        "welfare-maximising (coarse) correlated equilibrium",
-        "The correlated (or coarse correlated, --coarse) equilibrium of maximum social welfare, "
-        "by linear programming. Example: marl eval correlated --game matrix/chicken --json",
-        _correlated,
-    )
-    _game_source(p)
+    p = _eval_command(eval_sub, "correlated", _correlated)
     p.add_argument("--coarse", action="store_true", help="coarse correlated equilibrium (CCE) instead of CE")
 
-    p = add_command(
-        eval_sub,
-        "elo",
-        "Elo ratings from a results matrix",
-        "Elo ratings (Bradley-Terry on the Elo scale, mean 0) with standard deviations, from a JSON "
-        "file {\"wins\": [[...]], \"draws\": [[...]], \"names\": [...]} where wins[i][j] counts wins of i over j "
-        "(draws and names are optional). Example: marl eval elo --results results.json --json",
-        _elo,
-    )
+    p = _eval_command(eval_sub, "elo", _elo, file_flag=None)
     p.add_argument("--results", required=True, metavar="FILE", help="the results file (JSON)")
     p.add_argument("--prior-sd", type=_positive_float, default=1000.0, help="sd of the Gaussian prior (default 1000)")
     p.add_argument("--offset", type=float, default=0.0, help="mean rating to report (default 0; 1500 for chess)")
 
-    p = add_command(
-        eval_sub,
-        "solve",
-        "CFR / CFR+ / MCCFR on an OpenSpiel game",
-        "Run OpenSpiel's CFR, CFR+ or external-sampling MCCFR and write the average policy to a "
-        "file (usable with `marl eval exploitability --policy FILE`). "
-        "Example: marl eval solve --game openspiel/kuhn_poker --method cfr+ --iterations 100 --out kuhn.json",
-        _solve,
-    )
+    p = _eval_command(eval_sub, "solve", _solve, file_flag=None)
     p.add_argument("--game", required=True, metavar="ID", help="an OpenSpiel game id (openspiel/...)")
     p.add_argument("--method", choices=CFR_METHODS, default="cfr+", help="solver (default cfr+)")
     p.add_argument("--iterations", type=positive_int, default=100, help="iterations (default 100)")
     p.add_argument("--out", required=True, metavar="FILE", help="where to write the average policy")
     p.add_argument("--seed", type=int, default=0, help="random seed (MCCFR; default 0)")
 
-    p = add_command(
-        eval_sub,
-        "markov",
-        "Shapley value iteration on a zero-sum Markov game",
-        "Values and maximin policies of a two-player zero-sum Markov game by Shapley's value "
-        "iteration. Example: marl eval markov --game markov/soccer --epsilon 1e-8 --json",
-        _markov,
+    p = _eval_command(
+        eval_sub, "markov", _markov, file_flag="--file", file_help="a Markov game JSON file (see games.markov_model)"
     )
-    _game_source(p, "--file", "a Markov game JSON file (see games.markov_model)")
     p.add_argument("--epsilon", type=_positive_float, default=1e-8, help="value accuracy (default 1e-8)")
 
 
@@ -285,6 +284,16 @@ def _checkpoint_exploitability(game: Any, path: str) -> Any:
     return exploitability(game, run.policies)
 
 
+def _read_profile(path: str, expected: str) -> Any:
+    """The "profile" of a policy file {"profile": ...}; `expected` says what it must hold, for the error."""
+    from games.errors import PolicyError
+
+    document = read_json(path, PolicyError, "policy file")
+    if not isinstance(document, dict) or "profile" not in document:
+        raise PolicyError(f"policy file {path}: expected a JSON object {{\"profile\": ...}} with {expected}")
+    return document["profile"]
+
+
 def _exploitability(args: argparse.Namespace) -> int:
     import games
     from games.errors import PolicyError, SolverError
@@ -310,13 +319,11 @@ def _exploitability(args: argparse.Namespace) -> int:
             if args.policy == "uniform":
                 markov_profile: Any = uniform_profile(markov)
             else:
-                document = read_json(args.policy, PolicyError, "policy file")
-                if not isinstance(document, dict) or "profile" not in document:
-                    raise PolicyError(
-                        f"policy file {args.policy}: expected {{\"profile\": [...]}} with one [states x actions] "
-                        f"array per player ({markov.num_states} states, {list(markov.num_actions)} actions)"
-                    )
-                markov_profile = document["profile"]
+                markov_profile = _read_profile(
+                    args.policy,
+                    f"one [states x actions] array per player ({markov.num_states} states, "
+                    f"{list(markov.num_actions)} actions)",
+                )
             result = markov_nash_conv(markov, markov_profile)
             _print_exploitability(args, spec.id, result, list(markov.players))
             return 0
@@ -328,13 +335,10 @@ def _exploitability(args: argparse.Namespace) -> int:
     if args.policy == "uniform":
         profile: Any = [[1.0 / n] * n for n in game.num_actions]
     else:
-        document = read_json(args.policy, PolicyError, "policy file")
-        if not isinstance(document, dict) or "profile" not in document:
-            raise PolicyError(
-                f"policy file {args.policy}: expected a JSON object {{\"profile\": [[...], ...]}} with one "
-                f"probability vector per player ({game.num_players} players, {list(game.num_actions)} actions)"
-            )
-        profile = document["profile"]
+        profile = _read_profile(
+            args.policy,
+            f"one probability vector per player ({game.num_players} players, {list(game.num_actions)} actions)",
+        )
     try:
         result = nash_conv(game, profile)
     except PolicyError as error:

@@ -1,397 +1,316 @@
-"""`marl league`: run a PSRO / fictitious self-play league, resume a killed one, show its status, report it.
+"""`marl league`: run a league of any kind, resume a stopped or killed one, show its status, report it.
 
-    marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn
+    marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn --set league.generations=40
+    marl league run configs/league/connect_four_alphastar.yaml --out runs/c4 --set rounds=2
     marl league resume runs/kuhn
     marl league status runs/kuhn --json
     marl league report runs/kuhn
 
-A run prints the meta-strategy's exploitability after every generation (and shows it on a
-progress bar on stderr); the state is saved atomically after every generation, so a run that
-is killed loses at most the generation in progress and `resume` finishes it exactly as an
-uninterrupted run would have. Bad input (a config key, a directory that is not a league, a
-corrupt state file) is one line on stderr and exit code 2.
+The kind of league (`league.engine.KINDS`: psro, selfplay) is what the config declares
+(`league.engine.config_kind`) or what the directory's manifest says (`league.engine.read_manifest`);
+every kind implements `league.engine.LeagueEngine`, so the commands are the same for all. ``--set
+key.path=value`` overrides one config key before validation, as in `marl train`; ``--generations``,
+``--seed``, ``--out`` and the executor flags are shorthands for the kind's keys. A run prints a
+line per step (and shows a progress bar on stderr); the state is saved atomically after every
+step, so a killed run loses at most the step in progress and `resume` continues it. Bad input
+(a config key, a directory that is not a league, a corrupt state file) is one line on stderr and
+exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Callable
 
 from marl.cli.args import add_executor_arguments, executor_overrides, non_negative_int, positive_int
+from marl.cli.games_cmd import add_command, add_command_group
 from marl.cli.output import emit, table
 
 
+def _add_run_options(parser: Any, generations: str) -> None:
+    """The options `run` and `resume` share: the step budget, printing, the executor."""
+    parser.add_argument("--generations", type=non_negative_int, metavar="N", help=generations)
+    parser.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th step (default 1)")
+    add_executor_arguments(parser)
 
 
 def register(sub: Any) -> None:
     """Add `marl league run|resume|status|report`."""
-    league_parser = sub.add_parser(
-        "league",
-        help="run, resume and inspect PSRO / fictitious self-play leagues",
-        description="Population-based training with exact meta-game payoffs. "
+    group = add_command_group(
+        sub, "league", "run, resume and inspect PSRO and self-play leagues",
+        "Leagues of PSRO (exact or learned best responses) and of self-play RL learners. "
         "Example: marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn",
     )
-    league_sub = league_parser.add_subparsers(
-        dest="league_command", metavar="SUBCOMMAND", parser_class=type(league_parser)
+    p = add_command(
+        group, "run", "start a league from a YAML config",
+        "Start a league and run it to the end, saving its state after every step. --set KEY=VALUE "
+        "overrides one config key (its value is read as YAML); a self-play config's paths may leave out "
+        "'selfplay.'. Example: marl league run configs/league/rps_fsp.yaml --out runs/rps --set league.seed=1",
+        _run,
     )
-    league_sub.required = True
-
-    p = league_sub.add_parser(
-        "run",
-        help="start a league from a YAML config",
-        description="Start a league and run it to the end, saving its state after every generation. "
-        "Example: marl league run configs/league/rps_fsp.yaml --out runs/rps --seed 1",
-    )
-    p.add_argument("config", metavar="CONFIG", help="YAML file of overrides (see league.config)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: league.out of the config)")
-    p.add_argument("--generations", type=non_negative_int, metavar="N", help="number of generations (overrides the config)")
+    p.add_argument("config", metavar="CONFIG", help="YAML file of overrides (see league.config, league.selfplay)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config key, e.g. --set league.generations=5 (repeatable)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: the config's out)")
     p.add_argument("--seed", type=non_negative_int, metavar="S", help="random seed (overrides the config)")
-    p.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th generation (default 1)")
-    p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
-    add_executor_arguments(p)
-    p.set_defaults(handler=_run)
+    _add_run_options(p, "number of generations, or rounds of a self-play league (overrides the config)")
 
-    p = league_sub.add_parser(
-        "resume",
-        help="continue a league that was stopped or killed",
-        description="Continue the league in DIR from its last saved generation; with a fixed seed the "
-        "result is identical to an uninterrupted run. Example: marl league resume runs/kuhn --generations 40",
+    p = add_command(
+        group, "resume", "continue a league that was stopped or killed",
+        "Continue the league in DIR from its last saved step; a PSRO league with a fixed seed ends "
+        "exactly as an uninterrupted run. Example: marl league resume runs/kuhn --generations 40",
+        _resume,
     )
     p.add_argument("directory", metavar="DIR")
-    p.add_argument("--generations", type=non_negative_int, metavar="N", help="raise the total number of generations")
-    p.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th generation (default 1)")
-    p.add_argument("--json", action="store_true", help="print one JSON document at the end instead of text")
-    add_executor_arguments(p)
-    p.set_defaults(handler=_resume)
+    _add_run_options(p, "raise the total number of generations (rounds)")
 
-    p = league_sub.add_parser(
-        "status",
-        help="show where a league stands",
-        description="Generation, exploitability, populations and payoff table of the league in DIR "
-        "(reads and checks the state; writes nothing). Example: marl league status runs/kuhn --json",
+    p = add_command(
+        group, "status", "show where a league stands",
+        "Progress, latest measurements and population sizes of the league in DIR (reads and checks "
+        "the state; writes nothing). Example: marl league status runs/kuhn --json",
+        _status,
     )
     p.add_argument("directory", metavar="DIR")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.set_defaults(handler=_status)
 
-    p = league_sub.add_parser(
-        "report",
-        help="plot a league's exploitability and write a markdown page",
-        description="Write exploitability-vs-generation and exploitability-vs-time PNGs and report.md "
-        "into DIR/report (or --out). Example: marl league report runs/kuhn",
+    p = add_command(
+        group, "report", "plot a league and write a markdown page",
+        "Write the league's PNG plots and report.md into DIR/report (or --out). Example: marl league report runs/kuhn",
+        _report,
     )
     p.add_argument("directory", metavar="DIR")
     p.add_argument("--out", metavar="REPORT_DIR", help="where to write the report (default DIR/report)")
-    p.add_argument("--json", action="store_true", help="print the written files as JSON")
-    p.set_defaults(handler=_report)
 
 
-# --- printing ---------------------------------------------------------------------------------------
+# --- text per kind ------------------------------------------------------------------------------------
 
 
-def _line(entry: dict[str, Any], generations: int) -> str:
+def _psro_line(entry: dict[str, Any], total: int) -> str:
     sizes = ",".join(str(s) for s in entry["population_sizes"])
     return (
-        f"generation {entry['generation']:>{len(str(generations))}}/{generations}  "
+        f"generation {entry['generation']:>{len(str(total))}}/{total}  "
         f"exploitability {entry['exploitability']:.6e}  NashConv {entry['nash_conv']:.6e}  "
         f"members {sizes}  {entry['wall_time']:.3f} s"
     )
 
 
-def _drive(league: Any, args: argparse.Namespace) -> int:
-    """Run `league` to the end with per-generation lines and a progress bar; print the summary."""
-    from tqdm import tqdm
-
-    total = league.config.league.generations
-    quiet = args.json
-    every = getattr(args, "every", 1)
-    if not quiet and league.history and not league.finished:
-        sys.stdout.write(_line(league.history[-1], total) + "\n")
-    # disable=None: the bar is drawn on a terminal only, so logs and pipes get the lines alone.
-    bar = tqdm(total=total, initial=min(league.generation, total), file=sys.stderr, unit="gen",
-               desc="league", dynamic_ncols=True, leave=False, disable=None)
-    if league.history:
-        bar.set_postfix_str(f"exploitability={league.history[-1]['exploitability']:.3e}")
-
-    def progress(_: Any, entry: dict[str, Any]) -> None:
-        bar.update(1)
-        bar.set_postfix_str(f"exploitability={entry['exploitability']:.3e}")
-        if not quiet and (entry["generation"] % every == 0 or league.finished):
-            bar.write(_line(entry, total), file=sys.stdout)
-
-    try:
-        league.run(progress)
-    except KeyboardInterrupt:
-        bar.close()
-        where = f"; continue with `marl league resume {league.path}`" if league.path is not None else ""
-        sys.stderr.write(f"marl: league stopped at generation {league.generation}{where}\n")
-        raise
-    bar.close()
-    summary = league.summary()
-    document = {**summary, "history": [_brief(e) for e in league.history]}
-    emit(document, _summary_text(summary), args.json)
-    return 0
-
-
-def _brief(entry: dict[str, Any]) -> dict[str, Any]:
-    keys = ("generation", "wall_time", "exploitability", "nash_conv", "population_sizes")
-    return {k: entry[k] for k in keys}
-
-
-def _summary_text(summary: dict[str, Any]) -> str:
+def _psro_summary(summary: dict[str, Any]) -> list[str]:
     sizes = ", ".join(str(s) for s in summary["population_sizes"])
     reason = {"generations": "ran all generations", "target_exploitability": "reached the target exploitability",
               None: "not finished"}.get(summary["stop_reason"], summary["stop_reason"])
-    lines = [
+    return [
         f"{summary['game']}: {summary['meta_solver']} meta-solver, {summary['oracle']} oracle, seed {summary['seed']}",
         f"status: {summary['status']} ({reason}) at generation {summary['generation']}/{summary['generations']}",
         f"exploitability {summary['exploitability']:.6e} (NashConv {summary['nash_conv']:.6e}) "
         f"after {summary['wall_time']:.3f} s",
         f"members per population: {sizes}",
     ]
-    if summary["out"]:
+
+
+def _psro_brief(entry: dict[str, Any]) -> dict[str, Any]:
+    return {k: entry[k] for k in ("generation", "wall_time", "exploitability", "nash_conv", "population_sizes")}
+
+
+def _psro_rows(history: list[dict[str, Any]]) -> tuple[str, list[str], list[tuple]]:
+    rows = [(e["generation"], e["exploitability"], e["nash_conv"], ",".join(map(str, e["population_sizes"])), e["wall_time"])
+            for e in history[-10:]]
+    return "last generations", ["generation", "exploitability", "NashConv", "members", "wall time (s)"], rows
+
+
+def _by_seat(record: dict[str, Any], digits: int) -> str:
+    """The per-seat win rates of a record as ' (as player 0 a, as player 1 b)'; empty without them (team games)."""
+    seats = record.get("win_rate_vs_uniform_by_seat")
+    if not seats:
+        return ""
+    return " (" + ", ".join(f"as player {i} {rate:.{digits}f}" for i, rate in enumerate(seats)) + ")"
+
+
+def _selfplay_line(entry: dict[str, Any], total: int) -> str:
+    parts = [f"round {entry['round']:>{len(str(total))}}/{total}"]
+    for learner, record in entry["learners"].items():
+        text = f"{learner}: vs {record['opponent']}"
+        if "win_rate_vs_uniform" in record:
+            text += f", win rate vs uniform {record['win_rate_vs_uniform']:.2f}{_by_seat(record, 2)}"
+        if "snapshot" in record:
+            text += f", snapshot {record['snapshot']}"
+        parts.append(text)
+    parts.append(f"members {','.join(map(str, entry['population_sizes']))}  {entry['wall_time']:.1f} s")
+    return "  ".join(parts)
+
+
+def _selfplay_summary(summary: dict[str, Any]) -> list[str]:
+    roles = ", ".join(f"{k}: {v}" for k, v in summary["roles"].items())
+    lines = [f"{summary['game']}: self-play league of {summary['learner']} learners ({roles})",
+             f"status: {summary['status']} at round {summary['round']}/{summary['rounds']} after {summary['wall_time']:.1f} s",
+             f"members per population: {', '.join(map(str, summary['population_sizes']))}"]
+    for learner, record in summary["last"].items():
+        if "win_rate_vs_uniform" in record:
+            lines.append(f"{learner}: win rate vs uniform {record['win_rate_vs_uniform']:.3f}{_by_seat(record, 3)} "
+                         f"after {record['steps']} env steps")
+    return lines
+
+
+def _selfplay_rows(history: list[dict[str, Any]]) -> tuple[str, list[str], list[tuple]]:
+    from league.report import policy_entropy
+
+    def cell(value: float | None) -> str:
+        return "" if value is None else f"{value:.3f}"
+
+    rows = [(e["round"], learner, r["opponent"], cell(r.get("win_rate_vs_uniform")), cell(policy_entropy(r)),
+             r.get("snapshot", "")) for e in history[-5:] for learner, r in e["learners"].items()]
+    return "last rounds", ["round", "learner", "opponent", "win rate vs uniform", "policy entropy", "snapshot"], rows
+
+
+@dataclass(frozen=True)
+class _Text:
+    """How the CLI prints a league kind: a line per step, the summary, the status table, the JSON history."""
+
+    line: Callable[[dict[str, Any], int], str]
+    summary: Callable[[dict[str, Any]], list[str]]
+    rows: Callable[[list[dict[str, Any]]], tuple[str, list[str], list[tuple]]]
+    brief: Callable[[dict[str, Any]], dict[str, Any]]
+    postfix: Callable[[dict[str, Any]], str]  # the progress bar's text after a step
+
+
+_TEXT = {
+    "psro": _Text(_psro_line, _psro_summary, _psro_rows, _psro_brief, lambda e: f"exploitability={e['exploitability']:.3e}"),
+    "selfplay": _Text(_selfplay_line, _selfplay_summary, _selfplay_rows, dict, lambda e: ""),
+}
+
+
+def _summary_text(league: Any, summary: dict[str, Any]) -> str:
+    lines = _TEXT[league.kind].summary(summary)
+    if summary.get("out"):
         lines.append(f"league directory: {summary['out']}")
     return "\n".join(lines)
 
 
-# --- handlers ------------------------------------------------------------------------------------------
+def _progress(league: Any) -> tuple[str, int, int]:
+    """(what a step is called, steps done, the budget) of `league`, from its summary."""
+    from league.engine import kind_info
+
+    step = kind_info(league.kind).step
+    summary = league.summary()
+    return step, int(summary[step]), int(summary[f"{step}s"])
+
+
+# --- driving -------------------------------------------------------------------------------------------
+
+
+def _drive(league: Any, args: argparse.Namespace) -> int:
+    """Run `league` to the end with a line per step and a progress bar; print the summary."""
+    from tqdm import tqdm
+
+    text = _TEXT[league.kind]
+    step, done, total = _progress(league)
+    every = args.every
+    if not args.json and league.history and not league.finished:
+        sys.stdout.write(text.line(league.history[-1], total) + "\n")
+    # disable=None: the bar is drawn on a terminal only, so logs and pipes get the lines alone.
+    bar = tqdm(total=total, initial=min(done, total), file=sys.stderr, unit=step, desc="league",
+               dynamic_ncols=True, leave=False, disable=None)
+    if league.history:
+        bar.set_postfix_str(text.postfix(league.history[-1]))
+
+    def progress(_: Any, entry: dict[str, Any]) -> None:
+        bar.update(entry.get("generations_in_step", 1))
+        bar.set_postfix_str(text.postfix(entry))
+        if not args.json and (entry[step] % every == 0 or league.finished):
+            bar.write(text.line(entry, total), file=sys.stdout)
+
+    try:
+        league.run(progress)
+    except KeyboardInterrupt:
+        bar.close()
+        summary = league.summary()
+        where = f"; continue with `marl league resume {summary['out']}`" if summary.get("out") else ""
+        sys.stderr.write(f"marl: league stopped at {step} {summary[step]}{where}\n")
+        raise
+    bar.close()
+    summary = league.summary()
+    emit({**summary, "history": [text.brief(e) for e in league.history]}, _summary_text(league, summary), args.json)
+    return 0
+
+
+def _refuse_executor(kind: str, info: Any, flags: dict[str, Any]) -> None:
+    """A kind without an executor section trains in this process: flags asking for more than local are refused."""
+    from league.errors import LeagueError
+
+    if info.executor is None and flags and flags != {"executor.kind": "local"}:
+        raise LeagueError(f"--executor/--ray-address/--num-workers: a {kind} league trains its learners "
+                          "in this process; only PSRO leagues run their jobs on an executor")
 
 
 def _run(args: argparse.Namespace) -> int:
-    from league.config import config_from_dict, with_overrides
-    from league.errors import LeagueConfigError, LeagueError
-    from league.loop import League
-    from league.selfplay import is_selfplay_config
-    from marl.schema import load_yaml
-    from marl.errors import ConfigError
+    from league.engine import config_from_data, config_kind, engine_class, kind_info
+    from league.errors import LeagueError
+    from marl.schema import apply_overrides, load_yaml, parse_overrides
 
-    try:
-        data = load_yaml(args.config)
-    except ConfigError as error:
-        raise LeagueConfigError(str(error)) from None
-    if is_selfplay_config(data):
-        from marl.cli import selfplay_cmd
-
-        return selfplay_cmd.run(args, data)
-    config = config_from_dict(data)
-    overrides: dict[str, Any] = {}
-    if args.generations is not None:
-        overrides["league.generations"] = args.generations
-    if args.seed is not None:
-        overrides["league.seed"] = args.seed
-    if args.out is not None:
-        overrides["league.out"] = args.out
-    overrides.update(executor_overrides(args))
-    if overrides:
-        config = with_overrides(config, overrides)
-    if config.league.out is None:
-        raise LeagueError(f"{args.config}: no output directory; give --out DIR or set league.out")
-    from marl.executors import make_executor
-
-    league = League.create(config, config.league.out, make_executor(config.executor))
-    return _drive(league, args)
+    data = load_yaml(args.config)
+    kind = config_kind(data, args.config)
+    info = kind_info(kind)
+    pairs = parse_overrides(args.overrides, root=info.root if info.single_root else "")
+    shorthands = {info.budget: args.generations, f"{info.root}.seed": args.seed, f"{info.root}.out": args.out}
+    pairs += [(path, value) for path, value in shorthands.items() if value is not None]
+    flags = executor_overrides(args)
+    _refuse_executor(kind, info, flags)
+    if info.executor is not None:
+        pairs += [(f"{info.executor}.{key.split('.', 1)[1]}", value) for key, value in flags.items()]
+    data = apply_overrides(data, pairs)
+    config = config_from_data(kind, data)
+    out = (data.get(info.root) or {}).get("out")
+    if out is None:
+        raise LeagueError(f"{args.config}: no output directory; give --out DIR or set {info.root}.out")
+    return _drive(engine_class(kind).create(config, out), args)
 
 
 def _resume(args: argparse.Namespace) -> int:
-    from marl.cli import selfplay_cmd
+    from functools import reduce
 
-    if selfplay_cmd.is_selfplay_directory(args.directory):
-        return selfplay_cmd.resume(args)
-    from league.config import with_overrides
-    from league.loop import League, load
+    from league.engine import engine_class, kind_info, read_manifest
+    from marl.config import ExecutorConfig
     from marl.executors import make_executor
+    from marl.schema import from_dict, to_dict
 
-    stored = load(args.directory).config  # checks the directory before anything starts
-    executor_config = with_overrides(stored, executor_overrides(args)).executor
-    league = League.resume(args.directory, make_executor(executor_config), generations=args.generations)
+    kind = read_manifest(args.directory)["kind"]
+    info, engine = kind_info(kind), engine_class(kind)
+    flags = executor_overrides(args)
+    _refuse_executor(kind, info, flags)
+    executor = None
+    if flags and info.executor is not None:
+        # The flags override the league's own executor section.
+        stored = engine.load(args.directory)  # checks the directory before anything starts; writes nothing
+        section = to_dict(reduce(getattr, info.executor.split("."), stored.config))
+        section.update({key.split(".", 1)[1]: value for key, value in flags.items()})
+        executor = make_executor(from_dict(ExecutorConfig, section, info.executor))
+    league = engine.load(args.directory, executor=executor, generations=args.generations)
     if not args.json:
-        if league.finished:
-            sys.stdout.write(f"{args.directory}: the league is already finished\n")
-        else:
-            sys.stdout.write(
-                f"resuming {args.directory} after generation {league.generation}/{league.config.league.generations}\n"
-            )
+        step, done, total = _progress(league)
+        sys.stdout.write(f"{args.directory}: the league is already finished\n" if league.finished
+                         else f"resuming {args.directory} after {step} {done}/{total}\n")
     return _drive(league, args)
 
 
 def _status(args: argparse.Namespace) -> int:
-    from marl.cli import selfplay_cmd
+    from league.engine import open_league
 
-    if selfplay_cmd.is_selfplay_directory(args.directory):
-        return selfplay_cmd.status(args)
-    from league.loop import load
-
-    league = load(args.directory)
+    league = open_league(args.directory)
     summary = league.summary()
-    document = {**summary, "history_length": len(league.history), "history": [_brief(e) for e in league.history]}
-    rows = [
-        (e["generation"], e["exploitability"], e["nash_conv"], ",".join(map(str, e["population_sizes"])), e["wall_time"])
-        for e in league.history[-10:]
-    ]
-    text = _summary_text(summary) + "\n\nlast generations:\n" + table(
-        ["generation", "exploitability", "NashConv", "members", "wall time (s)"], rows
-    )
-    emit(document, text, args.json)
+    text = _TEXT[league.kind]
+    title, headers, rows = text.rows(league.history)
+    document = {**summary, "history_length": len(league.history), "history": [text.brief(e) for e in league.history]}
+    emit(document, _summary_text(league, summary) + f"\n\n{title}:\n" + table(headers, rows), args.json)
     return 0
 
 
 def _report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from marl.cli import selfplay_cmd
+    from league.engine import open_league
 
-    if selfplay_cmd.is_selfplay_directory(args.directory):
-        return selfplay_cmd.report(args)
-
-    from league.loop import load
-
-    league = load(args.directory)
-    out = Path(args.out) if args.out else Path(args.directory) / "report"
-    written = write_report(league, out)
+    league = open_league(args.directory)
+    written = league.report(Path(args.out) if args.out else Path(args.directory) / "report")
     emit({"directory": str(args.directory), "files": [str(p) for p in written]},
          "\n".join(f"wrote {p}" for p in written), args.json)
     return 0
-
-
-def write_report(league: Any, out: Any) -> list[Any]:
-    """Write the report's PNGs (exploitability, payoff heatmap, meta-strategy) and report.md; returns the paths."""
-    from pathlib import Path
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from games.io import atomic_write_bytes, atomic_write_text
-
-    out = Path(out)
-    history = league.history
-    generations = np.array([e["generation"] for e in history], dtype=float)
-    times = np.array([e["wall_time"] for e in history], dtype=float)
-    exploitability = np.array([e["exploitability"] for e in history], dtype=float)
-    # Exact equilibria come out at +-1e-17; a log axis needs a floor, which the caption states.
-    floor = 1e-12
-    shown = np.maximum(exploitability, floor)
-    summary = league.summary()
-    title = f"{summary['game']} - {summary['meta_solver']} meta-solver, {summary['oracle']} oracle"
-    written = []
-    for name, x, label in (
-        ("exploitability_generation.png", generations, "generation"),
-        ("exploitability_time.png", times, "wall time (s)"),
-    ):
-        figure, axis = plt.subplots(figsize=(6.4, 4.0))
-        axis.plot(x, shown, marker="." if len(x) < 200 else None, linewidth=1.2)
-        axis.set_yscale("log")
-        axis.set_xlabel(label)
-        axis.set_ylabel(f"exploitability (NashConv / N), floor {floor:g}")
-        axis.set_title(title, fontsize=9)
-        axis.grid(True, which="both", alpha=0.3)
-        written.append(_save(figure, plt, out / name, atomic_write_bytes))
-
-    # Payoff heatmap: seat 0's mean return for every pair of members (two-seat leagues).
-    means = np.asarray(league.payoffs.mean, dtype=float)
-    has_heatmap = means.ndim == 3 and means.shape[0] == 2
-    if has_heatmap:
-        figure, axis = plt.subplots(figsize=(6.4, 5.2))
-        limit = float(np.nanmax(np.abs(means[0]))) or 1.0  # centre the colour scale on 0
-        image = axis.imshow(means[0], cmap="RdBu", vmin=-limit, vmax=limit, aspect="auto", interpolation="nearest")
-        figure.colorbar(image, ax=axis, label="mean return of seat 0")
-        axis.set_xlabel("seat-1 member (join order)")
-        axis.set_ylabel("seat-0 member (join order)")
-        axis.set_title(f"payoff table: {title}", fontsize=9)
-        written.append(_save(figure, plt, out / "payoff_heatmap.png", atomic_write_bytes))
-
-    # Elo of every member (from the payoff table's expected scores), in join order per population.
-    from league.elo import member_elo
-
-    elo = member_elo(league.payoffs, league.populations, league.seat_population)
-    if elo is not None:
-        figure, axis = plt.subplots(figsize=(6.4, 3.6))
-        population_of = [int(name.split("-")[0][1:]) for name in elo["names"]]
-        colours = [f"C{p}" for p in population_of]
-        axis.bar(range(len(elo["names"])), elo["ratings"], color=colours)
-        axis.set_xticks(range(len(elo["names"])), elo["names"], rotation=90, fontsize=6)
-        axis.set_ylabel("Elo (mean 0)")
-        axis.set_title(f"member Elo from the payoff table: {title}", fontsize=9)
-        axis.grid(True, axis="y", alpha=0.3)
-        written.append(_save(figure, plt, out / "elo.png", atomic_write_bytes))
-
-    # Meta-strategy weights of every member over the generations, one panel per population.
-    panels = len(league.populations)
-    figure, axes = plt.subplots(panels, 1, figsize=(6.4, 2.6 * panels), squeeze=False)
-    for index, axis in enumerate(axes[:, 0]):
-        size = len(league.populations[index])
-        weights = np.zeros((len(history), size))
-        for row, entry in enumerate(history):
-            strategy = entry["meta_strategy"][index]
-            weights[row, : len(strategy)] = strategy
-        axis.stackplot(generations, weights.T, linewidth=0.3)
-        axis.set_xlim(generations[0], generations[-1] if len(generations) > 1 else generations[0] + 1)
-        axis.set_ylim(0, 1)
-        axis.set_ylabel(f"population {index}\nweight")
-    axes[-1, 0].set_xlabel("generation (bands: members in join order)")
-    axes[0, 0].set_title(f"meta-strategy: {title}", fontsize=9)
-    written.append(_save(figure, plt, out / "meta_strategy.png", atomic_write_bytes))
-
-    step = max(1, len(history) // 25)
-    rows = [history[i] for i in range(0, len(history), step)]
-    if rows and rows[-1] is not history[-1]:
-        rows.append(history[-1])
-    lines = [
-        f"# League report: {summary['game']}",
-        "",
-        f"- meta-solver: `{summary['meta_solver']}`, oracle: `{summary['oracle']}`, seed {summary['seed']}",
-        f"- status: {summary['status']} ({summary['stop_reason']}), generation {summary['generation']}"
-        f"/{summary['generations']}",
-        f"- final exploitability: {summary['exploitability']:.6e} (NashConv {summary['nash_conv']:.6e}) "
-        f"after {summary['wall_time']:.3f} s",
-        f"- members per population: {', '.join(map(str, summary['population_sizes']))}",
-        f"- payoff table: {summary['payoffs']['exact']} exact entries, {summary['payoffs']['sampled']} sampled",
-        "",
-        "Exploitability is exact (the meta-strategy mixed by reach probability, best responses by "
-        f"OpenSpiel's C++ or the payoff tensor); values below {floor:g} are drawn at {floor:g}.",
-        "",
-        "![exploitability vs generation](exploitability_generation.png)",
-        "",
-        "![exploitability vs wall time](exploitability_time.png)",
-        "",
-        *(["![payoff table](payoff_heatmap.png)", ""] if has_heatmap else []),
-        "![meta-strategy weights](meta_strategy.png)",
-        "",
-        *(["![member Elo](elo.png)", "",
-           "Elo: a Bradley-Terry fit (Elo scale, mean 0) to each pair's expected score, the mean return "
-           "mapped from [-M, M] to [0, 1] with M the largest |mean return| in the table (`league.elo`).", ""]
-          if elo is not None else []),
-        "| generation | exploitability | NashConv | members | wall time (s) |",
-        "|---:|---:|---:|---|---:|",
-    ]
-    for e in rows:
-        lines.append(
-            f"| {e['generation']} | {e['exploitability']:.4e} | {e['nash_conv']:.4e} | "
-            f"{', '.join(map(str, e['population_sizes']))} | {e['wall_time']:.3f} |"
-        )
-    if elo is not None:
-        order = np.argsort(elo["ratings"])[::-1]
-        lines += ["", "| member | Elo |", "|---|---:|"]
-        lines += [f"| {elo['names'][i]} | {elo['ratings'][i]:.0f} |" for i in order]
-    lines += ["", "Final meta-strategy (weight per member):", ""]
-    for index, (members, weights) in enumerate(zip(summary["members"], summary["meta_strategy"])):
-        support = [f"{m} {w:.4f}" for m, w in zip(members, weights) if w > 1e-9]
-        lines.append(f"- population {index}: " + ", ".join(support))
-    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
-    written.append(out / "report.md")
-    return written
-
-
-def _save(figure: Any, plt: Any, path: Any, write: Any) -> Any:
-    """Render `figure` to PNG bytes, write them atomically to `path`, close the figure."""
-    import io
-
-    buffer = io.BytesIO()
-    figure.tight_layout()
-    figure.savefig(buffer, format="png", dpi=110)
-    plt.close(figure)
-    write(path, buffer.getvalue())
-    return path

@@ -45,9 +45,8 @@ hidden state per batch row and restarts a row on day 0).
 from __future__ import annotations
 
 import copy
-import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -59,6 +58,7 @@ from games.switch_riddle import oracle_value
 from marl.core import GameHandle, TrainStep
 from marl.ctde.switch_batch import BatchedSwitchRiddle
 from marl.errors import CheckpointError, ConfigError
+from marl.schema import validate
 
 __all__ = ["DIAL", "DIALConfig", "DIALPolicy", "RIAL", "RIALConfig", "CommQNetwork", "dru"]
 
@@ -73,44 +73,31 @@ _EXACT_EVAL_LIMIT = 1 << 12  # enumerate every schedule when there are at most t
 class DIALConfig:
     """Hyperparameters of DIAL (defaults: the paper's switch-riddle settings)."""
 
-    hidden_size: int = 128  # GRU width (and embedding width)
-    num_layers: int = 2  # stacked GRU layers
-    batch_size: int = 32  # parallel episodes per training step
-    learning_rate: float = 5e-4  # RMSProp step size
-    rmsprop_alpha: float = 0.95  # RMSProp's squared-gradient averaging
-    rmsprop_momentum: float = 0.0
-    gamma: float = 1.0
-    epsilon: float = 0.05  # epsilon-greedy on the environment action (and, for RIAL, the message)
-    target_update_interval: int = 100  # training steps between target-network copies
-    grad_clip: float = 10.0  # clip every gradient element to [-grad_clip, grad_clip]
-    sigma: float = 2.0  # DRU noise standard deviation (DIAL only)
+    section: ClassVar[str] = "dial"  # the key path that errors name
+
+    hidden_size: int = field(default=128, metadata={"min": 1})  # GRU width (and embedding width)
+    num_layers: int = field(default=2, metadata={"min": 1})  # stacked GRU layers
+    batch_size: int = field(default=32, metadata={"min": 1})  # parallel episodes per training step
+    learning_rate: float = field(default=5e-4, metadata={"min": 0.0, "exclusive_min": True})  # RMSProp step size
+    rmsprop_alpha: float = field(default=0.95, metadata={"min": 0.0, "max": 1.0})  # RMSProp's squared-gradient averaging
+    rmsprop_momentum: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
+    gamma: float = field(default=1.0, metadata={"min": 0.0, "max": 1.0})
+    epsilon: float = field(default=0.05, metadata={"min": 0.0, "max": 1.0})  # ε-greedy on the env action (RIAL: and the bit)
+    target_update_interval: int = field(default=100, metadata={"min": 1})  # training steps between target-network copies
+    grad_clip: float = field(default=10.0, metadata={"min": 0.0, "exclusive_min": True})  # clip each gradient element to ±this
+    sigma: float = field(default=2.0, metadata={"min": 0.0})  # DRU noise standard deviation (DIAL only)
     parameter_sharing: bool = True  # one network for all prisoners (agent id as input) or one each
 
     def __post_init__(self) -> None:
-        """Reject values DIAL cannot use, naming the field."""
-        for name in ("hidden_size", "num_layers", "batch_size", "target_update_interval"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ConfigError(f"{name} must be a positive int, got {value!r}")
-        for name in ("learning_rate", "grad_clip"):
-            if not _real(getattr(self, name)) or not getattr(self, name) > 0:
-                raise ConfigError(f"{name} must be a positive number, got {getattr(self, name)!r}")
-        for name in ("gamma", "epsilon", "rmsprop_alpha", "rmsprop_momentum"):
-            if not _real(getattr(self, name)) or not 0.0 <= getattr(self, name) <= 1.0:
-                raise ConfigError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
-        if not _real(self.sigma) or self.sigma < 0:
-            raise ConfigError(f"sigma must be a non-negative number, got {self.sigma!r}")
-        if not isinstance(self.parameter_sharing, bool):
-            raise ConfigError(f"parameter_sharing must be a bool, got {self.parameter_sharing!r}")
+        """Check every field against its annotation and metadata; errors name ``dial.field`` (``rial.field``)."""
+        validate(self, self.section)
 
 
 @dataclass
 class RIALConfig(DIALConfig):
     """Hyperparameters of RIAL: DIAL's, the message being a Q-learned action (``sigma`` unused)."""
 
-
-def _real(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+    section: ClassVar[str] = "rial"
 
 
 # Fields that fix what a state dict holds.

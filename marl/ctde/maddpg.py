@@ -20,7 +20,7 @@ x = (o_1..o_N) and every agent's action, each with a target copy. A13.263's step
    other agent's action as replayed (constants).
 6. Soft update of every target network with τ once every agent has taken its steps.
 
-Defaults are the original recipe (ANCHORS.md): Adam lr 1e-2, γ 0.95, batch 1024, τ 0.01, 2×64
+Defaults are the original recipe (Lowe et al. 2017, paper and code): Adam lr 1e-2, γ 0.95, batch 1024, τ 0.01, 2×64
 ReLU MLPs, buffer 1e6, learning from 25,600 stored rows on, one gradient step per agent every
 100 env steps, gradient norm clipped at 0.5, policy regulariser 1e-3. The exploring policy acts
 from the first step (no uniform-random warm-up), as in the original code. One departure: the
@@ -39,7 +39,7 @@ Env steps are joint rows: one step of one env copy, the unit the Trainer counts 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -48,16 +48,20 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from torch import nn
 
-from marl.buffers import ENV_INDEX, EPISODE_ID, EPISODE_STEP, concat_transitions, index_transitions
+from marl.buffers import (
+    ENV_INDEX, EPISODE_ID, EPISODE_STEP, concat_transitions, index_transitions, transitions_from_state, transitions_state,
+)
 from marl.core import AgentID, GameHandle, Policy, Transitions
+from marl.ctde.spaces import shared_spaces
 from marl.errors import CheckpointError, ConfigError
 from marl.independent import AgentIdPolicy
-from marl.learners.ddpg import (
-    ActionScaling, FrozenMLP, ReplaySchedule, adam, build_mlp, check_off_policy_config, frozen_copy,
-    learner_state, load_learner_state, mean_metrics, polyak_update, require_float, seeded_generators,
+from marl.learners.off_policy import (
+    AT_LEAST_ONE, LEFT_OPEN_UNIT, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, ActionScaling, FrozenMLP, OffPolicyConfig,
+    ReplaySchedule, adam, build_mlp, frozen_copy, learner_state, load_learner_state, mean_metrics, polyak_update,
+    seeded_generators,
 )
-from marl.buffers import transitions_from_state, transitions_state
 from marl.networks import encode_obs, obs_size
+from marl.schema import validate
 
 __all__ = ["JointRows", "MADDPG", "MADDPGConfig", "MADDPGPolicy", "align_agents", "gumbel_softmax_straight_through"]
 
@@ -149,38 +153,29 @@ def gumbel_softmax_straight_through(logits: torch.Tensor, temperature: float, ge
 
 
 @dataclass
-class MADDPGConfig:
-    """Hyperparameters of MADDPG (A13.263); the defaults are the original recipe (ANCHORS.md)."""
+class MADDPGConfig(OffPolicyConfig):
+    """Hyperparameters of MADDPG (A13.263); the defaults are the original recipe (Lowe et al. 2017, paper and code)."""
 
-    buffer_size: int = 1_000_000  # joint rows
-    batch_size: int = 1024
-    learning_starts: int = 25_600  # joint rows stored before the first gradient step
-    train_frequency: int = 100  # env steps per training round
-    gradient_steps: int = 1  # gradient steps per agent per round
-    gamma: float = 0.95
-    tau: float = 0.01
-    actor_learning_rate: float = 1e-2
-    critic_learning_rate: float = 1e-2
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    max_grad_norm: float | None = 0.5  # None: no clipping
-    policy_regularizer: float = 1e-3  # λ · mean(actor output²) in the actor loss
-    gumbel_temperature: float = 1.0  # τ of the actor step's straight-through Gumbel-softmax
-    exploration_noise: float = 0.1  # Box actions: Gaussian σ as a fraction of the half-range
+    # The off-policy fields (`marl.learners.off_policy.OffPolicyConfig`) with the recipe's values.
+    batch_size: int = field(default=1024, metadata=AT_LEAST_ONE)  # joint rows per gradient step
+    learning_starts: int = field(default=25_600, metadata=NON_NEGATIVE)  # joint rows stored before the first gradient step
+    train_frequency: int = field(default=100, metadata=AT_LEAST_ONE)  # env steps per training round
+    gamma: float = field(default=0.95, metadata=UNIT_INTERVAL)
+    tau: float = field(default=0.01, metadata=LEFT_OPEN_UNIT)
+    actor_learning_rate: float = field(default=1e-2, metadata=POSITIVE)
+    critic_learning_rate: float = field(default=1e-2, metadata=POSITIVE)
+    hidden_sizes: tuple[int, ...] = field(default=(64, 64), metadata=AT_LEAST_ONE)
+    # MADDPG's own.
+    max_grad_norm: float | None = field(default=0.5, metadata=POSITIVE)  # None: no clipping
+    policy_regularizer: float = field(default=1e-3, metadata=NON_NEGATIVE)  # λ · mean(actor output²) in the actor loss
+    gumbel_temperature: float = field(default=1.0, metadata=POSITIVE)  # τ of the actor step's straight-through Gumbel-softmax
+    exploration_noise: float = field(default=0.1, metadata=NON_NEGATIVE)  # Box actions: Gaussian σ, a fraction of the half-range
     centralized_critic: bool = True  # False: Q_i(o_i, a_i), the DDPG baseline
     shared_parameters: bool = False  # one actor and one critic for all agents, agent id appended
 
     def __post_init__(self) -> None:
-        """Reject values MADDPG cannot use, naming the field."""
-        s = "maddpg"
-        check_off_policy_config(self, s)
-        if self.max_grad_norm is not None:
-            self.max_grad_norm = require_float(s, "max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
-        self.policy_regularizer = require_float(s, "policy_regularizer", self.policy_regularizer, 0.0)
-        self.gumbel_temperature = require_float(s, "gumbel_temperature", self.gumbel_temperature, 0.0, low_open=True)
-        self.exploration_noise = require_float(s, "exploration_noise", self.exploration_noise, 0.0)
-        for name in ("centralized_critic", "shared_parameters"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{s}.{name} must be true or false, got {getattr(self, name)!r}")
+        """Check every field against its bounds (errors name ``maddpg.<field>``)."""
+        validate(self, "maddpg")
 
 
 # --- the policy snapshot -----------------------------------------------------------------------------
@@ -269,13 +264,7 @@ class MADDPG:
         self.act_offsets = np.concatenate([[0], np.cumsum(self.act_dims)]).astype(int)
         shared = config.shared_parameters
         if shared:
-            first = self.agents[0]
-            for agent in self.agents[1:]:
-                if self.obs_spaces[agent] != self.obs_spaces[first] or self.action_spaces[agent] != self.action_spaces[first]:
-                    raise ConfigError(
-                        f"train.trainer_config.shared_parameters: {agent} and {first} have different observation "
-                        "or action spaces; shared parameters need identical ones"
-                    )
+            shared_spaces(game, "maddpg", "one actor and one critic", key="train.trainer_config.shared_parameters")
         self.id_size = n if shared else 0
         init, self.generator, replay_rng = seeded_generators(seed)
         # One actor / critic per agent, or one object shared by every agent.

@@ -14,18 +14,20 @@ One iteration, PPO's steps (A13.179) with the centralised critic:
 2-4. V_old(s, id_i) and V_old(s', id_i); GAE (A13.172, `marl.buffers.gae`) along each (env copy,
    agent) stream — terminated rows bootstrap from nothing, truncated ones (MPE's time limit) from
    V(s'); critic targets y = Â + V_old.
-5-6. ``num_epochs`` passes over all agents' rows in minibatches of ``minibatch_size``: the clipped
-   surrogate (A13.177) with standardised advantages and an entropy bonus, the clipped value loss
-   (A13.178) on normalised targets, one Adam step on their sum with the gradient norm clipped.
+5-6. ``num_epochs`` passes over all agents' rows in minibatches of ``minibatch_size``
+   (`marl.learners.ppo.ppo_epochs`, PPO's own step 6): the clipped value loss (A13.178) on
+   normalised targets, the clipped surrogate (A13.177) with standardised advantages and an
+   entropy bonus, one Adam step on their sum with the gradient norm clipped.
 
-The losses, GAE and value normaliser are `marl.learners.ppo`'s and `marl.buffers`'s, unchanged.
+The config is PPO's iteration fields (`marl.learners.ppo.PPOUpdateConfig`) with MAPPO's
+defaults; the losses are the actor-critic kit's (`marl.learners.actor_critic`), GAE is
+`marl.buffers.gae`.
 """
 
 from __future__ import annotations
 
 import copy
-import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -40,62 +42,30 @@ from marl.ctde.spaces import shared_spaces
 from marl.ctde.maddpg import JointRows
 from marl.errors import CheckpointError, ConfigError
 from marl.independent import AgentIdPolicy, append_agent_ids
-from marl.learners.ppo import (
-    ACTIVATIONS, ActorCriticPolicy, DiagonalGaussian, check_bool, check_int, check_number,
-    clipped_surrogate_loss, clipped_value_loss, explained_variance, normalize_advantages,
+from marl.learners.actor_critic import (
+    ACTIVATIONS, ActorCriticPolicy, action_distribution, action_tensor, clipped_gradient_step,
+    explained_variance,
 )
-from marl.networks import MaskedCategorical, encode_obs, mlp, obs_size
+from marl.learners.ppo import PPOUpdateConfig, ppo_epochs
+from marl.networks import encode_obs, mlp, obs_size
 
 __all__ = ["MAPPO", "MAPPOConfig"]
 
 
 @dataclass
-class MAPPOConfig:
-    """Hyperparameters of MAPPO (PPO, A13.179, with a centralised critic); every field has a default."""
+class MAPPOConfig(PPOUpdateConfig):
+    """Hyperparameters of MAPPO (PPO, A13.179, with a centralised critic); PPO's fields with MAPPO's defaults."""
 
-    rollout_steps: int = 1600  # env steps (joint rows) per iteration; each holds one row per agent
-    num_epochs: int = 10
-    minibatch_size: int = 1600  # agent rows per minibatch
-    learning_rate: float = 7e-4
-    adam_eps: float = 1e-5
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_coef: float = 0.2
-    clip_value_loss: bool = True
-    value_clip_coef: float = 0.2
-    value_coef: float = 1.0
+    section = "mappo"
+
+    rollout_steps: int = field(default=1600, metadata={"min": 1})  # env steps (joint rows); each holds one row per agent
+    minibatch_size: int = field(default=1600, metadata={"min": 1})  # agent rows per minibatch
+    learning_rate: float = field(default=7e-4, metadata={"min": 0.0, "exclusive_min": True})
+    value_coef: float = field(default=1.0, metadata={"min": 0.0})
     entropy_coef: float = 0.01
-    max_grad_norm: float | None = 10.0
-    normalize_advantages: bool = True
+    max_grad_norm: float | None = field(default=10.0, metadata={"min": 0.0, "exclusive_min": True})
     normalize_values: bool = True
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    initial_log_std: float = 0.0  # Box actions
-
-    def __post_init__(self) -> None:
-        """Reject values MAPPO cannot use, naming the field."""
-        s = "mappo"
-        for name in ("rollout_steps", "num_epochs", "minibatch_size"):
-            check_int(s, name, getattr(self, name), 1)
-        for name in ("learning_rate", "adam_eps", "clip_coef", "value_clip_coef"):
-            check_number(s, name, getattr(self, name), low=0.0, low_open=True)
-        for name in ("gamma", "gae_lambda"):
-            check_number(s, name, getattr(self, name), low=0.0, high=1.0)
-        check_number(s, "value_coef", self.value_coef, low=0.0)
-        check_number(s, "entropy_coef", self.entropy_coef)
-        check_number(s, "initial_log_std", self.initial_log_std)
-        if self.max_grad_norm is not None:
-            check_number(s, "max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
-        for name in ("clip_value_loss", "normalize_advantages", "normalize_values"):
-            check_bool(s, name, getattr(self, name))
-        hidden = self.hidden_sizes
-        if isinstance(hidden, (str, bytes)) or not isinstance(hidden, (tuple, list)) or not hidden or any(
-            isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1 for h in hidden
-        ):
-            raise ConfigError(f"{s}.hidden_sizes must be a non-empty list of positive ints, got {hidden!r}")
-        self.hidden_sizes = tuple(int(h) for h in hidden)
-        if self.activation not in ACTIVATIONS:
-            raise ConfigError(f"{s}.activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
+    hidden_sizes: tuple[int, ...] = field(default=(64, 64), metadata={"min": 1, "min_length": 1})
 
 
 class MAPPO:
@@ -219,16 +189,6 @@ class MAPPO:
             raw = self.critic(self.critic_input(state, agent_index)).squeeze(-1).double().numpy()
         return raw if self.value_normalizer is None else self.value_normalizer.denormalize(raw)
 
-    def _distribution(self, obs: torch.Tensor, mask: torch.Tensor | None) -> MaskedCategorical | DiagonalGaussian:
-        out = self.actor(obs)
-        return MaskedCategorical(out, mask) if self.discrete else DiagonalGaussian(out, self.log_std)
-
-    def _actions(self, actions: np.ndarray) -> torch.Tensor:
-        actions = np.asarray(actions)
-        if self.discrete:
-            return torch.from_numpy(actions.astype(np.int64) - int(self.action_space.start))
-        return torch.from_numpy(np.ascontiguousarray(actions.reshape(len(actions), -1), dtype=np.float32))
-
     def _learn(self) -> dict[str, float]:
         config = self.config
         n = len(self.agents)
@@ -245,7 +205,7 @@ class MAPPO:
                            episodes=np.asarray(t.info[EPISODE_ID]))
             actor_in.append(append_agent_ids(encode_obs(t.obs, self.observation_space), np.full(len(t), i), n))
             critic_in.append(self.critic_input(state, i))
-            actions.append(self._actions(t.actions))
+            actions.append(action_tensor(t.actions, self.action_space))
             masks.append(t.legal_mask)
             advantages.append(adv)
             returns.append(ret)
@@ -268,39 +228,20 @@ class MAPPO:
         old_raw = torch.from_numpy(old_raw_np.astype(np.float32))
         adv_t = torch.from_numpy(advantages_np.astype(np.float32))
         with torch.no_grad():
-            old_log_probs = self._distribution(obs_t, mask_t).log_prob(actions_t)
+            old_log_probs = action_distribution(self.actor(obs_t), mask_t, self.log_std).log_prob(actions_t)
+
+        def evaluate(idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            dist = action_distribution(self.actor(obs_t[idx]), None if mask_t is None else mask_t[idx], self.log_std)
+            return dist.log_prob(actions_t[idx]), dist.entropy(), self.critic(critic_t[idx]).squeeze(-1)
+
+        def gradient_step(loss: torch.Tensor) -> float:
+            return clipped_gradient_step(self.optimizer, self._parameters, loss, config.max_grad_norm)
+
         rows = len(obs_t)
-        value_clip = config.value_clip_coef if config.clip_value_loss else None
-        totals = {"policy": 0.0, "value": 0.0, "entropy": 0.0, "kl": 0.0, "clip": 0.0, "norm": 0.0}
-        steps = 0
-        for _ in range(config.num_epochs):  # step 6
-            order = self.rng.permutation(rows)
-            for start in range(0, rows, config.minibatch_size):
-                idx = torch.from_numpy(order[start:start + config.minibatch_size])
-                dist = self._distribution(obs_t[idx], None if mask_t is None else mask_t[idx])
-                log_probs = dist.log_prob(actions_t[idx])
-                values = self.critic(critic_t[idx]).squeeze(-1)
-                value_loss = clipped_value_loss(values, old_raw[idx], targets[idx], value_clip)
-                batch_adv = normalize_advantages(adv_t[idx]) if config.normalize_advantages else adv_t[idx]
-                policy_loss, clip_fraction = clipped_surrogate_loss(log_probs, old_log_probs[idx], batch_adv, config.clip_coef)
-                entropy = dist.entropy().mean()
-                loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                limit = math.inf if config.max_grad_norm is None else config.max_grad_norm
-                totals["norm"] += float(nn.utils.clip_grad_norm_(self._parameters, limit, foreach=True))
-                self.optimizer.step()
-                with torch.no_grad():
-                    ratio_log = log_probs.detach() - old_log_probs[idx]
-                    totals["kl"] += float(((ratio_log.exp() - 1.0) - ratio_log).mean())
-                totals["policy"] += float(policy_loss.detach())
-                totals["value"] += float(value_loss.detach())
-                totals["entropy"] += float(entropy.detach())
-                totals["clip"] += float(clip_fraction)
-                steps += 1
-        mean = {k: v / max(steps, 1) for k, v in totals.items()}
+        # Step 6, PPO's.
+        metrics = ppo_epochs(config, self.rng, rows, evaluate, old_log_probs, old_raw, targets, adv_t, gradient_step)
         return {
-            "losses/policy": mean["policy"], "losses/value": mean["value"], "losses/entropy": mean["entropy"],
-            "charts/approx_kl": mean["kl"], "charts/clip_fraction": mean["clip"], "charts/grad_norm": mean["norm"],
-            "charts/explained_variance": explained_variance(values_np, returns_np), "charts/rollout_rows": float(rows),
+            **metrics,
+            "charts/explained_variance": explained_variance(values_np, returns_np),
+            "charts/rollout_rows": float(rows),
         }

@@ -15,7 +15,7 @@ y_t = r_t + γ (1 − terminated_t) Q'_tot(s_{t+1}, q'_1(o_{i,t+1}, a*_i)..), wi
 networks' greedy (legal) action (double Q) and Q' the target agent network and target mixer;
 the squared TD error averaged over the valid (unpadded) steps, one Adam step with the gradient
 norm clipped. ``td_lambda`` > 0 replaces y_t by the TD(λ) target over the rest of the episode
-(`QMIX.td_targets`, PyMARL2's; measured on simple_spread in configs/train/qmix_simple_spread.yaml).
+(`QMIX.td_targets`, as PyMARL2 computes it).
 Targets are copied every ``target_update_interval`` gradient steps, or, with
 ``target_tau`` set, moved θ' ← (1 − τ) θ' + τ θ after every gradient step (soft updates, as
 EPyMARL's ``target_update_interval_or_tau`` below 1). ``standardize_rewards`` puts
@@ -26,9 +26,8 @@ the same constant and leaves the greedy policy alone. ``normalize_state`` feeds 
 state standardised per feature by the running mean and std of the stored states and clipped to
 ±``state_clip``: MPE's state (the raw positions and velocities in every observation) is
 unbounded, and the hypernetworks, linear in it, give Q_tot values that grow with its size
-(measured on simple_spread: Q_tot rose with the state's largest entry and turned positive,
-although every reward is negative). ε decays
-linearly from ``epsilon_start`` to ``epsilon_finish`` over ``epsilon_anneal_steps`` env steps.
+(Q_tot can then turn positive although every reward is negative). ε decays linearly from
+``epsilon_start`` to ``epsilon_finish`` over ``epsilon_anneal_steps`` env steps.
 
 Episodes. `observe` aligns the agents' rows by (env_index, episode_id, episode_step) and
 assembles episodes by episode id; an episode enters the replay when it terminates or is
@@ -50,7 +49,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -65,9 +64,12 @@ from marl.ctde.maddpg import JointRows
 from marl.ctde.spaces import shared_spaces
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.independent import AgentIdPolicy
-from marl.learners.ddpg import FrozenMLP, build_mlp, polyak_update, require_float, require_int, seeded_generators
+from marl.learners.off_policy import (
+    AT_LEAST_ONE, LEFT_OPEN_UNIT, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, FrozenMLP, build_mlp, polyak_update, seeded_generators,
+)
 from marl.normalization import ValueNormalizer, merge_moments
 from marl.networks import encode_obs, obs_size
+from marl.schema import validate
 
 __all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "RecurrentAgentNet", "RecurrentQMIXPolicy", "VDNMixer"]
 
@@ -79,68 +81,36 @@ TEAM_REWARDS = ("mean", "sum")
 class QMIXConfig:
     """Hyperparameters of QMIX / VDN; every field has a default."""
 
-    mixer: str = "qmix"  # "qmix" (monotonic hypernetwork mixer) or "vdn" (sum)
-    buffer_size: int = 5000  # episodes
-    batch_size: int = 32  # episodes per gradient step
-    learning_starts: int = 800  # env steps before the first gradient step (32 MPE episodes)
-    train_frequency: int = 200  # env steps per gradient step
-    learning_rate: float = 5e-4
-    gamma: float = 0.99
-    target_update_interval: int = 200  # gradient steps between hard target copies
-    target_tau: float | None = None  # soft target update rate per gradient step (replaces the hard copies)
+    mixer: str = field(default="qmix", metadata={"choices": MIXERS})  # monotonic hypernetwork mixer, or "vdn" (sum)
+    buffer_size: int = field(default=5000, metadata=AT_LEAST_ONE)  # episodes
+    batch_size: int = field(default=32, metadata=AT_LEAST_ONE)  # episodes per gradient step
+    learning_starts: int = field(default=800, metadata=NON_NEGATIVE)  # env steps before the first gradient step (32 MPE episodes)
+    train_frequency: int = field(default=200, metadata=AT_LEAST_ONE)  # env steps per gradient step
+    learning_rate: float = field(default=5e-4, metadata=POSITIVE)
+    gamma: float = field(default=0.99, metadata=UNIT_INTERVAL)
+    target_update_interval: int = field(default=200, metadata=AT_LEAST_ONE)  # gradient steps between hard target copies
+    # Soft target update rate per gradient step (replaces the hard copies); None: hard copies.
+    target_tau: float | None = field(default=None, metadata=LEFT_OPEN_UNIT)
     standardize_rewards: bool = False  # team reward standardised by its running mean and std in the TD target
     normalize_state: bool = False  # mixer input standardised per feature by running statistics, then clipped
-    state_clip: float = 5.0  # bound of the standardised state (normalize_state)
-    epsilon_start: float = 1.0
-    epsilon_finish: float = 0.05
-    epsilon_anneal_steps: int = 50_000  # env steps
-    hidden_sizes: tuple[int, ...] = (64, 64)  # agent network
-    mixing_embed_dim: int = 32
-    hypernet_embed_dim: int = 64
+    state_clip: float = field(default=5.0, metadata=POSITIVE)  # bound of the standardised state (normalize_state)
+    epsilon_start: float = field(default=1.0, metadata=UNIT_INTERVAL)
+    epsilon_finish: float = field(default=0.05, metadata=UNIT_INTERVAL)
+    epsilon_anneal_steps: int = field(default=50_000, metadata=NON_NEGATIVE)  # env steps
+    hidden_sizes: tuple[int, ...] = field(default=(64, 64), metadata=AT_LEAST_ONE)  # agent network
+    mixing_embed_dim: int = field(default=32, metadata=AT_LEAST_ONE)
+    hypernet_embed_dim: int = field(default=64, metadata=AT_LEAST_ONE)
     double_q: bool = True
-    td_lambda: float = 0.0  # λ of the TD(λ) targets over each replayed episode; 0: one-step targets
-    max_grad_norm: float = 10.0
-    team_reward: str = "mean"  # the team reward from the agents' rewards: their "mean" or "sum"
-    max_episode_length: int | None = None  # None: the game's max_cycles (MPE) or rounds (matrix games)
+    td_lambda: float = field(default=0.0, metadata=UNIT_INTERVAL)  # λ of the TD(λ) targets; 0: one-step targets
+    max_grad_norm: float = field(default=10.0, metadata=POSITIVE)
+    team_reward: str = field(default="mean", metadata={"choices": TEAM_REWARDS})  # "mean" or "sum" of the agents' rewards
+    max_episode_length: int | None = field(default=None, metadata=AT_LEAST_ONE)  # None: the game's max_cycles / rounds
     recurrent: bool = False  # GRU agent network (hidden state per episode) instead of the MLP of hidden_sizes
-    rnn_hidden_dim: int = 64  # width of the recurrent network's layers
+    rnn_hidden_dim: int = field(default=64, metadata=AT_LEAST_ONE)  # width of the recurrent network's layers
 
     def __post_init__(self) -> None:
-        """Reject values QMIX cannot use, naming the field."""
-        s = "qmix"
-        if self.mixer not in MIXERS:
-            raise ConfigError(f"{s}.mixer must be one of {MIXERS}, got {self.mixer!r}")
-        if self.team_reward not in TEAM_REWARDS:
-            raise ConfigError(f"{s}.team_reward must be one of {TEAM_REWARDS}, got {self.team_reward!r}")
-        for name in ("buffer_size", "batch_size", "train_frequency", "target_update_interval",
-                     "mixing_embed_dim", "hypernet_embed_dim"):
-            setattr(self, name, require_int(s, name, getattr(self, name), 1))
-        self.learning_starts = require_int(s, "learning_starts", self.learning_starts, 0)
-        self.epsilon_anneal_steps = require_int(s, "epsilon_anneal_steps", self.epsilon_anneal_steps, 0)
-        self.learning_rate = require_float(s, "learning_rate", self.learning_rate, 0.0, low_open=True)
-        self.gamma = require_float(s, "gamma", self.gamma, 0.0, 1.0)
-        self.epsilon_start = require_float(s, "epsilon_start", self.epsilon_start, 0.0, 1.0)
-        self.epsilon_finish = require_float(s, "epsilon_finish", self.epsilon_finish, 0.0, 1.0)
-        self.max_grad_norm = require_float(s, "max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
-        if self.target_tau is not None:
-            self.target_tau = require_float(s, "target_tau", self.target_tau, 0.0, 1.0, low_open=True)
-        if not isinstance(self.standardize_rewards, bool):
-            raise ConfigError(f"{s}.standardize_rewards must be true or false, got {self.standardize_rewards!r}")
-        if not isinstance(self.normalize_state, bool):
-            raise ConfigError(f"{s}.normalize_state must be true or false, got {self.normalize_state!r}")
-        self.state_clip = require_float(s, "state_clip", self.state_clip, 0.0, low_open=True)
-        if not isinstance(self.double_q, bool):
-            raise ConfigError(f"{s}.double_q must be true or false, got {self.double_q!r}")
-        self.td_lambda = require_float(s, "td_lambda", self.td_lambda, 0.0, 1.0)
-        if self.max_episode_length is not None:
-            self.max_episode_length = require_int(s, "max_episode_length", self.max_episode_length, 1)
-        if not isinstance(self.recurrent, bool):
-            raise ConfigError(f"{s}.recurrent must be true or false, got {self.recurrent!r}")
-        self.rnn_hidden_dim = require_int(s, "rnn_hidden_dim", self.rnn_hidden_dim, 1)
-        sizes = self.hidden_sizes
-        if isinstance(sizes, (str, bytes)) or not isinstance(sizes, (list, tuple)):
-            raise ConfigError(f"{s}.hidden_sizes must be a list of positive ints, got {sizes!r}")
-        self.hidden_sizes = tuple(require_int(s, "hidden_sizes", h, 1) for h in sizes)
+        """Check every field against its bounds (errors name ``qmix.<field>``)."""
+        validate(self, "qmix")
 
 
 class FeatureStats:
@@ -531,7 +501,7 @@ class QMIX:
             self.rows.load_state_dict(state["pending"])
             c = state["counters"]
             self.env_steps, self._credit, self.num_gradient_steps = int(c["env_steps"]), int(c["credit"]), int(c["num_gradient_steps"])
-            # Checkpoints from before these statistics existed never used them: start them empty.
+            # A state without these statistics comes from a trainer that did not use them: start them empty.
             self.reward_stats.load_state_dict(state.get("reward_stats", ValueNormalizer().state_dict()))
             self.state_stats.load_state_dict(state.get("state_stats", FeatureStats(self.state_dim).state_dict()))
         except CheckpointError:

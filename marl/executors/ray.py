@@ -1,4 +1,4 @@
-"""`RayExecutor`: the `marl.core.Executor` whose jobs are Ray tasks (DESIGN.md, "Executor").
+"""`RayExecutor`: the `marl.core.Executor` whose jobs are Ray tasks (docs/design.md, "Executor").
 
 ``map(fn, jobs)`` puts every job into Ray's object store once (``ray.put``: a job's policy
 tables or network weights are shipped as one object, read zero-copy by the worker) and runs

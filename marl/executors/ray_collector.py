@@ -35,6 +35,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from marl.config import ExecutorConfig
 from marl.core import AgentID, Policy, Transitions
 from marl.errors import ConfigError, MarlError
 
@@ -73,7 +74,8 @@ class _Shard:
 class RayVectorCollector:
     """VectorCollector's interface (collect, collect_episodes, episode_stats, num_env_steps, close) over Ray actors."""
 
-    def __init__(self, env_factory: Callable[[], Any], num_envs: int, seed: int, executor_config: Any = None) -> None:
+    def __init__(self, env_factory: Callable[[], Any], num_envs: int, seed: int,
+                 executor_config: ExecutorConfig | None = None) -> None:
         """Start one actor per shard (see the module docstring); `env_factory` must be picklable."""
         import ray
 
@@ -83,8 +85,8 @@ class RayVectorCollector:
             raise ConfigError(f"num_envs must be a positive int, got {num_envs!r}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ConfigError(f"seed must be a non-negative int, got {seed!r}")
-        address = getattr(executor_config, "address", None)
-        workers = getattr(executor_config, "num_workers", None)
+        address = None if executor_config is None else executor_config.address
+        workers = None if executor_config is None else executor_config.num_workers
         self._started = connect(address, workers)
         if workers is None:
             workers = max(1, int(ray.cluster_resources().get("CPU", 1)))

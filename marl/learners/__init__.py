@@ -1,4 +1,4 @@
-"""Per-agent learning algorithms, one readable file each (DESIGN.md, "The learning layer").
+"""Per-agent learning algorithms, one readable file each (docs/design.md, "The learning layer").
 
 The deep learners (`dqn`, `pg`, `ppo`, `ddpg`, `td3`, `sac`) import torch, so they are not
 imported here: import them from their modules, or build any learner by name through

@@ -1,37 +1,29 @@
 """The actor-critic kit (A13.171) that PPO, A2C, REINFORCE and MAPPO are written on.
 
-What it holds, in file order:
+- `ActorCriticConfig` / `ActorCriticNetworkConfig`: the config fields every actor-critic method
+  has (optimiser, loss weights, networks), checked by `marl.schema.validate` from their field
+  metadata; a method's config subclasses one, adds its fields and names its ``section``.
+- Networks: `ActorCritic` (separate actor and critic MLPs, or one trunk with two heads when
+  ``shared_network``; a `ConvTorso` first with ``conv_channels``); actions from a masked
+  categorical (Discrete: `marl.networks.MaskedCategorical`, illegal actions never sampled) or a
+  `DiagonalGaussian` with a state-independent, learned log-std (Box).
+- `ActorCriticPolicy`, the numpy snapshot of the actor the collector calls. Exploring, it
+  returns the *unclipped* Gaussian sample, so the transition records the action whose
+  log-probability the update needs; the environment clips it to the box (gymnasium's Pendulum
+  and MountainCarContinuous do so themselves; wrap any other Box-action environment with
+  ``gymnasium.wrappers.ClipAction``). Greedy: the most likely legal action, or the clipped mean.
+- The losses: clipped surrogate (A13.177), clipped value loss (A13.178), advantage
+  standardisation, explained variance.
+- `ActorCriticLearner`, the `marl.core.Learner` plumbing: spaces, network, Adam with the
+  gradient norm clipped, RNG, stored rollout, GAE estimates (A13.172), value normalisation
+  (``normalize_values``: the critic predicts returns standardised by running statistics, GAE
+  works on de-standardised values), state dicts. A method implements `_learn`.
 
-- `ActorCriticConfig`: the config fields every actor-critic method has (optimiser, loss
-  weights, networks), checked by `marl.schema.validate` from their field metadata; a method's
-  config subclasses it, adds its own fields and names its section (``"ppo"``) in errors.
-- The networks: `ActorCritic` (separate actor and critic MLPs, or one trunk with a policy and a
-  value head when ``shared_network``; a `ConvTorso` first with ``conv_channels``) and the action
-  distributions (Discrete: `marl.networks.MaskedCategorical`, illegal actions masked out and
-  never sampled; Box: `DiagonalGaussian` with a state-independent, learned log-std).
-- `ActorCriticPolicy`: the frozen numpy snapshot of the actor the collector calls. Exploring, it
-  returns the *unclipped* Gaussian sample, so that the transition records the action whose
-  log-probability the update needs; the environment clips it to the box when it applies it
-  (gymnasium's Pendulum and MountainCarContinuous do so themselves; wrap any other Box-action
-  environment with ``gymnasium.wrappers.ClipAction``). Greedy, it returns the most likely legal
-  action or the mean clipped to the box.
-- The losses: the clipped surrogate (A13.177), the clipped value loss (A13.178), advantage
-  standardisation and explained variance.
-- `ActorCriticLearner`: the `marl.core.Learner` plumbing (spaces, network, Adam with the
-  gradient norm clipped, the RNG, the stored rollout, GAE estimates (A13.172), value
-  normalisation, state dicts); a method implements `_learn` (and `_ready` when it does not learn
-  on ``rollout_steps`` transitions).
-
-Value normalisation (``normalize_values``): the critic predicts returns standardised by a
-running mean / std of the returns seen (`marl.normalization.ValueNormalizer`); GAE works on
-de-standardised values and the critic loss on standardised targets (as MAPPO does).
-
-log π_old(a|s) and V_old(s) are computed at update time. The policy does not change while a
-rollout is collected (learning happens only once it is complete), so the pre-update network
-gives exactly what collection would have recorded, and the `Policy` handed to the collector
-stays a plain numpy snapshot. In turn-based games a transition still unfinished inside the
-collector when an update runs (an agent's move awaiting its next turn) was chosen by the network
-before that update; its ratio starts slightly off 1, which PPO's clipping bounds.
+log π_old(a|s) and V_old(s) are computed at update time: the policy does not change while a
+rollout is collected, so the pre-update network gives exactly what collection would have
+recorded. In turn-based games a transition still unfinished inside the collector when an update
+runs (a move awaiting the agent's next turn) was chosen before that update; its ratio starts
+slightly off 1, which PPO's clipping bounds.
 """
 
 from __future__ import annotations
@@ -294,14 +286,8 @@ class ActorCriticPolicy:
     """
 
     def __init__(
-        self,
-        layers: list[tuple[np.ndarray, np.ndarray]],
-        activation: str,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        log_std: np.ndarray | None,
-        explore: bool,
-        module: nn.Module | None = None,
+        self, layers: list[tuple[np.ndarray, np.ndarray]], activation: str, observation_space: spaces.Space,
+        action_space: spaces.Space, log_std: np.ndarray | None, explore: bool, module: nn.Module | None = None,
     ) -> None:
         """A policy computing `layers` (activation between them) on encoded observations; arrays are not copied.
 

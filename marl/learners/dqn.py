@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -52,7 +52,11 @@ from torch import nn
 from marl.buffers import DISCOUNT, NStepAccumulator, PrioritizedReplayBuffer, ReplayBuffer
 from marl.core import Transitions
 from marl.errors import CheckpointError, ConfigError
+from marl.learners.off_policy import (
+    AT_LEAST_ONE, LEFT_OPEN_UNIT, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, check_seed, torch_generator,
+)
 from marl.networks import encode_obs, obs_size
+from marl.schema import validate
 
 __all__ = ["DQN", "DQNConfig", "DQNPolicy", "FrozenQ", "NoisyLinear", "QNetwork", "dueling_q", "epsilon_greedy_probabilities"]
 
@@ -64,73 +68,36 @@ __all__ = ["DQN", "DQNConfig", "DQNPolicy", "FrozenQ", "NoisyLinear", "QNetwork"
 class DQNConfig:
     """Hyperparameters of DQN and its options (all off by default: plain DQN, A13.144)."""
 
-    hidden_sizes: tuple[int, ...] = (128, 128)  # widths of the ReLU torso; () is a linear Q-function
-    learning_rate: float = 2.5e-4  # Adam step size
-    adam_eps: float = 1e-8  # Adam's ε (Rainbow uses 1.5e-4)
-    gamma: float = 0.99  # discount γ
-    buffer_size: int = 100_000  # replay capacity N
-    batch_size: int = 64  # transitions per gradient step
-    learning_starts: int = 1_000  # env steps before the first gradient step
-    train_frequency: int = 4  # env steps between training rounds
-    gradient_steps: int = 1  # gradient steps per training round
-    target_update_interval: int = 1_000  # gradient steps between target updates (C of A13.144)
-    tau: float = 1.0  # target update θ⁻ ← τθ + (1 − τ)θ⁻: 1 = hard copy, < 1 = Polyak (A13.148)
-    loss: str = "huber"  # "huber" (δ = 1) or "mse" on the TD error
-    max_grad_norm: float | None = 10.0  # clip the global gradient norm; None = no clipping
-    epsilon_start: float = 1.0  # ε at env step 0
-    epsilon_end: float = 0.05  # ε after the decay
-    epsilon_decay_steps: int = 10_000  # env steps of the linear decay from start to end
+    hidden_sizes: tuple[int, ...] = field(default=(128, 128), metadata=AT_LEAST_ONE)  # ReLU torso; () is a linear Q
+    learning_rate: float = field(default=2.5e-4, metadata=POSITIVE)  # Adam step size
+    adam_eps: float = field(default=1e-8, metadata=POSITIVE)  # Adam's ε (Rainbow uses 1.5e-4)
+    gamma: float = field(default=0.99, metadata=UNIT_INTERVAL)  # discount γ
+    buffer_size: int = field(default=100_000, metadata=AT_LEAST_ONE)  # replay capacity N
+    batch_size: int = field(default=64, metadata=AT_LEAST_ONE)  # transitions per gradient step
+    learning_starts: int = field(default=1_000, metadata=NON_NEGATIVE)  # env steps before the first gradient step
+    train_frequency: int = field(default=4, metadata=AT_LEAST_ONE)  # env steps between training rounds
+    gradient_steps: int = field(default=1, metadata=AT_LEAST_ONE)  # gradient steps per training round
+    target_update_interval: int = field(default=1_000, metadata=AT_LEAST_ONE)  # gradient steps between target updates (C)
+    tau: float = field(default=1.0, metadata=LEFT_OPEN_UNIT)  # θ⁻ ← τθ + (1 − τ)θ⁻: 1 = hard copy, < 1 = Polyak (A13.148)
+    loss: str = field(default="huber", metadata={"choices": ("huber", "mse")})  # on the TD error; Huber with δ = 1
+    max_grad_norm: float | None = field(default=10.0, metadata=POSITIVE)  # clip the global gradient norm; None = no clipping
+    epsilon_start: float = field(default=1.0, metadata=UNIT_INTERVAL)  # ε at env step 0
+    epsilon_end: float = field(default=0.05, metadata=UNIT_INTERVAL)  # ε after the decay
+    epsilon_decay_steps: int = field(default=10_000, metadata=NON_NEGATIVE)  # env steps of the linear decay
     double: bool = False  # double-DQN target (A13.151)
     dueling: bool = False  # dueling value / advantage heads (A13.152)
     noisy: bool = False  # factorised Gaussian noisy linear layers (A13.153); set ε to 0 for noise-only exploration
-    noisy_sigma0: float = 0.5  # initial σ scale: σ = σ0 / sqrt(fan_in)
+    noisy_sigma0: float = field(default=0.5, metadata=POSITIVE)  # initial σ scale: σ = σ0 / sqrt(fan_in)
     prioritized: bool = False  # proportional prioritised replay (A13.154)
-    prioritized_alpha: float = 0.6  # prioritisation exponent α
-    prioritized_beta_start: float = 0.4  # importance-weight exponent β at env step 0
-    prioritized_beta_steps: int = 100_000  # env steps over which β anneals linearly to 1
-    prioritized_epsilon: float = 1e-6  # ε in p = |δ| + ε
-    n_step: int = 1  # rewards summed before bootstrapping (A13.155)
+    prioritized_alpha: float = field(default=0.6, metadata=UNIT_INTERVAL)  # prioritisation exponent α
+    prioritized_beta_start: float = field(default=0.4, metadata=UNIT_INTERVAL)  # importance-weight exponent β at step 0
+    prioritized_beta_steps: int = field(default=100_000, metadata=NON_NEGATIVE)  # env steps over which β anneals to 1
+    prioritized_epsilon: float = field(default=1e-6, metadata=POSITIVE)  # ε in p = |δ| + ε
+    n_step: int = field(default=1, metadata=AT_LEAST_ONE)  # rewards summed before bootstrapping (A13.155)
 
     def __post_init__(self) -> None:
-        """Reject values DQN cannot use, naming the field."""
-        if isinstance(self.hidden_sizes, (list, tuple)):
-            self.hidden_sizes = tuple(self.hidden_sizes)
-        if not isinstance(self.hidden_sizes, tuple) or not all(_is_int(h) and h > 0 for h in self.hidden_sizes):
-            raise ConfigError(f"dqn.hidden_sizes must be a list of positive ints, got {self.hidden_sizes!r}")
-        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
-        for name in ("buffer_size", "batch_size", "train_frequency", "gradient_steps", "target_update_interval", "n_step"):
-            value = getattr(self, name)
-            if not _is_int(value) or value < 1:
-                raise ConfigError(f"dqn.{name} must be a positive int, got {value!r}")
-        for name in ("learning_starts", "epsilon_decay_steps", "prioritized_beta_steps"):
-            value = getattr(self, name)
-            if not _is_int(value) or value < 0:
-                raise ConfigError(f"dqn.{name} must be a non-negative int, got {value!r}")
-        for name in ("double", "dueling", "noisy", "prioritized"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"dqn.{name} must be a bool, got {getattr(self, name)!r}")
-        for name in ("learning_rate", "adam_eps", "noisy_sigma0", "prioritized_epsilon"):
-            value = getattr(self, name)
-            if not _is_real(value) or not value > 0:
-                raise ConfigError(f"dqn.{name} must be a positive number, got {value!r}")
-        for name in ("gamma", "epsilon_start", "epsilon_end", "prioritized_alpha", "prioritized_beta_start"):
-            value = getattr(self, name)
-            if not _is_real(value) or not 0.0 <= value <= 1.0:
-                raise ConfigError(f"dqn.{name} must lie in [0, 1], got {value!r}")
-        if not _is_real(self.tau) or not 0.0 < self.tau <= 1.0:
-            raise ConfigError(f"dqn.tau must lie in (0, 1], got {self.tau!r}")
-        if self.loss not in ("huber", "mse"):
-            raise ConfigError(f"dqn.loss must be 'huber' or 'mse', got {self.loss!r}")
-        if self.max_grad_norm is not None and (not _is_real(self.max_grad_norm) or not self.max_grad_norm > 0):
-            raise ConfigError(f"dqn.max_grad_norm must be a positive number or None, got {self.max_grad_norm!r}")
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+        """Check every field against its bounds (errors name ``dqn.<field>``)."""
+        validate(self, "dqn")
 
 
 # Fields that fix the shapes of what a state dict holds: a checkpoint must agree on them.
@@ -351,21 +318,19 @@ class DQN:
             raise ConfigError(f"DQN needs a DQNConfig, got {type(config).__name__}")
         if not isinstance(action_space, spaces.Discrete):
             raise ConfigError(f"dqn: action_space must be gymnasium.spaces.Discrete, got {action_space}")
-        if not _is_int(seed) or seed < 0:
-            raise ConfigError(f"dqn: seed must be a non-negative int, got {seed!r}")
         self.config = config
         self.observation_space = observation_space
         self.action_space = action_space
-        self.seed = int(seed)
+        self.seed = check_seed(seed)
         self.obs_dim = obs_size(observation_space)
         self.num_actions = int(action_space.n)
         self.action_start = int(action_space.start)
 
         init_seq, replay_seq, train_seq, act_seq = np.random.SeedSequence([self.seed]).spawn(4)
-        init_generator = _torch_generator(init_seq)
+        init_generator = torch_generator(init_seq)
         self._rng = np.random.default_rng(replay_seq)  # replay sampling
-        self._train_generator = _torch_generator(train_seq)  # noise of gradient steps
-        self._act_generator = _torch_generator(act_seq)  # noise of acting snapshots
+        self._train_generator = torch_generator(train_seq)  # noise of gradient steps
+        self._act_generator = torch_generator(act_seq)  # noise of acting snapshots
 
         # Step 1 of A13.144: online network θ and target network θ⁻ = θ.
         self.online = QNetwork(
@@ -611,10 +576,3 @@ class DQN:
         # Optimiser settings come from this config (a resumed run may change them), its moments from the state.
         for group in self.optimizer.param_groups:
             group["lr"], group["eps"] = self.config.learning_rate, self.config.adam_eps
-
-
-def _torch_generator(seed_sequence: np.random.SeedSequence) -> torch.Generator:
-    """A CPU torch.Generator seeded from a numpy SeedSequence."""
-    generator = torch.Generator()
-    generator.manual_seed(int(seed_sequence.generate_state(1, np.uint64)[0] >> np.uint64(1)))
-    return generator

@@ -1,10 +1,10 @@
 """Policy-gradient learners: REINFORCE with a learned baseline (A13.166, A13.170) and A2C (A13.174).
 
-Both are `marl.core.Learner`s built from PPO's parts (`marl.learners.ppo`): the same
-`ActorCritic` networks (Discrete actions with masks, Box actions as a diagonal Gaussian with a
-state-independent log-std), the same numpy policy snapshots, value normalisation, Adam with
-gradient-norm clipping, and the same state dicts. As in PPO, log π(a|s) and V(s) are computed at
-update time with the network that collected the data (it has not changed since).
+Both are `marl.core.Learner`s on the actor-critic kit `marl.learners.actor_critic`, as PPO is:
+the same `ActorCritic` networks (Discrete actions with masks, Box actions as a diagonal Gaussian
+with a state-independent log-std), numpy policy snapshots, value normalisation, Adam with
+gradient-norm clipping and state dicts. log π(a|s) and V(s) are computed at update time with the
+network that collected the data (it has not changed since).
 
 REINFORCE (A13.166) with baseline (A13.170), per update:
 
@@ -35,7 +35,7 @@ entropy_coef · entropy. The rollout is then cleared.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -45,12 +45,9 @@ from gymnasium import spaces
 from marl.buffers import EPISODE_ID, index_transitions, stream_ids
 from marl.core import Transitions
 from marl.errors import CheckpointError, ConfigError
-from marl.learners.ppo import (
+from marl.learners.actor_critic import (
     ActorCriticLearner,
-    check_bool,
-    check_int,
-    check_network,
-    check_number,
+    ActorCriticNetworkConfig,
     explained_variance,
     normalize_advantages,
 )
@@ -62,47 +59,27 @@ __all__ = ["A2C", "A2CConfig", "Reinforce", "ReinforceConfig", "reward_to_go"]
 
 
 @dataclass
-class ReinforceConfig:
-    """Hyperparameters of REINFORCE with a learned baseline (A13.166, A13.170); every field has a default."""
+class ReinforceConfig(ActorCriticNetworkConfig):
+    """Hyperparameters of REINFORCE with a learned baseline (A13.166, A13.170); the kit's fields: `ActorCriticConfig`.
 
-    num_episodes: int = 8  # N: learn once this many episodes are complete
-    learning_rate: float = 1e-3
-    adam_eps: float = 1e-5
-    gamma: float = 0.99  # discount γ
+    The critic is the baseline: ``value_coef`` weighs its squared error, ``normalize_advantages``
+    standardises R − b(s) over the update's batch, ``shared_network`` gives actor and baseline
+    one trunk.
+    """
+
+    section = "reinforce"
+
+    num_episodes: int = field(default=8, metadata={"min": 1})  # N: learn once this many episodes are complete
+    learning_rate: float = field(default=1e-3, metadata={"min": 0.0, "exclusive_min": True})
     baseline: bool = True  # subtract a learned V_φ(s) (A13.170); False: plain REINFORCE
-    value_coef: float = 0.5  # weight of the baseline's squared error
-    entropy_coef: float = 0.0  # weight of the entropy bonus
-    max_grad_norm: float | None = 0.5  # clip the global gradient norm to this; None: no clipping
     discount_weighting: bool = True  # the γ^t factor of A13.166 step 3 (False: the common undiscounted weighting)
-    normalize_advantages: bool = False  # standardise R − b(s) over the update's batch
     bootstrap_truncated: bool = True  # a truncated episode's return adds γ^{T−t} V(s_T) (needs the baseline)
-    normalize_values: bool = False  # the critic predicts returns standardised by running statistics
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"  # "tanh" or "relu"
-    shared_network: bool = False  # one trunk for actor and baseline instead of two networks
-    initial_log_std: float = 0.0  # Box actions: the Gaussian's initial log standard deviation
-    conv_channels: tuple[int, ...] = ()  # 3×3 convolutions (padding 1) before the MLP; () = MLP only
-    conv_input_shape: tuple[int, ...] | None = None  # (C, H, W) of the leading observation features
 
     def __post_init__(self) -> None:
-        """Reject values REINFORCE cannot use, naming the field."""
-        s = "reinforce"
-        check_int(s, "num_episodes", self.num_episodes, 1)
-        check_number(s, "learning_rate", self.learning_rate, low=0.0, low_open=True)
-        check_number(s, "adam_eps", self.adam_eps, low=0.0, low_open=True)
-        check_number(s, "gamma", self.gamma, low=0.0, high=1.0)
-        check_bool(s, "baseline", self.baseline)
-        check_number(s, "value_coef", self.value_coef, low=0.0)
-        check_number(s, "entropy_coef", self.entropy_coef)
-        if self.max_grad_norm is not None:
-            check_number(s, "max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
-        check_bool(s, "discount_weighting", self.discount_weighting)
-        check_bool(s, "normalize_advantages", self.normalize_advantages)
-        check_bool(s, "bootstrap_truncated", self.bootstrap_truncated)
-        check_bool(s, "normalize_values", self.normalize_values)
+        """The kit's checks, and that normalised values have a critic to normalise."""
+        super().__post_init__()
         if self.normalize_values and not self.baseline:
-            raise ConfigError("reinforce.normalize_values needs reinforce.baseline: there is no critic to normalise")
-        self.hidden_sizes = check_network(s, self)
+            raise ConfigError("reinforce.normalize_values: needs reinforce.baseline (there is no critic to normalise)")
 
 
 def reward_to_go(rewards: np.ndarray, gamma: float, bootstrap: float = 0.0) -> np.ndarray:
@@ -141,13 +118,12 @@ class Reinforce(ActorCriticLearner):
     """REINFORCE (A13.166) with a learned state-value baseline (A13.170); see the module docstring."""
 
     algorithm = "reinforce"
+    config_class = ReinforceConfig
 
     def __init__(
         self, config: ReinforceConfig, observation_space: spaces.Space, action_space: spaces.Space, seed: int
     ) -> None:
         """A REINFORCE learner for one agent with the given spaces; `seed` fixes the initial weights."""
-        if not isinstance(config, ReinforceConfig):
-            raise ConfigError(f"Reinforce needs a ReinforceConfig, got {type(config).__name__}")
         super().__init__(config, observation_space, action_space, seed)
         self._complete = 0  # complete episodes stored (= stored terminated-or-truncated rows)
         # stream -> the episode id still in progress at the last update, whose rows are dropped
@@ -184,15 +160,17 @@ class Reinforce(ActorCriticLearner):
         return index_transitions(transitions, keep)
 
     def _ready(self) -> bool:
+        """Step 1: learn once ``num_episodes`` episodes are complete."""
         return self._complete >= self.config.num_episodes
 
     def _learn(self) -> dict[str, float]:
+        """One iteration of A13.166 (with the baseline of A13.170) on the complete episodes stored."""
         config = self.config
         data = self._stored()
         order, pieces, complete = _segments(data)
         episode_ids = data.info.get(EPISODE_ID)
         streams = stream_ids(data)
-        # Step 1: the complete episodes. An incomplete run that is its stream's last is still being
+        # 1. The N episodes played: the complete ones. An incomplete run that is its stream's last is still being
         # played, begun by this (soon old) policy: its later rows are dropped as they arrive. An
         # incomplete run followed by another was abandoned by the collector and is simply dropped.
         for piece, is_complete in zip(pieces, complete):
@@ -209,7 +187,7 @@ class Reinforce(ActorCriticLearner):
         rows = order[np.concatenate(learned)]
         num_episodes = len(learned)
 
-        # Step 2: reward-to-go per episode, bootstrapped at a truncation when there is a baseline.
+        # 2. Reward-to-go R_t per episode (A13.166 step 2), bootstrapped at a truncation when there is a baseline.
         use_baseline = config.baseline
         bootstrap = config.bootstrap_truncated and use_baseline
         returns, positions, totals = [], [], []
@@ -225,7 +203,8 @@ class Reinforce(ActorCriticLearner):
         returns_np = np.concatenate(returns)
         weights_np = config.gamma ** np.concatenate(positions) if config.discount_weighting else np.ones(len(rows))
 
-        # Step 3: the estimator, with b(s) = V_φ(s) held constant in the actor's term.
+        # 3. The estimator (1/N) Σ γ^t ∇ log π (R_t − b(s_t)), with b(s) = V_φ(s) held constant (A13.170);
+        #    the critic regresses V_φ(s_t) on R_t.
         obs = self.encode(data.obs[rows])
         log_probs, entropy, values = self.network.evaluate(
             obs, self.action_tensor(data.actions[rows]),
@@ -242,19 +221,14 @@ class Reinforce(ActorCriticLearner):
             value_loss = (values - targets).pow(2).mean()
         else:
             value_loss = torch.zeros(())
-        entropy_mean = entropy.mean()
-        # Step 4: one gradient step.
-        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy_mean
-        grad_norm = self.gradient_step(loss)
+        # 4. One gradient step on −J + value_coef · L_V − entropy_coef · entropy.
+        losses = self.loss_step(policy_loss, value_loss, entropy.mean())
 
         dropped = self._dropped + len(data) - len(rows)
         self.num_transitions += len(rows)
         self._data, self._complete, self._dropped = [], 0, 0
         return {
-            "losses/policy": float(policy_loss.detach()),
-            "losses/value": float(value_loss.detach()),
-            "losses/entropy": float(entropy_mean.detach()),
-            "charts/grad_norm": grad_norm,
+            **losses,
             "charts/explained_variance": explained_variance(baseline_np, returns_np) if use_baseline else float("nan"),
             "charts/episodes": float(num_episodes),
             "charts/episode_return": float(np.mean(totals)),
@@ -289,85 +263,53 @@ class Reinforce(ActorCriticLearner):
 
 
 @dataclass
-class A2CConfig:
-    """Hyperparameters of A2C (A13.174); every field has a default."""
+class A2CConfig(ActorCriticNetworkConfig):
+    """Hyperparameters of A2C (A13.174); every field has a default (the kit's fields: `ActorCriticConfig`).
 
-    rollout_steps: int = 40  # learn once the rollout holds this many transitions (M envs × N steps)
-    learning_rate: float = 7e-4
-    adam_eps: float = 1e-5
-    gamma: float = 0.99  # discount γ
-    gae_lambda: float = 1.0  # 1: the N-step returns of A13.174; < 1: GAE (A13.172)
-    value_coef: float = 0.5  # α, weight of the critic loss
-    entropy_coef: float = 0.0  # weight of the entropy bonus
-    max_grad_norm: float | None = 0.5  # clip the global gradient norm to this; None: no clipping
-    normalize_advantages: bool = False  # standardise Q_est − V over the rollout
-    normalize_values: bool = False  # the critic predicts returns standardised by running statistics
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"  # "tanh" or "relu"
-    shared_network: bool = False  # one trunk for actor and critic instead of two networks
-    initial_log_std: float = 0.0  # Box actions: the Gaussian's initial log standard deviation
-    conv_channels: tuple[int, ...] = ()  # 3×3 convolutions (padding 1) before the MLP; () = MLP only
-    conv_input_shape: tuple[int, ...] | None = None  # (C, H, W) of the leading observation features
+    ``normalize_advantages`` standardises Q_est − V over the rollout.
+    """
 
-    def __post_init__(self) -> None:
-        """Reject values A2C cannot use, naming the field."""
-        s = "a2c"
-        check_int(s, "rollout_steps", self.rollout_steps, 1)
-        check_number(s, "learning_rate", self.learning_rate, low=0.0, low_open=True)
-        check_number(s, "adam_eps", self.adam_eps, low=0.0, low_open=True)
-        check_number(s, "gamma", self.gamma, low=0.0, high=1.0)
-        check_number(s, "gae_lambda", self.gae_lambda, low=0.0, high=1.0)
-        check_number(s, "value_coef", self.value_coef, low=0.0)
-        check_number(s, "entropy_coef", self.entropy_coef)
-        if self.max_grad_norm is not None:
-            check_number(s, "max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
-        check_bool(s, "normalize_advantages", self.normalize_advantages)
-        check_bool(s, "normalize_values", self.normalize_values)
-        self.hidden_sizes = check_network(s, self)
+    section = "a2c"
+
+    rollout_steps: int = field(default=40, metadata={"min": 1})  # learn once the rollout holds this many (M envs × N steps)
+    learning_rate: float = field(default=7e-4, metadata={"min": 0.0, "exclusive_min": True})
+    gae_lambda: float = field(default=1.0, metadata={"min": 0.0, "max": 1.0})  # 1: the N-step returns of A13.174; < 1: GAE
 
 
 class A2C(ActorCriticLearner):
-    """Advantage actor-critic (A13.174), synchronous: one gradient step per rollout; see the module docstring."""
+    """Advantage actor-critic (A13.174), synchronous: one gradient step per rollout; see the module docstring.
+
+    ``A2C(config, observation_space, action_space, seed)``: `seed` fixes the initial weights.
+    """
 
     algorithm = "a2c"
-
-    def __init__(self, config: A2CConfig, observation_space: spaces.Space, action_space: spaces.Space, seed: int) -> None:
-        """An A2C learner for one agent with the given spaces; `seed` fixes the initial weights."""
-        if not isinstance(config, A2CConfig):
-            raise ConfigError(f"A2C needs an A2CConfig, got {type(config).__name__}")
-        super().__init__(config, observation_space, action_space, seed)
-
-    def _ready(self) -> bool:
-        return self._stored_rows >= self.config.rollout_steps
+    config_class = A2CConfig
 
     def _learn(self) -> dict[str, float]:
+        """One iteration of A13.174 on the stored rollout, which `ActorCriticLearner._ready` found complete."""
         config = self.config
+        # 1. The rollout `observe` stored: rollout_steps transitions from M copies × N steps.
         data = self._stored()
-        # Step 2: Q_est − V(s) per row (N-step returns bootstrapped from V(s_N); GAE for λ < 1).
+        # 2. Q_est − V(s) per row: N-step returns bootstrapped from V(s_N) (GAE for λ < 1).
         estimates = self.estimate(data, config.gae_lambda)
         log_probs, entropy, values = self.network.evaluate(
             self.encode(data.obs), self.action_tensor(data.actions), self.mask_tensor(data.legal_mask)
         )
-        # Step 3: the critic's mean squared error against Q_est (no gradient through the target).
+        # 3. The critic's mean squared error against Q_est (no gradient through the target).
         targets = torch.from_numpy(np.asarray(self.value_targets(estimates.returns))).float()
         value_loss = (targets - values).pow(2).mean()
-        # Step 5: the actor's advantage-weighted score, the advantage held constant.
+        # 5. The actor's advantage-weighted score, the advantage held constant.
         advantages = torch.from_numpy(estimates.advantages).float()
         if config.normalize_advantages:
             advantages = normalize_advantages(advantages)
         policy_loss = -(log_probs * advantages).mean()
-        entropy_mean = entropy.mean()
-        # Steps 4 and 6: one synchronous step of the shared optimiser on both losses.
-        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy_mean
-        grad_norm = self.gradient_step(loss)
+        # 4 and 6. One synchronous step of the shared optimiser on both losses.
+        losses = self.loss_step(policy_loss, value_loss, entropy.mean())
 
         self.num_transitions += len(data)
         self._data = []  # on-policy: the rollout is spent
         return {
-            "losses/policy": float(policy_loss.detach()),
-            "losses/value": float(value_loss.detach()),
-            "losses/entropy": float(entropy_mean.detach()),
-            "charts/grad_norm": grad_norm,
+            **losses,
             "charts/explained_variance": explained_variance(estimates.values, estimates.returns),
             "charts/rollout_size": float(len(data)),
             **self._std_metrics(),

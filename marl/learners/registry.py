@@ -1,7 +1,7 @@
 """Learners by name: ``"ppo"`` -> (module, learner class, config class), imported only when asked for.
 
 `build_learner` turns a name and a mapping of config overrides (from YAML) into a Learner:
-it builds the learner's config dataclass with strict validation (`marl.config.from_dict`:
+it builds the learner's config dataclass with strict validation (`marl.schema.from_dict`:
 unknown keys and wrong types are rejected with the key's path) and calls the uniform
 constructor ``Learner(config, observation_space, action_space, seed)``.
 
@@ -15,9 +15,12 @@ Key paths. `key_path` names the config section that holds both keys, ``learner``
 ``"train.learner: unknown learner 'dqnn' (choose from ...)"`` and a bad value as
 ``"train.learner_config.lr: expected float, got 'fast'"``.
 
-A learner whose module is not part of this installation (yet) is listed but raises
+A learner whose module is not part of this installation is listed but raises
 ``ConfigError("... learner 'x' is not available ...")`` when used; `available_learners()` says
 which can be built. `register_learner` adds a learner class under a new name (plugins, tests).
+
+`lookup` and `import_classes` are the two steps of every lookup by name, shared with the joint
+trainers' registry (`marl.ctde.registry`).
 """
 
 from __future__ import annotations
@@ -26,20 +29,25 @@ import dataclasses
 import difflib
 import importlib
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, TypeVar
 
 from marl.errors import ConfigError
+from marl.schema import from_dict
 
 __all__ = [
     "LearnerEntry",
     "available_learners",
     "build_learner",
+    "import_classes",
     "learner_config",
     "learner_names",
+    "lookup",
     "register_learner",
     "resolve",
     "unregister_learner",
 ]
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -91,16 +99,39 @@ def unregister_learner(name: str) -> None:
     _LEARNERS.pop(name, None)
 
 
-def _entry(name: Any, key_path: str) -> LearnerEntry:
-    where = f"{key_path}.learner" if key_path else "learner"
+def lookup(table: Mapping[str, T], name: Any, what: str, where: str) -> T:
+    """``table[name]``; otherwise a ConfigError at `where` listing the choices (and the closest name) of kind `what`."""
     if not isinstance(name, str):
         raise ConfigError(f"{where}: expected str, got {name!r}")
-    entry = _LEARNERS.get(name)
+    entry = table.get(name)
     if entry is None:
-        close = difflib.get_close_matches(name, list(_LEARNERS), n=1, cutoff=0.6)
+        close = difflib.get_close_matches(name, list(table), n=1, cutoff=0.6)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"{where}: unknown learner {name!r} (choose from {', '.join(_LEARNERS)}){hint}")
+        raise ConfigError(f"{where}: unknown {what} {name!r} (choose from {', '.join(table)}){hint}")
     return entry
+
+
+def import_classes(module_name: str, class_names: tuple[str, ...], label: str, where: str) -> tuple[type, ...]:
+    """The classes `class_names` of module `module_name`, imported now; `label` (``learner 'ppo'``) names it in errors.
+
+    Only the module itself (or a class in it) missing means "not available"; a missing
+    dependency inside it is a broken installation and surfaces as itself.
+    """
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        if error.name is not None and module_name.startswith(error.name):
+            raise ConfigError(f"{where}: {label} is not available ({module_name} is not part of this installation)") from None
+        raise
+    try:
+        return tuple(getattr(module, name) for name in class_names)
+    except AttributeError as error:
+        raise ConfigError(f"{where}: {label} is not available ({error})") from None
+
+
+def _entry(name: str, key_path: str = "") -> LearnerEntry:
+    """The registry entry of learner `name` (nothing imported); an unknown name raises ConfigError at `key_path`."""
+    return lookup(_LEARNERS, name, "learner", f"{key_path}.learner" if key_path else "learner")
 
 
 def resolve(name: str, key_path: str = "") -> tuple[type, type, LearnerEntry]:
@@ -109,21 +140,8 @@ def resolve(name: str, key_path: str = "") -> tuple[type, type, LearnerEntry]:
     if entry.classes is not None:
         return entry.classes[0], entry.classes[1], entry
     where = f"{key_path}.learner" if key_path else "learner"
-    try:
-        module = importlib.import_module(entry.module)
-    except ModuleNotFoundError as error:
-        # Only the learner's own module missing means "not available"; a missing dependency
-        # inside it is a broken installation and should surface as itself.
-        if error.name is not None and entry.module.startswith(error.name):
-            raise ConfigError(
-                f"{where}: learner {name!r} is not available ({entry.module} is not part of this installation)"
-            ) from None
-        raise
-    try:
-        learner_class = getattr(module, entry.learner_class)
-        config_class = getattr(module, entry.config_class)
-    except AttributeError as error:
-        raise ConfigError(f"{where}: learner {name!r} is not available ({error})") from None
+    learner_class, config_class = import_classes(entry.module, (entry.learner_class, entry.config_class),
+                                                 f"learner {name!r}", where)
     return learner_class, config_class, entry
 
 
@@ -155,8 +173,6 @@ def learner_config(
     For tabular learners `num_actions` fills ``TabularConfig.num_actions`` (None while only
     validating a config file: a placeholder is used, since the game decides it later).
     """
-    from marl.schema import from_dict
-
     _, config_class, entry = resolve(name, key_path)
     where = f"{key_path}.learner_config" if key_path else "learner_config"
     overrides = _mapping(config_overrides, where)

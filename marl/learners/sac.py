@@ -4,8 +4,8 @@ One learner for both action-space kinds, chosen by the action space it is given:
 
 - Box (continuous): π_φ is a Gaussian over pre-squash actions u with mean μ_φ(s) and log-std
   log σ_φ(s) (squeezed smoothly into [log_std_min, log_std_max]); the action is a = tanh(u) in
-  the unit box, mapped affinely onto the env's Box (`marl.learners.ddpg.ActionScaling`). Its
-  log-density needs the change-of-variables correction
+  the unit box, mapped affinely onto the env's Box (`marl.learners.off_policy.ActionScaling`).
+  Its log-density needs the change-of-variables correction
   log π(a|s) = log N(u; μ, σ²) − Σ_j log(1 − tanh(u_j)²), computed stably by
   `squashed_gaussian_log_prob`. The density is over the unit box (as in Stable-Baselines3), so
   the default target entropy −dim(A) (A13.193) does not depend on the env's action units.
@@ -22,23 +22,27 @@ One learner for both action-space kinds, chosen by the action space it is given:
   paper or CleanRL's 0.89: with few actions (CartPole has two) a target close to log|A| holds
   the policy near uniform.
 
-A13.193's steps 1–2 (sample a ~ π, store) are ``policy(explore=True)``, the collector and
-`SAC.observe`; step 3 (sample a batch) is `SAC.update`, and steps 4–8 (target, critic step, actor
-step, temperature step, soft update) are `SAC._gradient_step`, in order. With ``autotune`` the temperature α = exp(log α)
-follows L(α) = −α E[log π(ã|s) + H̄] (step 7); otherwise α stays at ``alpha``. ``alpha`` is also
-the starting value under autotune.
+The steps of A13.193 and where they happen:
+
+1. sample a ~ π_φ(·|s): `SAC.snapshot` (uniform-random actions for the first ``learning_starts``
+   env steps);
+2. execute a and store the transition in D: the collector and ``observe``;
+3. sample a minibatch of B transitions: ``update``;
+4. target, 5. critic steps, 6. actor step, 7. temperature step, 8. soft update: `SAC.update_step`.
+
+With ``autotune`` the temperature α = exp(log α) follows L(α) = −α E[log π(ã|s) + H̄] (step 7);
+otherwise α stays at ``alpha``. ``alpha`` is also the starting value under autotune.
 
 Randomness: actions are sampled with the rng handed to ``act`` (the collector's generator); the
 reparameterised samples inside updates use the learner's own torch.Generator; both are seeded
-from the ``seed`` argument. Replay, the learning_starts / train_frequency / gradient_steps
-schedule (uniform-random actions before ``learning_starts``), bootstrapping at truncation but not
-at termination and the state-dict layout are shared with DDPG; see `marl.learners.ddpg`.
+from the ``seed`` argument. The protocol, replay schedule, bootstrapping at truncation but not
+at termination and the state layout are the off-policy kit's (`marl.learners.off_policy`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
@@ -47,34 +51,29 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from torch import nn
 
-from marl.core import Transitions, UniformRandomPolicy
 from marl.errors import CheckpointError, ConfigError
-from marl.learners.ddpg import (
+from marl.learners.off_policy import (
+    FINITE,
+    POSITIVE,
+    UNIT_INTERVAL,
     ActionScaling,
     Critic,
     FrozenMLP,
-    ReplaySchedule,
+    OffPolicyConfig,
+    OffPolicyLearner,
     TensorBatch,
     adam,
     build_mlp,
-    check_actions,
-    check_off_policy_config,
     frozen_copy,
-    learner_state,
-    load_learner_state,
-    mean_metrics,
     polyak_update,
-    require_float,
-    seeded_generators,
-    tensor_batch,
 )
-from marl.networks import MaskedCategorical, encode_obs, obs_size
+from marl.networks import MaskedCategorical, encode_obs
+from marl.schema import validate
 
 __all__ = [
-    "CategoricalActor",
     "CategoricalPolicy",
-    "DiscreteCritic",
     "GaussianActor",
+    "PerActionMLP",
     "SAC",
     "SACConfig",
     "SquashedGaussianPolicy",
@@ -87,45 +86,177 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 
 @dataclass
-class SACConfig:
-    """Hyperparameters of SAC (A13.193), continuous or discrete."""
+class SACConfig(OffPolicyConfig):
+    """Hyperparameters of SAC (A13.193), continuous or discrete: the off-policy fields plus the temperature's."""
 
-    buffer_size: int = 1_000_000  # replay capacity |D|
-    batch_size: int = 256  # B
-    learning_starts: int = 1_000  # env steps of uniform-random actions before the first update
-    train_frequency: int = 1  # env steps per training round
-    gradient_steps: int = 1  # gradient steps per training round
-    gamma: float = 0.99  # discount γ
-    tau: float = 0.005  # soft update coefficient τ
-    actor_learning_rate: float = 3e-4  # η_φ
-    critic_learning_rate: float = 3e-4  # η_θ, one Adam over both critics
-    alpha_learning_rate: float = 3e-4  # η_α
-    hidden_sizes: tuple[int, ...] = (256, 256)  # of the actor and of each critic
-    alpha: float = 0.2  # the temperature: fixed, or the starting value when autotune
+    alpha_learning_rate: float = field(default=3e-4, metadata=POSITIVE)  # η_α
+    alpha: float = field(default=0.2, metadata=POSITIVE)  # the temperature: fixed, or the starting value when autotune
     autotune: bool = True  # learn α towards the target entropy (A13.193 step 7)
-    target_entropy: float | None = None  # H̄; None: −dim(A) (continuous), per-state scale·log|legal| (discrete)
-    target_entropy_scale: float = 0.5  # discrete only, when target_entropy is None: H̄(s) = scale · log|legal(s)|
-    log_std_min: float = -5.0  # continuous only: bounds of log σ_φ(s)
-    log_std_max: float = 2.0
+    # H̄; None: −dim(A) (continuous), per-state scale·log|legal| (discrete).
+    target_entropy: float | None = field(default=None, metadata=FINITE)
+    # Discrete only, when target_entropy is None: H̄(s) = scale · log|legal(s)|.
+    target_entropy_scale: float = field(default=0.5, metadata=UNIT_INTERVAL)
+    log_std_min: float = field(default=-5.0, metadata=FINITE)  # continuous only: bounds of log σ_φ(s)
+    log_std_max: float = field(default=2.0, metadata=FINITE)
 
     def __post_init__(self) -> None:
-        """Reject values SAC cannot use, naming the field."""
-        check_off_policy_config(self, "sac")
-        self.alpha_learning_rate = require_float("sac", "alpha_learning_rate", self.alpha_learning_rate, 0.0, low_open=True)
-        self.alpha = require_float("sac", "alpha", self.alpha, 0.0, low_open=True)
-        if not isinstance(self.autotune, (bool, np.bool_)):
-            raise ConfigError(f"sac.autotune must be a bool, got {self.autotune!r}")
-        self.autotune = bool(self.autotune)
-        if self.target_entropy is not None:
-            self.target_entropy = require_float("sac", "target_entropy", self.target_entropy)
-        self.target_entropy_scale = require_float("sac", "target_entropy_scale", self.target_entropy_scale, 0.0, 1.0)
-        self.log_std_min = require_float("sac", "log_std_min", self.log_std_min)
-        self.log_std_max = require_float("sac", "log_std_max", self.log_std_max)
+        """Check every field against its bounds (errors name ``sac.<field>``), and the log-std bounds' order."""
+        validate(self, "sac")
         if self.log_std_min >= self.log_std_max:
             raise ConfigError(f"sac.log_std_min must be below sac.log_std_max, got {self.log_std_min} >= {self.log_std_max}")
 
 
-# --- continuous: the squashed Gaussian ---------------------------------------------------------
+class SAC(OffPolicyLearner):
+    """Soft Actor-Critic (A13.193) for one agent, continuous (Box) or discrete (Discrete, with masks); a `marl.core.Learner`."""
+
+    algorithm = "sac"
+    config_class = SACConfig
+    state_modules = ("actor", "critic1", "critic2", "critic1_target", "critic2_target")
+    state_optimizers = ("actor", "critic", "alpha")
+
+    def __init__(self, config: SACConfig, observation_space: Any, action_space: Any, seed: int) -> None:
+        """Initialization: actor φ, critics θ1, θ2 and targets θ̄_i ← θ_i, temperature log α, optimisers, replay D."""
+        super().__init__(config, observation_space, action_space, seed)
+        self.discrete = isinstance(action_space, spaces.Discrete)
+        hidden, init = config.hidden_sizes, self.init_generator
+        if self.discrete:
+            self.num_actions = int(action_space.n)
+            self.actor: nn.Module = PerActionMLP(self.obs_dim, self.num_actions, hidden, init)
+            self.critic1: nn.Module = PerActionMLP(self.obs_dim, self.num_actions, hidden, init)
+            self.critic2: nn.Module = PerActionMLP(self.obs_dim, self.num_actions, hidden, init)
+        else:
+            self.scaling = ActionScaling(action_space)  # ConfigError for anything but a bounded Box
+            d = self.scaling.dim
+            self.actor = GaussianActor(self.obs_dim, d, hidden, config.log_std_min, config.log_std_max, init)
+            self.critic1 = Critic(self.obs_dim, d, hidden, init)
+            self.critic2 = Critic(self.obs_dim, d, hidden, init)
+        self.critic1_target = frozen_copy(self.critic1)
+        self.critic2_target = frozen_copy(self.critic2)
+        self.log_alpha = torch.tensor(math.log(config.alpha), requires_grad=config.autotune)
+        self.actor_optimizer = adam(self.actor.parameters(), config.actor_learning_rate)
+        self.critic_optimizer = adam([*self.critic1.parameters(), *self.critic2.parameters()], config.critic_learning_rate)
+        self.alpha_optimizer = adam([self.log_alpha], config.alpha_learning_rate)
+
+    @property
+    def alpha(self) -> float:
+        """The current temperature α."""
+        return float(self.log_alpha.exp().item())
+
+    def target_entropy(self, legal_mask: torch.Tensor | None, batch: int) -> torch.Tensor:
+        """H̄ per row `[B]`: ``target_entropy`` if set, else −dim(A) (continuous) or scale · log|legal(s)| (discrete)."""
+        if self.config.target_entropy is not None:
+            return torch.full((batch,), self.config.target_entropy)
+        if not self.discrete:
+            assert self.scaling is not None
+            return torch.full((batch,), -float(self.scaling.dim))
+        legal = torch.full((batch,), float(self.num_actions)) if legal_mask is None else legal_mask.sum(dim=-1).float()
+        return self.config.target_entropy_scale * torch.log(legal.clamp(min=1.0))
+
+    def snapshot(self, explore: bool) -> SquashedGaussianPolicy | CategoricalPolicy:
+        """Step 1: a ~ π_φ(·|s) (explore), or the greedy action: tanh(μ_φ(s)), or the most probable legal one."""
+        if self.discrete:
+            return CategoricalPolicy(self.actor, self.observation_space, self.action_space, explore)  # type: ignore[arg-type]
+        assert self.scaling is not None
+        return SquashedGaussianPolicy(self.actor, self.observation_space, self.scaling, explore)  # type: ignore[arg-type]
+
+    def target(self, batch: TensorBatch) -> torch.Tensor:
+        """Step 4: y = r + γ (1 − terminated) (min_i Q̄_i(s', ã) − α log π(ã|s')), ã ~ π(·|s') (discrete: exact E)."""
+        alpha = self.log_alpha.detach().exp()
+        with torch.no_grad():
+            if self.discrete:
+                q_next = torch.minimum(self.critic1_target(batch.next_obs), self.critic2_target(batch.next_obs))
+                next_value = discrete_soft_value(q_next, self.actor(batch.next_obs), batch.next_legal_mask, alpha)
+            else:
+                next_action, next_log_prob = self.actor.sample(batch.next_obs, self.generator)
+                q_next = torch.minimum(
+                    self.critic1_target(batch.next_obs, next_action), self.critic2_target(batch.next_obs, next_action)
+                )
+                next_value = q_next - alpha * next_log_prob
+            return batch.rewards + batch.bootstrap * next_value
+
+    def update_step(self, batch: TensorBatch) -> dict[str, float]:
+        """Steps 4–8 on one minibatch (step 3, sampling it, is ``update``'s)."""
+        # 4. The target y.
+        y = self.target(batch)
+        # 5. Both critics descend their mean squared soft Bellman error (one optimiser, disjoint
+        #    parameters: a separate gradient step for each).
+        q1, q2 = self._critic_values(batch)
+        loss1, loss2 = torch.mean((q1 - y) ** 2), torch.mean((q2 - y) ** 2)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        (loss1 + loss2).backward()
+        self.critic_optimizer.step()
+        # 6. The policy descends E[α log π(ã|s) − min_i Q_i(s, ã)] at the current α.
+        alpha = self.log_alpha.detach().exp()
+        actor_loss, entropy = self._actor_loss(batch, alpha)
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_optimizer.step()
+        metrics = {
+            "losses/critic": float((loss1.item() + loss2.item()) / 2.0),
+            "losses/actor": float(actor_loss.item()),
+            "charts/q_mean": float(q1.mean().item()),
+            "charts/entropy": float(entropy.mean().item()),
+        }
+        # 7. L(α) = −α E[log π(ã|s) + H̄] = α E[entropy − H̄]: α falls while the policy is more random than H̄.
+        if self.config.autotune:
+            gap = (entropy - self.target_entropy(batch.legal_mask, len(entropy))).detach()
+            alpha_loss = (self.log_alpha.exp() * gap).mean()
+            self.alpha_optimizer.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_optimizer.step()
+            metrics["losses/alpha"] = float(alpha_loss.item())
+        # 8. Soft-update both target critics.
+        polyak_update(self.critic1, self.critic1_target, self.config.tau)
+        polyak_update(self.critic2, self.critic2_target, self.config.tau)
+        self.num_gradient_steps += 1
+        metrics["charts/alpha"] = self.alpha
+        return metrics
+
+    def _critic_values(self, batch: TensorBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q_θ1(s, a), Q_θ2(s, a) `[B]` of the stored actions."""
+        if self.discrete:
+            index = batch.actions.long().unsqueeze(-1)
+            return self.critic1(batch.obs).gather(-1, index).squeeze(-1), self.critic2(batch.obs).gather(-1, index).squeeze(-1)
+        return self.critic1(batch.obs, batch.actions), self.critic2(batch.obs, batch.actions)
+
+    def _actor_loss(self, batch: TensorBatch, alpha: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Step 6's loss, and the policy's entropy estimate per row `[B]` (−log π(ã|s), or the exact entropy)."""
+        if self.discrete:
+            with torch.no_grad():  # the critics are not updated in this step
+                q = torch.minimum(self.critic1(batch.obs), self.critic2(batch.obs))
+            dist = MaskedCategorical(self.actor(batch.obs), batch.legal_mask)
+            terms = dist.probs * (alpha * dist.log_probs - q)
+            if batch.legal_mask is not None:
+                terms = torch.where(batch.legal_mask, terms, torch.zeros_like(terms))
+            return terms.sum(dim=-1).mean(), dist.entropy()
+        action, log_prob = self.actor.sample(batch.obs, self.generator)
+        # The gradient flows through the critics into ã (reparameterisation); their own
+        # gradients are cleared by the critic optimiser's zero_grad before their next step.
+        q = torch.minimum(self.critic1(batch.obs, action), self.critic2(batch.obs, action))
+        return (alpha * log_prob - q).mean(), -log_prob
+
+    # --- state: the kit's layout plus log α and the action-space kind ----------------------------------
+
+    def extra_state(self) -> dict[str, Any]:
+        """The counters, log α and whether this SAC is discrete."""
+        return {**super().extra_state(), "log_alpha": self.log_alpha.detach().clone(), "discrete": self.discrete}
+
+    def load_extra_state(self, extra: dict[str, Any]) -> None:
+        """Restore what `extra_state` saved."""
+        super().load_extra_state(extra)
+        with torch.no_grad():
+            self.log_alpha.copy_(torch.as_tensor(extra["log_alpha"], dtype=self.log_alpha.dtype))
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore from `state_dict()` (CheckpointError if it was saved by another kind of SAC or learner)."""
+        discrete = state.get("extra", {}).get("discrete") if isinstance(state, dict) else None
+        if discrete is not None and bool(discrete) != self.discrete:
+            kind = "discrete" if discrete else "continuous"
+            raise CheckpointError(f"state is from a {kind} SAC, this one is {'discrete' if self.discrete else 'continuous'}")
+        super().load_state_dict(state)
+
+
+# --- continuous: the squashed Gaussian -------------------------------------------------------------
 
 
 def squashed_gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -190,32 +321,19 @@ class SquashedGaussianPolicy:
         return self.scaling.to_env(np.tanh(u))
 
 
-# --- discrete: the masked softmax ----------------------------------------------------------------
+# --- discrete: the masked softmax -------------------------------------------------------------------
 
 
-class CategoricalActor(nn.Module):
-    """π_φ(·|s) for Discrete actions: an MLP giving one logit per action (masked by the caller)."""
+class PerActionMLP(nn.Module):
+    """An MLP with one output per Discrete action: π_φ's logits (the actor, masked by the caller) or Q_θ(s, ·) (a critic)."""
 
     def __init__(self, obs_dim: int, num_actions: int, hidden_sizes: Sequence[int], generator: torch.Generator) -> None:
-        """An actor for `obs_dim` observations and `num_actions` actions."""
+        """A network for `obs_dim` observations and `num_actions` actions."""
         super().__init__()
         self.net = build_mlp(obs_dim, num_actions, hidden_sizes, generator)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """Logits `[B, A]`."""
-        return self.net(obs)
-
-
-class DiscreteCritic(nn.Module):
-    """Q_θ(s, ·) for Discrete actions: an MLP giving one Q-value per action."""
-
-    def __init__(self, obs_dim: int, num_actions: int, hidden_sizes: Sequence[int], generator: torch.Generator) -> None:
-        """A critic for `obs_dim` observations and `num_actions` actions."""
-        super().__init__()
-        self.net = build_mlp(obs_dim, num_actions, hidden_sizes, generator)
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """Q-values `[B, A]`."""
+        """Outputs `[B, A]`."""
         return self.net(obs)
 
 
@@ -239,9 +357,9 @@ def discrete_soft_value(q: torch.Tensor, logits: torch.Tensor, mask: torch.Tenso
 
 
 class CategoricalPolicy:
-    """A frozen CategoricalActor as a DiscretePolicy: the masked softmax (explore) or its argmax (greedy)."""
+    """A frozen discrete actor (`PerActionMLP`) as a DiscretePolicy: the masked softmax (explore) or its argmax (greedy)."""
 
-    def __init__(self, actor: CategoricalActor, observation_space: Any, action_space: spaces.Discrete, explore: bool) -> None:
+    def __init__(self, actor: PerActionMLP, observation_space: Any, action_space: spaces.Discrete, explore: bool) -> None:
         """Snapshot `actor`'s weights; actions are offset by the space's ``start``."""
         self.net = FrozenMLP(actor.net)
         self.observation_space = observation_space
@@ -271,200 +389,3 @@ class CategoricalPolicy:
         # Scaling the draw by each row's total keeps rounding from landing past the last legal action.
         draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
         return (draws < cumulative).argmax(axis=1).astype(np.int64) + self.start
-
-
-# --- SAC ---------------------------------------------------------------------------------------
-
-
-class SAC:
-    """Soft Actor-Critic (A13.193) for one agent, continuous (Box) or discrete (Discrete, with masks); a `marl.core.Learner`."""
-
-    algorithm = "sac"
-
-    def __init__(self, config: SACConfig, observation_space: Any, action_space: Any, seed: int) -> None:
-        """Actor φ, twin critics θ1, θ2 and their targets θ̄_i ← θ_i, temperature log α, optimisers, replay D (A13.193 init)."""
-        if not isinstance(config, SACConfig):
-            raise ConfigError(f"SAC needs a SACConfig, got {type(config).__name__}")
-        self.config = config
-        self.observation_space = observation_space
-        self.action_space = action_space
-        self.obs_dim = obs_size(observation_space)
-        self.discrete = isinstance(action_space, spaces.Discrete)
-        init, self.generator, replay_rng = seeded_generators(seed)
-        hidden = config.hidden_sizes
-        if self.discrete:
-            self.scaling = None
-            self.num_actions = int(action_space.n)
-            self.actor: nn.Module = CategoricalActor(self.obs_dim, self.num_actions, hidden, init)
-            self.critic1: nn.Module = DiscreteCritic(self.obs_dim, self.num_actions, hidden, init)
-            self.critic2: nn.Module = DiscreteCritic(self.obs_dim, self.num_actions, hidden, init)
-        else:
-            self.scaling = ActionScaling(action_space)  # ConfigError for anything but a bounded Box
-            d = self.scaling.dim
-            self.actor = GaussianActor(self.obs_dim, d, hidden, config.log_std_min, config.log_std_max, init)
-            self.critic1 = Critic(self.obs_dim, d, hidden, init)
-            self.critic2 = Critic(self.obs_dim, d, hidden, init)
-        self.critic1_target = frozen_copy(self.critic1)
-        self.critic2_target = frozen_copy(self.critic2)
-        self.log_alpha = torch.tensor(math.log(config.alpha), requires_grad=config.autotune)
-        self.actor_optimizer = adam(self.actor.parameters(), config.actor_learning_rate)
-        self.critic_optimizer = adam([*self.critic1.parameters(), *self.critic2.parameters()], config.critic_learning_rate)
-        self.alpha_optimizer = adam([self.log_alpha], config.alpha_learning_rate)
-        self.replay = ReplaySchedule(config, replay_rng)
-        self.num_gradient_steps = 0
-
-    @property
-    def alpha(self) -> float:
-        """The current temperature α."""
-        return float(self.log_alpha.exp().item())
-
-    def target_entropy(self, legal_mask: torch.Tensor | None, batch: int) -> torch.Tensor:
-        """H̄ per row `[B]`: ``target_entropy`` if set, else −dim(A) (continuous) or scale · log|legal(s)| (discrete)."""
-        if self.config.target_entropy is not None:
-            return torch.full((batch,), self.config.target_entropy)
-        if not self.discrete:
-            assert self.scaling is not None
-            return torch.full((batch,), -float(self.scaling.dim))
-        legal = torch.full((batch,), float(self.num_actions)) if legal_mask is None else legal_mask.sum(dim=-1).float()
-        return self.config.target_entropy_scale * torch.log(legal.clamp(min=1.0))
-
-    # --- Learner protocol --------------------------------------------------------------------
-
-    def policy(self, explore: bool = True) -> SquashedGaussianPolicy | CategoricalPolicy | UniformRandomPolicy:
-        """a ~ π(·|s) (explore; uniform random before ``learning_starts``) or the greedy action, as a frozen snapshot."""
-        if explore and self.replay.warming_up:
-            return UniformRandomPolicy(self.action_space)
-        if self.discrete:
-            return CategoricalPolicy(self.actor, self.observation_space, self.action_space, explore)  # type: ignore[arg-type]
-        assert self.scaling is not None
-        return SquashedGaussianPolicy(self.actor, self.observation_space, self.scaling, explore)  # type: ignore[arg-type]
-
-    def observe(self, transitions: Transitions) -> None:
-        """Store a batch in the replay buffer (A13.193 step 2)."""
-        check_actions(transitions, self.action_space)
-        self.replay.add(transitions)
-
-    def update(self) -> dict[str, float]:
-        """Run the gradient steps due now; metrics averaged over them, {} if none."""
-        steps = self.replay.due()
-        return mean_metrics([self._gradient_step(self._batch(self.replay.sample())) for _ in range(steps)])
-
-    # --- the algorithm -----------------------------------------------------------------------
-
-    def _batch(self, transitions: Transitions) -> TensorBatch:
-        if self.discrete:
-            actions = np.asarray(transitions.actions, dtype=np.int64) - int(self.action_space.start)
-        else:
-            assert self.scaling is not None
-            actions = self.scaling.to_unit(transitions.actions)
-        return tensor_batch(transitions, self.observation_space, self.obs_dim, self.config.gamma, actions)
-
-    def target(self, batch: TensorBatch) -> torch.Tensor:
-        """A13.193 step 4: y = r + γ (1 − terminated) (min_i Q̄_i(s', ã) − α log π(ã|s')), ã ~ π(·|s') (discrete: exact E)."""
-        alpha = self.log_alpha.detach().exp()
-        with torch.no_grad():
-            if self.discrete:
-                q_next = torch.minimum(self.critic1_target(batch.next_obs), self.critic2_target(batch.next_obs))
-                next_value = discrete_soft_value(q_next, self.actor(batch.next_obs), batch.next_legal_mask, alpha)
-            else:
-                next_action, next_log_prob = self.actor.sample(batch.next_obs, self.generator)
-                q_next = torch.minimum(
-                    self.critic1_target(batch.next_obs, next_action), self.critic2_target(batch.next_obs, next_action)
-                )
-                next_value = q_next - alpha * next_log_prob
-            return batch.rewards + batch.bootstrap * next_value
-
-    def _critic_values(self, batch: TensorBatch) -> tuple[torch.Tensor, torch.Tensor]:
-        """Q_θ1(s, a), Q_θ2(s, a) `[B]` of the stored actions."""
-        if self.discrete:
-            index = batch.actions.long().unsqueeze(-1)
-            return self.critic1(batch.obs).gather(-1, index).squeeze(-1), self.critic2(batch.obs).gather(-1, index).squeeze(-1)
-        return self.critic1(batch.obs, batch.actions), self.critic2(batch.obs, batch.actions)
-
-    def _actor_loss(self, batch: TensorBatch, alpha: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """A13.193 step 6's loss, and the policy's entropy estimate per row `[B]` (−log π(ã|s), or the exact entropy)."""
-        if self.discrete:
-            with torch.no_grad():  # the critics are not updated in this step
-                q = torch.minimum(self.critic1(batch.obs), self.critic2(batch.obs))
-            dist = MaskedCategorical(self.actor(batch.obs), batch.legal_mask)
-            terms = dist.probs * (alpha * dist.log_probs - q)
-            if batch.legal_mask is not None:
-                terms = torch.where(batch.legal_mask, terms, torch.zeros_like(terms))
-            return terms.sum(dim=-1).mean(), dist.entropy()
-        action, log_prob = self.actor.sample(batch.obs, self.generator)
-        # The gradient flows through the critics into ã (reparameterisation); their own
-        # gradients are cleared by the critic optimiser's zero_grad before their next step.
-        q = torch.minimum(self.critic1(batch.obs, action), self.critic2(batch.obs, action))
-        return (alpha * log_prob - q).mean(), -log_prob
-
-    def _gradient_step(self, batch: TensorBatch) -> dict[str, float]:
-        """A13.193 steps 4–8 on one minibatch (step 3, sampling, is the caller's)."""
-        y = self.target(batch)  # step 4
-        # Step 5: both critics descend their mean squared soft Bellman error (one optimiser,
-        # disjoint parameters: a separate gradient step for each).
-        q1, q2 = self._critic_values(batch)
-        loss1, loss2 = torch.mean((q1 - y) ** 2), torch.mean((q2 - y) ** 2)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        (loss1 + loss2).backward()
-        self.critic_optimizer.step()
-        # Step 6: the policy descends E[α log π(ã|s) − min_i Q_i(s, ã)] at the current α.
-        alpha = self.log_alpha.detach().exp()
-        actor_loss, entropy = self._actor_loss(batch, alpha)
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor_optimizer.step()
-        metrics = {
-            "losses/critic": float((loss1.item() + loss2.item()) / 2.0),
-            "losses/actor": float(actor_loss.item()),
-            "charts/q_mean": float(q1.mean().item()),
-            "charts/entropy": float(entropy.mean().item()),
-        }
-        # Step 7: L(α) = −α E[log π(ã|s) + H̄] = α E[entropy − H̄]: α falls while the policy is more random than H̄.
-        if self.config.autotune:
-            gap = (entropy - self.target_entropy(batch.legal_mask, len(entropy))).detach()
-            alpha_loss = (self.log_alpha.exp() * gap).mean()
-            self.alpha_optimizer.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.alpha_optimizer.step()
-            metrics["losses/alpha"] = float(alpha_loss.item())
-        # Step 8: soft-update both target critics.
-        polyak_update(self.critic1, self.critic1_target, self.config.tau)
-        polyak_update(self.critic2, self.critic2_target, self.config.tau)
-        self.num_gradient_steps += 1
-        metrics["charts/alpha"] = self.alpha
-        return metrics
-
-    # --- state -------------------------------------------------------------------------------
-
-    def _parts(self) -> tuple[dict[str, nn.Module], dict[str, torch.optim.Optimizer]]:
-        modules = {
-            "actor": self.actor, "critic1": self.critic1, "critic2": self.critic2,
-            "critic1_target": self.critic1_target, "critic2_target": self.critic2_target,
-        }
-        optimizers = {"actor": self.actor_optimizer, "critic": self.critic_optimizer, "alpha": self.alpha_optimizer}
-        return modules, optimizers
-
-    def state_dict(self) -> dict[str, Any]:
-        """Networks, targets, log α, optimisers, replay buffer, RNG states and counters."""
-        modules, optimizers = self._parts()
-        extra = {
-            "num_gradient_steps": self.num_gradient_steps,
-            "log_alpha": self.log_alpha.detach().clone(),
-            "discrete": self.discrete,
-        }
-        return learner_state(self.algorithm, self.config, modules, optimizers, self.replay, self.generator, extra)
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore from `state_dict()` (CheckpointError if it was saved by a different kind or shape of learner)."""
-        discrete = state.get("extra", {}).get("discrete") if isinstance(state, dict) else None
-        if discrete is not None and bool(discrete) != self.discrete:
-            kind = "discrete" if discrete else "continuous"
-            raise CheckpointError(f"state is from a {kind} SAC, this one is {'discrete' if self.discrete else 'continuous'}")
-        modules, optimizers = self._parts()
-        extra = load_learner_state(state, self.algorithm, modules, optimizers, self.replay, self.generator)
-        try:
-            self.num_gradient_steps = int(extra["num_gradient_steps"])
-            with torch.no_grad():
-                self.log_alpha.copy_(torch.as_tensor(extra["log_alpha"], dtype=self.log_alpha.dtype))
-        except (KeyError, TypeError, ValueError, RuntimeError) as error:
-            raise CheckpointError(f"sac learner state is malformed: {error}") from None

@@ -22,7 +22,8 @@ actions), implementing `marl.core.DiscretePolicy`; ``policy(explore=False)`` is 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,7 @@ import numpy as np
 from marl.buffers import EPISODE_ID, stream_ids
 from marl.core import Transitions
 from marl.errors import CheckpointError, ConfigError
+from marl.schema import validate
 
 __all__ = ["ExpectedSARSA", "SARSA", "TabularConfig", "TabularLearner", "TabularPolicy", "TabularQLearning", "table_keys"]
 
@@ -38,24 +40,17 @@ __all__ = ["ExpectedSARSA", "SARSA", "TabularConfig", "TabularLearner", "Tabular
 class TabularConfig:
     """Hyperparameters of the tabular TD learners."""
 
-    num_actions: int
-    alpha: float = 0.1  # step size α
-    gamma: float = 0.99  # discount γ
-    epsilon: float = 0.1  # exploration ε of the ε-greedy behaviour policy (and of Expected SARSA's target)
-    initial_q: float = 0.0  # Q of a state not met yet
+    num_actions: int = field(metadata={"min": 1})
+    alpha: float = field(default=0.1, metadata={"min": 0.0, "exclusive_min": True, "max": 1.0})  # step size α in (0, 1]
+    gamma: float = field(default=0.99, metadata={"min": 0.0, "max": 1.0})  # discount γ
+    # Exploration ε of the ε-greedy behaviour policy (and of Expected SARSA's target).
+    epsilon: float = field(default=0.1, metadata={"min": 0.0, "max": 1.0})
+    # Q of a state not met yet: any finite number.
+    initial_q: float = field(default=0.0, metadata={"min": -math.inf, "exclusive_min": True, "max": math.inf, "exclusive_max": True})
 
     def __post_init__(self) -> None:
-        """Reject values the update rule cannot use."""
-        if isinstance(self.num_actions, bool) or not isinstance(self.num_actions, (int, np.integer)) or self.num_actions < 1:
-            raise ConfigError(f"tabular.num_actions must be a positive int, got {self.num_actions!r}")
-        if not 0.0 < self.alpha <= 1.0:
-            raise ConfigError(f"tabular.alpha must lie in (0, 1], got {self.alpha}")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ConfigError(f"tabular.gamma must lie in [0, 1], got {self.gamma}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ConfigError(f"tabular.epsilon must lie in [0, 1], got {self.epsilon}")
-        if not np.isfinite(self.initial_q):
-            raise ConfigError(f"tabular.initial_q must be finite, got {self.initial_q}")
+        """Check every field against its bounds (errors name ``tabular.<field>``)."""
+        validate(self, "tabular")
 
 
 def table_keys(obs: np.ndarray) -> tuple[list[Any], np.ndarray]:

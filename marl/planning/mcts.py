@@ -16,7 +16,7 @@ A simulation (A13.211):
    applied; its edges (one per legal action) are created when it is evaluated, with the
    evaluator's prior P(s, ·) over the legal actions (renormalised).
 3. Evaluation (A13.213): the evaluator returns a value for every player — the return of a
-   random rollout (`RandomRolloutEvaluator`) or a value network (`marl.learners.alphazero`).
+   random rollout (`RandomRolloutEvaluator`) or a value network (`marl.planning.alphazero`).
    Terminal nodes are valued by their exact returns and never expanded.
 4. Backpropagation (A13.214): every edge (s, a) on the path gets n(s, a) += 1 and
    W(s, a) += v[player to move at s]; Q = W / n is the running mean.
@@ -47,13 +47,14 @@ that the C++ bot does not expose to Python evaluators cheaply.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
 import numpy as np
 import pyspiel
 
 from marl.errors import ConfigError
+from marl.schema import validate
 
 __all__ = ["Evaluator", "MCTS", "MCTSConfig", "RandomRolloutEvaluator", "SearchResult", "check_search_game"]
 
@@ -112,28 +113,17 @@ class RandomRolloutEvaluator:
 class MCTSConfig:
     """Search settings: rule, budget, exploration constant, batching and root noise."""
 
-    num_simulations: int = 100  # K of A13.215: simulations per search
-    rule: str = "uct"  # "uct" (A13.211, random rollouts) or "puct" (A13.217, prior from a network)
-    exploration: float = math.sqrt(2.0)  # c of UCT / c_puct of PUCT
-    batch_size: int = 1  # leaves evaluated per evaluator call (virtual loss in between)
-    virtual_loss: float = 1.0  # value subtracted from a pending path's edges
-    dirichlet_alpha: float = 0.0  # root noise Dir(α) when a search asks for it; 0 = none
-    dirichlet_epsilon: float = 0.25  # its weight ε
+    num_simulations: int = field(default=100, metadata={"min": 1})  # K of A13.215: simulations per search
+    rule: str = field(default="uct", metadata={"choices": ("uct", "puct")})  # UCT (A13.211, rollouts) or PUCT (A13.217)
+    exploration: float = field(default=math.sqrt(2.0), metadata={"min": 0.0})  # c of UCT / c_puct of PUCT
+    batch_size: int = field(default=1, metadata={"min": 1})  # leaves evaluated per evaluator call (virtual loss between)
+    virtual_loss: float = field(default=1.0, metadata={"min": 0.0})  # value subtracted from a pending path's edges
+    dirichlet_alpha: float = field(default=0.0, metadata={"min": 0.0})  # root noise Dir(α) when a search asks; 0 = none
+    dirichlet_epsilon: float = field(default=0.25, metadata={"min": 0.0, "max": 1.0})  # its weight ε
 
     def __post_init__(self) -> None:
-        """Reject settings the search cannot use, naming the field."""
-        if isinstance(self.num_simulations, bool) or not isinstance(self.num_simulations, int) or self.num_simulations < 1:
-            raise ConfigError(f"mcts.num_simulations must be an int >= 1, got {self.num_simulations!r}")
-        if self.rule not in ("uct", "puct"):
-            raise ConfigError(f"mcts.rule must be 'uct' or 'puct', got {self.rule!r}")
-        if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 1:
-            raise ConfigError(f"mcts.batch_size must be an int >= 1, got {self.batch_size!r}")
-        for name in ("exploration", "virtual_loss", "dirichlet_alpha"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
-                raise ConfigError(f"mcts.{name} must be a finite number >= 0, got {value!r}")
-        if not isinstance(self.dirichlet_epsilon, (int, float)) or not 0.0 <= self.dirichlet_epsilon <= 1.0:
-            raise ConfigError(f"mcts.dirichlet_epsilon must lie in [0, 1], got {self.dirichlet_epsilon!r}")
+        """Check every field against its annotation and metadata; errors name ``mcts.field``."""
+        validate(self, "mcts")
 
 
 @dataclass

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 from pathlib import Path
@@ -11,28 +10,12 @@ import pytest
 import torch
 
 import marl.cli as cli
-from marl.cli import train_cmd
+from marl.ctde import registry as trainers
+from marl.learners import registry as learners
 
 torch.set_num_threads(1)
 
-# The bench/ctde_mpe.py label of the runs behind maddpg_shared_simple_spread.yaml.
-SHARED_SPREAD_LABEL = "maddpg_spread-shared-h128"
 PRESETS = sorted((Path(__file__).resolve().parents[2] / "configs" / "train").glob("*.yaml"))
-
-
-@pytest.fixture(autouse=True)
-def train_command(monkeypatch: pytest.MonkeyPatch) -> None:
-    """`marl train` in the parser, whether or not marl.cli wires it in already."""
-    build = cli.build_parser
-
-    def build_parser() -> argparse.ArgumentParser:
-        parser = build()
-        for action in parser._actions:
-            if isinstance(action, argparse._SubParsersAction) and "train" not in action.choices:
-                train_cmd.register(action)
-        return parser
-
-    monkeypatch.setattr(cli, "build_parser", build_parser)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -78,23 +61,14 @@ def _quick_overrides(section: str, config_class: type) -> list[str]:
 
 
 def _preset_case(data: dict) -> tuple[str, str, list[str]]:
-    """(``learner`` or ``trainer``, its name, quick overrides); skips while the preset's module is absent."""
+    """(``learner`` or ``trainer``, its name, quick overrides)."""
     train = data["train"]
     if train.get("trainer") is not None:
-        from marl.ctde.registry import _TRAINERS, _resolve
-
         name = train["trainer"]
-        entry = _TRAINERS[name]
-        if isinstance(entry[0], str):
-            pytest.importorskip(entry[0])  # a trainer still being written skips only while its module is absent
-        _, config_class = _resolve(name, "train")
+        _, config_class = trainers.resolve(name, "train")
         return "trainer", name, _quick_overrides("trainer_config", config_class)
-    from marl.learners.registry import LearnerEntry, _LEARNERS, resolve
-
     name = train["learner"]
-    entry: LearnerEntry = _LEARNERS[name]
-    pytest.importorskip(entry.module)
-    _, config_class, _ = resolve(name)
+    _, config_class, _ = learners.resolve(name, "train")
     return "learner", name, _quick_overrides("learner_config", config_class)
 
 
@@ -119,31 +93,6 @@ def test_every_preset_runs_and_resumes_a_few_steps(preset: Path, tmp_path: Path,
     code, stdout, err = run(capsys, "train", "--resume", str(out), "--set", "num_env_steps=300", "--json")
     assert code == 0, err
     assert json.loads(stdout)["env_steps"] >= 300
-
-
-def test_shared_spread_preset_is_the_recipe_preset_with_the_measured_overrides() -> None:
-    """maddpg_shared_simple_spread.yaml is what bench/ctde_mpe.py measured for it: the original-recipe
-    preset with the `--set` overrides its recorded runs list (and its own output directory)."""
-    import copy
-    import importlib.util
-
-    import yaml
-
-    root = Path(__file__).resolve().parents[2]
-    # bench/ is scripts, not a package on the path: load the script whose --set handling made the runs.
-    spec = importlib.util.spec_from_file_location("ctde_mpe_bench", root / "bench" / "ctde_mpe.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    recipe = yaml.safe_load((root / "configs" / "train" / "maddpg_simple_spread.yaml").read_text(encoding="utf-8"))
-    shared = yaml.safe_load((root / "configs" / "train" / "maddpg_shared_simple_spread.yaml").read_text(encoding="utf-8"))
-    for seed in (0, 1, 2):
-        document = json.loads((root / "bench" / "results" / f"ctde_mpe_{SHARED_SPREAD_LABEL}_s{seed}.json").read_text())
-        assert document["results"]["status"] == "finished" and document["results"]["seed"] == seed
-        expected = copy.deepcopy(recipe["train"])
-        bench._apply_sets(expected, document["results"]["overrides"])
-        assert {**expected, "out": None} == {**shared["train"], "out": None}
-    assert shared["train"]["trainer_config"]["shared_parameters"] is True
-    assert shared["train"]["out"] != recipe["train"]["out"]
 
 
 # --- the command -----------------------------------------------------------------------------------

@@ -80,7 +80,8 @@ def test_contract_catches_a_lying_spec(monkeypatch: pytest.MonkeyPatch) -> None:
 
     from games import registry
 
-    lying = replace(registry.spec("matrix/rps"), players_fn=lambda options: 3)
-    monkeypatch.setitem(registry._SPECS, "matrix/rps", lying)
+    honest = registry.spec
+    lying = replace(honest("matrix/rps"), players_fn=lambda options: 3)
+    monkeypatch.setattr(registry, "spec", lambda game_id: lying if game_id == "matrix/rps" else honest(game_id))
     with pytest.raises(GameContractError, match="3 players"):
         check_game("matrix/rps")

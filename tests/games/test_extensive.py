@@ -13,7 +13,7 @@ from gymnasium import spaces
 from games import extensive
 from games.errors import PolicyError, SolverError
 from games.openspiel_env import load_game, observation_vector
-from marl.core import UniformRandomPolicy
+from marl.play import UniformRandomPolicy
 
 torch.set_num_threads(1)
 

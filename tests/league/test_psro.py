@@ -1,8 +1,7 @@
-"""PSRO over exact models: convergence, the reach-weighted mixture, exact payoffs, meta-solvers, jobs."""
+"""PSRO over exact models: convergence, the reach-weighted mixture, exact payoffs, meta-solvers, backends, jobs."""
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -12,8 +11,20 @@ import pytest
 from league.config import config_from_dict, load_config, with_overrides
 from league.errors import LeagueError
 from league.loop import League
-from league.payoffs import PayoffTable, exact_model, new_blocks, payoff_block_job, sequence_form
-from league.psro import ExactGame, exploitability_job, mix_tables, solve_meta_game
+from league.backends import (
+    BACKENDS,
+    MarkovBackend,
+    NormalFormBackend,
+    OpenSpielBackend,
+    exploitability_job,
+    make_backend,
+    mix_tables,
+    payoff_block_job,
+)
+from league.meta_solvers import META_SOLVERS, meta_solver, solve_meta_game
+from league.oracles import ORACLES, make_oracle
+from league.payoffs import PayoffTable, exact_model, new_blocks, sequence_form
+from league.population import MarkovPolicy, StrategyPolicy, TabularPolicy
 
 PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
 
@@ -262,16 +273,18 @@ def test_meta_solvers_on_rock_paper_scissors_members():
     for name in ("nash", "alpharank", "prd"):
         weights = solve_meta_game(name, rps, copies, True, config)[0]
         np.testing.assert_allclose(weights, [1 / 3] * 3, atol=1e-3, err_msg=name)
-    row, column = solve_meta_game("nash", np.asarray(exact_model("matrix/matching_pennies").payoffs), [np.ones(2)] * 2, False)
+    row, column = solve_meta_game("nash", np.asarray(exact_model("matrix/matching_pennies").payoffs), [np.ones(2)] * 2,
+                                  False, config)
     np.testing.assert_allclose(row, [0.5, 0.5], atol=1e-9)
     np.testing.assert_allclose(column, [0.5, 0.5], atol=1e-9)
 
 
 def test_alpharank_meta_solver_on_prisoners_dilemma_picks_defect():
     payoffs = np.asarray(exact_model("matrix/prisoners_dilemma").payoffs)
-    shared = solve_meta_game("alpharank", payoffs, [np.ones(2)], True)[0]
+    config = config_from_dict({})
+    shared = solve_meta_game("alpharank", payoffs, [np.ones(2)], True, config)[0]
     assert shared[1] > 0.99  # defect dominates
-    row, column = solve_meta_game("alpharank", payoffs, [np.ones(2)] * 2, False)
+    row, column = solve_meta_game("alpharank", payoffs, [np.ones(2)] * 2, False, config)
     assert row[1] > 0.99 and column[1] > 0.99
 
 
@@ -302,27 +315,57 @@ def test_shared_population_needs_a_symmetric_game():
         League.create(config)
 
 
-# --- jobs go through the executor --------------------------------------------------------------------
+def test_meta_solvers_and_oracles_are_registries_the_config_lists():
+    from league import config as league_config
+
+    assert tuple(META_SOLVERS) == league_config.META_SOLVERS == ("nash", "uniform", "alpharank", "prd")
+    assert tuple(ORACLES) == league_config.ORACLES == ("exact_br", "rl_br", "rllib_ppo")
+    config = config_from_dict({})
+    with pytest.raises(LeagueError, match=r"unknown meta-solver 'nsh' \(choose from nash, uniform, alpharank, prd\)"):
+        solve_meta_game("nsh", np.zeros((2, 1, 1)), [np.ones(1)] * 2, False, config)
+    with pytest.raises(LeagueError, match=r"unknown oracle 'exact' \(choose from exact_br, rl_br, rllib_ppo\)"):
+        make_oracle("exact", config)
+    with pytest.raises(LeagueError, match="registered twice"):
+        meta_solver("nash")(lambda *args: [])
+    assert [type(make_oracle(name, config)).__name__ for name in ORACLES] == [
+        "ExactBestResponse", "RLBestResponse", "RLlibPPOOracle"]
 
 
-class PicklingExecutor:
-    """Runs every job after a pickle round trip (as a Ray executor would) and counts them."""
-
-    def __init__(self) -> None:
-        self.calls: dict[str, int] = {}
-
-    def map(self, fn, jobs):
-        results = []
-        for job in jobs:
-            fn_copy, job_copy = pickle.loads(pickle.dumps((fn, job)))
-            results.append(pickle.loads(pickle.dumps(fn_copy(job_copy))))
-            self.calls[fn.__name__] = self.calls.get(fn.__name__, 0) + 1
-        return results
+# --- backends ------------------------------------------------------------------------------------------
 
 
-def test_every_job_is_picklable_and_goes_through_the_executor():
+@pytest.mark.parametrize(
+    "game_id, backend, record",
+    [
+        ("matrix/rps", NormalFormBackend, StrategyPolicy),
+        ("markov/soccer?start_ball=A", MarkovBackend, MarkovPolicy),
+        ("openspiel/kuhn_poker", OpenSpielBackend, TabularPolicy),
+    ],
+)
+def test_each_exact_model_has_its_backend_and_policy_record(game_id, backend, record):
+    game = make_backend(game_id)
+    assert type(game) is backend and BACKENDS[game.kind] is backend
+    policy = game.initial_policy(0, "uniform", np.random.default_rng(0))
+    assert type(policy) is record
+    game.check_policy(0, policy, "the initial member")
+    # A record of another game's kind is refused, as a loaded member of the wrong game would be.
+    other = TabularPolicy({"0": [0.5, 0.5]}) if record is not TabularPolicy else StrategyPolicy([0.5, 0.5])
+    with pytest.raises(LeagueError, match="the foreign member"):
+        game.check_policy(0, other, "the foreign member")
+    # Job data is the record's plain data, and an answer in job data becomes the same record again.
+    assert game.member_policy(game.job_policy(policy)) == policy
+    assert game.symmetric() is (game_id == "matrix/rps")
+    assert (game.payoff_tensor() is not None) is (backend is NormalFormBackend)
+
+
+def test_a_game_without_an_exact_model_has_no_backend():
+    with pytest.raises(LeagueError, match="exact model"):
+        make_backend("mpe/simple_spread")
+
+
+def test_every_job_is_picklable_and_goes_through_the_executor(pickling_executor):
     config = config_from_dict({"league": {"game": "openspiel/kuhn_poker", "generations": 3}})
-    executor = PicklingExecutor()
+    executor = pickling_executor
     league = League.create(config, executor=executor).run()
     reference = League.create(config).run()
     assert [e["exploitability"] for e in league.history] == [e["exploitability"] for e in reference.history]
@@ -340,6 +383,6 @@ def test_initial_random_policy_uses_the_league_seed():
 
     assert first_member(1) == first_member(1)
     assert any(first_member(1) != first_member(s) for s in (2, 3, 4))
-    game = ExactGame("openspiel/kuhn_poker")
-    assert all(sorted(row) == [0.0, 1.0] for row in first_member(1).values())
-    assert set(first_member(1)) == set(game.form.keys[0])
+    game = make_backend("openspiel/kuhn_poker")
+    assert all(sorted(row) == [0.0, 1.0] for row in first_member(1).table.values())
+    assert set(first_member(1).table) == set(game.form.keys[0])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -10,9 +9,10 @@ import pytest
 
 from league.config import config_from_dict, load_config, with_overrides
 from league.errors import LeagueConfigError
-from league.loop import League, resume
+from league.backends import make_backend, mix_tables, tabular_best_response
+from league.loop import League
+from league.oracles import ResponseRequest, make_oracle
 from league.payoffs import exact_model, sequence_form
-from league.psro import ExactGame, ResponseRequest, make_oracle, mix_tables, tabular_best_response
 from league.rl_oracle import rl_best_response_job
 
 PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
@@ -34,30 +34,15 @@ def _short(generations: int, steps: int = 4000, **league) -> dict:
     }
 
 
-def _members(league: League) -> list[list[dict]]:
+def _members(league: League) -> list[list]:
     return [[m.policy for m in population] for population in league.populations]
 
 
-class PicklingExecutor:
-    """Runs every job after a pickle round trip (as a Ray executor would) and counts them."""
-
-    def __init__(self) -> None:
-        self.calls: dict[str, int] = {}
-
-    def map(self, fn, jobs):
-        results = []
-        for job in jobs:
-            fn_copy, job_copy = pickle.loads(pickle.dumps((fn, job)))
-            results.append(pickle.loads(pickle.dumps(fn_copy(job_copy))))
-            self.calls[fn.__name__] = self.calls.get(fn.__name__, 0) + 1
-        return results
-
-
-def test_rl_response_to_a_fixed_mixture_is_within_0_05_of_the_exact_best_response():
+def test_rl_response_to_a_fixed_mixture_is_within_0_05_of_the_exact_best_response(pickling_executor):
     model = exact_model(KUHN)
     form = sequence_form(model)
     rng = np.random.default_rng(7)
-    game = ExactGame(KUHN)
+    game = make_backend(KUHN)
     oracle = make_oracle("rl_br", config_from_dict(_short(1, steps=20000)))
     requests = []
     for seat in (0, 1):
@@ -68,7 +53,7 @@ def test_rl_response_to_a_fixed_mixture_is_within_0_05_of_the_exact_best_respons
         opponents = [None, None]
         opponents[other] = mixture
         requests.append(ResponseRequest(seat, seat, opponents, seed=11 + seat))
-    responses = oracle.respond(game, requests, PicklingExecutor())
+    responses = oracle.respond(game, requests, pickling_executor)
     for request, response in zip(requests, responses):
         tables = list(request.opponents)
         _, exact = tabular_best_response(model, form, request.seat, tables)
@@ -78,9 +63,9 @@ def test_rl_response_to_a_fixed_mixture_is_within_0_05_of_the_exact_best_respons
         game.check_policy(request.seat, response.policy, "the RL response")
 
 
-def test_short_rl_league_is_deterministic_and_goes_through_the_executor():
+def test_short_rl_league_is_deterministic_and_goes_through_the_executor(pickling_executor):
     config = config_from_dict(_short(2))
-    executor = PicklingExecutor()
+    executor = pickling_executor
     first = League.create(config, executor=executor).run()
     second = League.create(config).run()
     assert _members(first) == _members(second)
@@ -97,7 +82,7 @@ def test_rl_league_resumes_identically_after_a_stop(tmp_path):
     reference = League.create(config, tmp_path / "whole").run()
     out = tmp_path / "stopped"
     League.create(config, out).run(max_generations=1)  # the process "dies" here
-    resumed = resume(out)
+    resumed = League.load(out).run()
     assert resumed.generation == reference.generation == 3
     assert _members(resumed) == _members(reference)
     strip = lambda h: [{k: v for k, v in e.items() if k != "wall_time"} for e in h]  # noqa: E731
@@ -113,7 +98,7 @@ def test_rl_league_resumes_identically_after_a_stop(tmp_path):
         ({"rl": {"learner_config": [1, 2]}}, "rl.learner_config"),
         ({"rl": {"steps_per_generation": 0}}, "rl.steps_per_generation"),
         ({"rl": {"greedy": "yes"}}, "rl.greedy"),
-        ({"rl": {"warm_start": True}}, "rl.warm_start"),
+        ({"rl": {"warm_start": False}}, "rl.warm_start: unknown key"),
         ({"rl": {"stepz": 3}}, "rl.stepz"),
         ({"league": {"game": "matrix/biased_rps"}}, "league.oracle"),
     ],

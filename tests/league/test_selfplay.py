@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from league.errors import LeagueConfigError
+from league.errors import LeagueConfigError, LeagueStateError
+from league.population import AnchorPolicy, UniformPolicy
 from league.selfplay import SelfPlayLeague, config_from_dict
 from marl.schema import load_yaml
+from selfplay_support import comparable, whole_and_resumed
 
 PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
 SELFPLAY_PRESETS = sorted(p.name for p in PRESETS.glob("*.yaml") if "selfplay:" in p.read_text())
@@ -33,13 +35,6 @@ def _tic_tac_toe(**changes):
         "snapshot": {"step_budget": 200}, "seed": 3,
     }})
     return _small(config, **changes)
-
-
-def _comparable(league):
-    history = [{k: v for k, v in e.items() if k != "wall_time"} for e in league.history]
-    members = [[{**m.metadata(), "created_at": None, "policy": m.policy} for m in p] for p in league.populations]
-    return {"history": history, "members": members, "payoffs": {k: v.tolist() for k, v in league.payoffs.to_arrays().items()},
-            "steps": league.learner_steps, "round": league.round}
 
 
 @pytest.mark.parametrize("preset", SELFPLAY_PRESETS)
@@ -66,15 +61,12 @@ def test_every_selfplay_preset_runs_a_round(preset, tmp_path):
 
 def test_resumed_league_ends_identical_to_an_uninterrupted_one(tmp_path):
     torch.set_num_threads(1)
-    reference = SelfPlayLeague.create(_tic_tac_toe(), tmp_path / "whole").run()
-    first = SelfPlayLeague.create(_tic_tac_toe(), tmp_path / "killed")
-    first.step()  # the process "dies" after round 1; its state is on disk
-    resumed = SelfPlayLeague.load(tmp_path / "killed").run()
-    assert _comparable(resumed) == _comparable(reference)
+    reference, resumed = whole_and_resumed(_tic_tac_toe(), tmp_path)
+    assert comparable(resumed) == comparable(reference)
     # Snapshots are frozen members with their own files; the table covers every pair, both seat orders.
     members = [m for p in reference.populations for m in p]
-    assert members[0].policy == {"uniform": True}
-    assert all((tmp_path / "whole" / m.policy["file"]).exists() for m in members[1:])
+    assert members[0].policy == UniformPolicy()
+    assert all((tmp_path / "whole" / m.policy.file).exists() for m in members[1:])
     assert reference.payoffs.is_complete()
 
 
@@ -88,7 +80,7 @@ def test_main_exploiter_is_reset_on_every_snapshot(tmp_path):
     assert league.resets == {"main": 0, "exploiter": 1}
     # The snapshot kept the trained parameters; the live exploiter starts again from scratch.
     snapshot = next(m for m in league.populations[0] if m.id == record["exploiter"]["snapshot"])
-    saved = load_checkpoint(tmp_path / "run" / snapshot.policy["file"])[0]["learner"]
+    saved = load_checkpoint(tmp_path / "run" / snapshot.policy.file)[0]["learner"]
     assert saved["num_updates"] > 0
     assert league.learners["exploiter"].state_dict()["num_updates"] == 0
     assert league.learners["main"].state_dict()["num_updates"] > 0
@@ -170,7 +162,7 @@ def test_agent_id_gives_the_shared_learner_its_seat(tmp_path):
     torch.set_num_threads(1)
     league = SelfPlayLeague.create(_tic_tac_toe(agent_id=True, rounds=1), tmp_path / "run")
     observation_size = int(np.prod(league.observation_spaces[league.agents[0]]["observation"].shape))
-    space, _, append = league._side_space("both")
+    space, _, append = league.game.side_space("both")
     assert append and space.shape == (observation_size + 2,)
     # In play and in training each seat's policy sees its own one-hot id after the observation.
     seen = {}
@@ -180,7 +172,7 @@ def test_agent_id_gives_the_shared_learner_its_seat(tmp_path):
             seen.setdefault(obs.shape[1], set()).update(map(tuple, np.asarray(obs)[:, -2:].tolist()))
             return np.asarray([int(np.flatnonzero(m)[0]) for m in legal_mask])
 
-    table = league._play_table(Probe(), Probe(), swap=False)
+    table = league.game.play_table(Probe(), Probe(), swap=False)
     league.play(Probe(), Probe(), 2, seed=0)
     assert set(table) == set(league.agents)
     assert seen == {observation_size + 2: {(1.0, 0.0), (0.0, 1.0)}}
@@ -190,8 +182,7 @@ def test_agent_id_gives_the_shared_learner_its_seat(tmp_path):
 
 def test_matches_per_round_split_the_round_between_fresh_opponents(tmp_path):
     torch.set_num_threads(1)
-    config = _tic_tac_toe(matches_per_round=3, rounds=3, steps_per_round=301)
-    league = SelfPlayLeague.create(config, tmp_path / "run").run()
+    league, resumed = whole_and_resumed(_tic_tac_toe(matches_per_round=3, rounds=3, steps_per_round=301), tmp_path)
     for entry in league.history:
         for record in entry["learners"].values():
             assert len(record["opponents"]) == len(record["branches"]) == 3
@@ -202,9 +193,7 @@ def test_matches_per_round_split_the_round_between_fresh_opponents(tmp_path):
     # Later rounds see more members; the three draws of a round are not forced to agree.
     assert any(len(set(r["opponents"])) > 1 for e in league.history[1:] for r in e["learners"].values())
     # Resuming mid-run ends where the uninterrupted run ends.
-    first = SelfPlayLeague.create(config, tmp_path / "killed")
-    first.step()
-    assert _comparable(SelfPlayLeague.load(tmp_path / "killed").run()) == _comparable(league)
+    assert comparable(resumed) == comparable(league)
 
 
 def test_perspective_swap_shows_seat_one_the_board_from_its_side(tmp_path):
@@ -229,16 +218,15 @@ def test_perspective_swap_shows_seat_one_the_board_from_its_side(tmp_path):
 
     # Stored seat-1 transitions are swapped the same way; seat 0's are left as the game gives them.
     from marl.core import Transitions
-    from league.selfplay import _renumbered
 
     obs = np.arange(2 * 27, dtype=np.float32).reshape(2, 27)
     batch = Transitions(obs=obs, actions=np.zeros(2, dtype=np.int64), rewards=np.zeros(2), next_obs=obs + 100,
                         terminated=np.zeros(2, dtype=bool), truncated=np.zeros(2, dtype=bool))
-    mine = _renumbered(batch, 0, league, "both", league.agents[1])
+    mine = league.game.learner_transitions(batch, "both", league.agents[1])
     expected = np.concatenate([obs[:, :9], obs[:, 18:27], obs[:, 9:18]], axis=1)
     np.testing.assert_array_equal(mine.obs, expected)
     np.testing.assert_array_equal(mine.next_obs, expected + 100)
-    np.testing.assert_array_equal(_renumbered(batch, 0, league, "both", league.agents[0]).obs, obs)
+    np.testing.assert_array_equal(league.game.learner_transitions(batch, "both", league.agents[0]).obs, obs)
     league.run()
     assert league.finished and SelfPlayLeague.load(tmp_path / "run").config.perspective_swap == [9, 18, 9]
 
@@ -287,7 +275,7 @@ def test_winning_random_anchor_takes_immediate_wins_else_plays_uniformly():
 
     from games.openspiel_env import observation_vector
     from games.tactics import connect_four_winning_moves
-    from league.selfplay import WinningRandomPolicy
+    from league.selfplay_play import WinningRandomPolicy
 
     state = pyspiel.load_game("connect_four").new_initial_state()
     for action in (0, 0, 1, 1, 2, 2):  # player 0 to move with three in the bottom row
@@ -306,9 +294,9 @@ def test_winning_random_anchor_takes_immediate_wins_else_plays_uniformly():
 
 def test_an_anchor_joins_the_league_and_takes_its_share_of_the_main_agents_matches(tmp_path):
     torch.set_num_threads(1)
-    league = SelfPlayLeague.create(_connect_four_with_anchor(), tmp_path / "run").run()
+    league, resumed = whole_and_resumed(_connect_four_with_anchor(), tmp_path)
     members = list(league.populations[0])
-    assert [m.role for m in members[:2]] == ["initial", "anchor"] and members[1].policy == {"anchor": "winning_random"}
+    assert [m.role for m in members[:2]] == ["initial", "anchor"] and members[1].policy == AnchorPolicy("winning_random")
     assert type(league.member_policy(members[1])).__name__ == "WinningRandomPolicy"
     branches = [b for e in league.history for b in e["learners"]["main"]["branches"]]
     assert 2 <= branches.count("anchor") <= 14  # 20 draws at probability 0.4
@@ -317,15 +305,12 @@ def test_an_anchor_joins_the_league_and_takes_its_share_of_the_main_agents_match
     assert "anchor" not in [b for e in league.history for b in e["learners"]["exploiter"]["branches"]]
     assert league.payoffs.is_complete()  # the anchor has its payoff entries like every member
     # The anchor member and its matches survive a resume; the stored config keeps the anchor.
-    first = SelfPlayLeague.create(_connect_four_with_anchor(), tmp_path / "killed")
-    first.step()
-    resumed = SelfPlayLeague.load(tmp_path / "killed")
     assert resumed.config.anchor == league.config.anchor
-    assert _comparable(resumed.run()) == _comparable(league)
+    assert comparable(resumed) == comparable(league)
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"anchor": {"policy": "bot"}}, "selfplay.anchor.policy: expected one of"),
+    ({"anchor": {"policy": "bot"}}, "selfplay.anchor.policy: unknown value 'bot'"),
     ({"anchor": {"share": 1.0}}, "selfplay.anchor.share"),
     ({"anchor": {"share": 0}}, "selfplay.anchor.share"),
     ({"anchor": {"sharee": 0.2}}, "selfplay.anchor.sharee: unknown key"),
@@ -345,3 +330,88 @@ def test_a_team_league_takes_no_anchor():
                                                                            "b": ["agent_0"]},
                                        "learners": [{"id": "x", "role": "fictitious_self_play", "side": "a"}],
                                        "anchor": {"policy": "uniform"}}})
+
+
+def test_a_league_directory_declares_its_kind_and_opens_through_the_engine(tmp_path):
+    import json
+
+    from league.engine import LeagueEngine, open_league
+
+    league = SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run")
+    assert isinstance(league, LeagueEngine) and league.kind == "selfplay"
+    assert json.loads((tmp_path / "run" / "league.json").read_text()) == {"kind": "selfplay", "format_version": 1}
+    league.run()
+    opened = open_league(tmp_path / "run")
+    assert type(opened) is SelfPlayLeague and opened.finished and comparable(opened) == comparable(league)
+    with pytest.raises(LeagueConfigError, match="already holds a league"):
+        SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run")
+
+
+def test_a_league_directory_without_a_manifest_loads_as_format_version_one(tmp_path):
+    """A directory written before league.json existed: league.pt alone, its members with a null parent."""
+    import json
+
+    from marl.checkpoint import load_checkpoint, save_checkpoint
+
+    torch.set_num_threads(1)
+    reference, _ = whole_and_resumed(_tic_tac_toe(), tmp_path)
+    old = tmp_path / "killed"
+    (old / "league.json").unlink()
+    tensors, meta = load_checkpoint(old / "league.pt")
+    for population in meta["populations"]:
+        for member in population["members"]:
+            member["parent"] = None
+    save_checkpoint(old / "league.pt", tensors, meta)
+    league = SelfPlayLeague.load(old)
+    assert league.round == 2 and comparable(league) == comparable(reference)
+    # A killed old-format run resumes exactly too: round 1 of it, without its manifest.
+    first = SelfPlayLeague.create(_tic_tac_toe(), tmp_path / "old_killed")
+    first.step()
+    (tmp_path / "old_killed" / "league.json").unlink()
+    resumed = SelfPlayLeague.load(tmp_path / "old_killed")
+    assert not (tmp_path / "old_killed" / "league.json").exists()  # loading writes nothing
+    assert comparable(resumed.run()) == comparable(reference)
+    # Its first save in the new format declares it.
+    assert json.loads((tmp_path / "old_killed" / "league.json").read_text()) == {"kind": "selfplay", "format_version": 1}
+
+
+def test_a_directory_of_another_format_or_kind_is_refused_in_one_line(tmp_path):
+    import json
+
+    league = SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run")
+    manifest = tmp_path / "run" / "league.json"
+    manifest.write_text(json.dumps({"kind": "selfplay", "format_version": 7}))
+    with pytest.raises(LeagueStateError, match=r"format version 7; this version of marl reads format versions 1 to 1$"):
+        SelfPlayLeague.load(league.out)
+    manifest.write_text(json.dumps({"kind": "psro", "format_version": 1}))
+    with pytest.raises(LeagueStateError, match="a psro league, not a self-play league"):
+        SelfPlayLeague.load(league.out)
+    with pytest.raises(LeagueStateError, match="is not a league directory"):
+        SelfPlayLeague.load(tmp_path)
+    with pytest.raises(LeagueStateError, match="no such directory"):
+        SelfPlayLeague.load(tmp_path / "missing")
+
+
+def test_load_with_generations_raises_the_round_budget(tmp_path):
+    SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run").run()
+    assert SelfPlayLeague.load(tmp_path / "run").finished
+    more = SelfPlayLeague.load(tmp_path / "run", generations=2)
+    assert more.config.rounds == 2 and not more.finished
+    more.run()
+    assert SelfPlayLeague.load(tmp_path / "run").round == 2
+    with pytest.raises(LeagueConfigError, match="generations: 1 would shrink the league"):
+        SelfPlayLeague.load(tmp_path / "run", generations=1)
+
+
+def test_a_remote_executor_is_refused_not_ignored(tmp_path):
+    from marl.executors import LocalExecutor
+
+    class Remote:
+        def map(self, fn, jobs):
+            return [fn(job) for job in jobs]
+
+    with pytest.raises(LeagueConfigError, match="trains its learners in this process"):
+        SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run", executor=Remote())
+    assert not (tmp_path / "run").exists()
+    league = SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run", executor=LocalExecutor())
+    assert SelfPlayLeague.load(league.out, executor=LocalExecutor()).round == 0

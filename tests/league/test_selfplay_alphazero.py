@@ -10,7 +10,9 @@ import pytest
 import torch
 
 from league.errors import LeagueConfigError
-from league.selfplay import SelfPlayLeague, config_from_dict, dump_config
+from league.selfplay import SelfPlayLeague, config_from_dict
+from league.selfplay_config import dump_config
+from selfplay_support import comparable, whole_and_resumed
 
 TINY_ALPHAZERO = {"hidden_sizes": [32], "num_simulations": 8, "eval_simulations": 8, "search_batch_size": 2,
                   "games_per_step": 2, "min_buffer": 16, "batch_size": 16, "train_steps": 2, "buffer_size": 500}
@@ -29,13 +31,10 @@ def _mixed(**changes):
 
 
 def _comparable(league):
-    history = [{k: v for k, v in e.items() if k != "wall_time"} for e in league.history]
-    members = [[{**m.metadata(), "created_at": None, "policy": m.policy} for m in p] for p in league.populations]
+    """`comparable` and the AlphaZero learner's network, counters and replay."""
     main = league.learners["main"].state_dict()
-    return {"history": history, "members": members, "payoffs": {k: v.tolist() for k, v in league.payoffs.to_arrays().items()},
-            "steps": league.learner_steps, "round": league.round,
-            "main_net": {k: v.tolist() for k, v in main["net"].items()}, "main_counters": main["counters"],
-            "main_replay": main["buffer"]["z"].tolist()}
+    return {**comparable(league), "main_net": {k: v.tolist() for k, v in main["net"].items()},
+            "main_counters": main["counters"], "main_replay": main["buffer"]["z"].tolist()}
 
 
 def test_a_mixed_league_runs_two_rounds_with_alphazero_against_ppo_entries(tmp_path):
@@ -61,7 +60,7 @@ def test_a_mixed_league_runs_two_rounds_with_alphazero_against_ppo_entries(tmp_p
     # The member file holds the frozen network; the trainer (replay, Adam, counters) is in league.pt.
     from marl.checkpoint import load_checkpoint
 
-    tensors, _ = load_checkpoint(tmp_path / "run" / members[az[0]].policy["file"])
+    tensors, _ = load_checkpoint(tmp_path / "run" / members[az[0]].policy.file)
     assert set(tensors) == {"network"}
     summary = league.summary()
     assert summary["learner"] == "alphazero, ppo" and summary["algorithms"] == {"main": "alphazero", "exploiter": "ppo"}
@@ -124,10 +123,7 @@ def test_search_finds_a_win_the_untrained_policy_head_misses():
 
 def test_resume_after_a_round_is_exact(tmp_path):
     torch.set_num_threads(1)
-    reference = SelfPlayLeague.create(_mixed(), tmp_path / "whole").run()
-    first = SelfPlayLeague.create(_mixed(), tmp_path / "killed")
-    first.step()  # the process "dies" after round 1; its state is on disk
-    resumed = SelfPlayLeague.load(tmp_path / "killed").run()
+    reference, resumed = whole_and_resumed(_mixed(), tmp_path)
     assert _comparable(resumed) == _comparable(reference)
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -22,12 +24,28 @@ from league.config import (
     load_config_text,
     with_overrides,
 )
+from league.engine import MANIFEST_FILE, read_manifest, write_manifest
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
-from league.loop import League, load, resume
+from league.loop import League
+from league.population import (
+    AnchorPolicy,
+    CheckpointPolicy,
+    MarkovPolicy,
+    Member,
+    StrategyPolicy,
+    TabularPolicy,
+    UniformPolicy,
+    policy_from_json,
+    policy_to_json,
+)
 from league.state import LeagueDirectory
 
 ROOT = Path(__file__).resolve().parents[2]
 PRESETS = ROOT / "configs" / "league"
+# League directories written by the code before league.json, typed policies and the removal of
+# Member.parent and rl.warm_start (a Kuhn exact league at generation 2, a Kuhn rl_br league at
+# generation 1, a rock-paper-scissors fictitious-play league at generation 3).
+HEAD_DATA = Path(__file__).resolve().parent / "data"
 
 
 def _config(game: str, generations: int, **league) -> Config:
@@ -78,10 +96,10 @@ def test_resume_after_k_generations_ends_identical(tmp_path, game, generations, 
     for k in kill_points:
         out = tmp_path / f"killed-{k}"
         League.create(config, out).run(max_generations=k)  # the process "dies" here
-        resumed = resume(out)
+        resumed = League.load(out).run()
         assert _snapshot(resumed) == expected, f"resumed after {k} generations"
         # What is on disk reloads to the same league as well.
-        assert _snapshot(load(out)) == expected
+        assert _snapshot(League.load(out)) == expected
 
 
 def test_resume_drops_a_history_line_the_state_does_not_record(tmp_path):
@@ -92,7 +110,7 @@ def test_resume_drops_a_history_line_the_state_does_not_record(tmp_path):
     # A kill between the history append and the state write leaves one unrecorded line.
     with open(out / "history.jsonl", "a", encoding="utf-8") as stream:
         stream.write('{"generation": 3, "exploitability": 0.5}\n{"generation": 4, "expl')
-    assert _snapshot(resume(out)) == expected
+    assert _snapshot(League.load(out).run()) == expected
     lines = (out / "history.jsonl").read_text().splitlines()
     assert [json.loads(line)["generation"] for line in lines] == list(range(6))
 
@@ -100,13 +118,13 @@ def test_resume_drops_a_history_line_the_state_does_not_record(tmp_path):
 def test_resume_with_more_generations_extends_a_finished_league(tmp_path):
     out = tmp_path / "league"
     League.create(_config("matrix/rps", 10, meta_solver="uniform", initial_policy="first_action"), out).run()
-    extended = resume(out, generations=25)
+    extended = League.load(out, generations=25).run()
     reference = League.create(_config("matrix/rps", 25, meta_solver="uniform", initial_policy="first_action")).run()
     assert extended.generation == 25
     assert _snapshot(extended)["history"] == _snapshot(reference)["history"]
     assert load_config(out / "config.yaml").league.generations == 25
     with pytest.raises(LeagueError, match="shrink"):
-        League.resume(out, generations=3)
+        League.load(out, generations=3)
 
 
 def test_sigkill_during_a_run_then_resume(tmp_path):
@@ -133,9 +151,9 @@ def test_sigkill_during_a_run_then_resume(tmp_path):
     finally:
         process.wait(timeout=30)
     assert process.returncode == -signal.SIGKILL
-    saved = load(out)
+    saved = League.load(out)
     assert 0 < saved.generation < 1000
-    resumed = resume(out)
+    resumed = League.load(out).run()
     reference = League.create(load_config(config_file)).run()
     assert _snapshot(resumed) == _snapshot(reference)
 
@@ -175,7 +193,7 @@ def test_sigkill_at_five_random_points_loses_nothing(tmp_path):
                 kills += 1
         finally:
             process.wait(timeout=60)
-        saved = load(out)  # the state on disk is whole after every kill
+        saved = League.load(out)  # the state on disk is whole after every kill
         members = sum(len(p) for p in saved.populations)
         entries = int(saved.payoffs.filled().sum())
         assert saved.generation >= previous["generation"]
@@ -184,7 +202,7 @@ def test_sigkill_at_five_random_points_loses_nothing(tmp_path):
         previous = {"generation": saved.generation, "members": members, "entries": entries}
     assert kills == 5, "a run ended before its kill point; the test needs more generations"
     assert previous["generation"] < total
-    finished = resume(out)
+    finished = League.load(out).run()
     reference = League.create(load_config(config_file)).run()
     assert _snapshot(finished) == _snapshot(reference)
 
@@ -204,9 +222,8 @@ def test_truncated_state_file_is_reported_and_left_unchanged(saved_league):
     data = state.read_bytes()
     state.write_bytes(data[: len(data) // 2])
     before = _files(saved_league)
-    for attempt in (lambda: League.resume(saved_league), lambda: load(saved_league)):
-        with pytest.raises(LeagueStateError, match="truncated or corrupt"):
-            attempt()
+    with pytest.raises(LeagueStateError, match="truncated or corrupt"):
+        League.load(saved_league)
     assert _files(saved_league) == before
 
 
@@ -227,14 +244,14 @@ def test_damaged_league_raises_and_nothing_is_written(saved_league, damage, mess
     damage(saved_league)
     before = _files(saved_league)
     with pytest.raises(LeagueStateError, match=message):
-        League.resume(saved_league)
+        League.load(saved_league)
     assert _files(saved_league) == before
 
 
 def test_a_directory_that_is_not_a_league(tmp_path):
     (tmp_path / "notes.txt").write_text("hello")
     with pytest.raises(LeagueStateError, match="not a league directory"):
-        League.resume(tmp_path)
+        League.load(tmp_path)
     with pytest.raises(LeagueStateError, match="does not exist"):
         LeagueDirectory(tmp_path / "absent").load()
     assert _files(tmp_path) == {"notes.txt": b"hello"}
@@ -277,7 +294,7 @@ def test_state_files_are_json_and_npz_only(saved_league):
         ("league:\n  generation: 3\n", "league.generation: unknown key (valid keys: "),
         ("leage:\n  generations: 3\n", "leage: unknown key"),
         ("league:\n  deduplicate: 1\n", "league.deduplicate: expected bool, got 1"),
-        ("league:\n  target_exploitability: small\n", "league.target_exploitability: expected float or null, got 'small'"),
+        ("league:\n  target_exploitability: small\n", "league.target_exploitability: expected "),
         ("prd:\n  step: 0\n", "prd.step: expected a value > 0.0, got 0.0"),
         ("league: [1, 2]\n", "league: expected a mapping"),
         ("league:\n  game: matrix/rsp\n", "league.game: unknown game 'matrix/rsp'; did you mean matrix/rps"),
@@ -289,6 +306,8 @@ def test_config_errors_name_the_key_path(text, message):
         load_config_text(text, "test.yaml")
     assert message in str(error.value)
     assert "\n" not in str(error.value)
+    if "target_exploitability" in text:  # a union's members may be named in either order
+        assert re.search(r"expected (float or null|null or float), got 'small'", str(error.value))
 
 
 def test_config_defaults_overrides_and_round_trip(tmp_path):
@@ -317,4 +336,79 @@ def test_every_preset_loads_and_runs_two_generations(preset, tmp_path):
     config = with_overrides(config, overrides)
     league = League.create(config, tmp_path / "run").run()
     assert league.generation <= 2 and league.finished
-    assert load(tmp_path / "run").generation == league.generation
+    assert League.load(tmp_path / "run").generation == league.generation
+
+
+# --- the manifest and directories written before it ---------------------------------------------------
+
+
+def test_create_writes_the_manifest_and_load_checks_it(saved_league, tmp_path):
+    assert json.loads((saved_league / MANIFEST_FILE).read_text()) == {"kind": "psro", "format_version": 1}
+    assert read_manifest(saved_league) == {"kind": "psro", "format_version": 1}
+    for kind, version, message in (("psro", 2, "a psro league of format version 2; this marl reads format version 1"),
+                                   ("selfplay", 1, "holds a selfplay league, not a psro league")):
+        write_manifest(saved_league, kind, version)
+        before = _files(saved_league)
+        with pytest.raises(LeagueStateError, match=message):
+            League.load(saved_league, generations=10)
+        assert _files(saved_league) == before
+    (saved_league / MANIFEST_FILE).write_text('{"kind": "chess"}')
+    with pytest.raises(LeagueStateError, match="not a league manifest"):
+        League.load(saved_league)
+
+
+@pytest.mark.parametrize(
+    "name, config, generations",
+    [
+        ("head_psro_kuhn", {"league": {"game": "openspiel/kuhn_poker"}}, 5),
+        ("head_psro_rps", {"league": {"game": "matrix/rps", "meta_solver": "uniform", "initial_policy": "random"}}, 8),
+        ("head_psro_kuhn_rl", {"league": {"game": "openspiel/kuhn_poker", "oracle": "rl_br"},
+                               "rl": {"steps_per_generation": 300}}, 2),
+    ],
+)
+def test_a_directory_written_before_the_manifest_loads_as_format_1_and_resumes_exactly(tmp_path, name, config, generations):
+    out = tmp_path / name
+    shutil.copytree(HEAD_DATA / name, out)
+    assert not (out / MANIFEST_FILE).exists() and read_manifest(out) == {"kind": "psro", "format_version": 1}
+    before = _files(out)
+    loaded = League.load(out)
+    assert _files(out) == before  # loading writes nothing
+    assert [type(m.policy) for p in loaded.populations for m in p] == [
+        StrategyPolicy if "rps" in name else TabularPolicy] * sum(len(p) for p in loaded.populations)
+    resumed = League.load(out, generations=generations).run()
+    reference = League.create(config_from_dict({**config, "league": {**config["league"], "generations": generations}})).run()
+    assert resumed.generation == generations
+    assert _snapshot(resumed) == _snapshot(reference)
+    # The first save wrote the manifest; the config dropped the keys the schema no longer has.
+    assert read_manifest(out) == {"kind": "psro", "format_version": 1}
+    assert "warm_start" not in (out / "config.yaml").read_text()
+    assert "parent" not in (out / "state.json").read_text()
+
+
+def test_policy_records_round_trip_through_their_json():
+    records = [
+        StrategyPolicy([0.25, 0.75]),
+        TabularPolicy({"0": [1.0, 0.0], "0p": [0.5, 0.5]}),
+        MarkovPolicy([[1.0, 0.0], [0.0, 1.0]]),
+        UniformPolicy(),
+        CheckpointPolicy("members/p0-0002.pt"),
+        AnchorPolicy("winning_random"),
+    ]
+    plain = [policy_to_json(r) for r in records]
+    assert plain == [[0.25, 0.75], {"0": [1.0, 0.0], "0p": [0.5, 0.5]}, [[1.0, 0.0], [0.0, 1.0]], {"uniform": True},
+                     {"file": "members/p0-0002.pt"}, {"anchor": "winning_random"}]
+    assert [policy_from_json(json.loads(json.dumps(p))) for p in plain] == records
+    for bad in ([], "uniform", {"file": 3}, {"uniform": False}, [[0.5], "x"], {"0": "a"}):
+        with pytest.raises(LeagueStateError, match="not a policy"):
+            policy_from_json(bad, "member p0-0001")
+
+
+def test_member_metadata_ignores_parent_and_decodes_the_policy():
+    meta = {"id": "p0-0001", "population": 0, "role": "best_response", "generation": 1, "created_at": 1.5,
+            "parent": None, "copies": 2, "info": {"seed": 3}}
+    member = Member.from_metadata(meta, [0.0, 1.0], "state.json")
+    assert member.policy == StrategyPolicy([0.0, 1.0]) and member.copies == 2
+    assert "parent" not in member.metadata()
+    assert Member.from_metadata(member.metadata(), member.policy, "state.json") == member
+    with pytest.raises(LeagueStateError, match="member field 'copies' is missing or has the wrong type"):
+        Member.from_metadata({**meta, "copies": True}, [0.0, 1.0], "state.json")

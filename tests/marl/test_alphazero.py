@@ -1,4 +1,4 @@
-"""marl.learners.alphazero: the combined loss learns, state_dict round trip and exact resume, seeds, `marl train`."""
+"""marl.planning.alphazero: the combined loss learns, state_dict round trip and exact resume, seeds, `marl train`."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from marl.checkpoint import load_checkpoint, save_checkpoint
 from marl.config import train_config_from_dict
 from marl.core import GameHandle, SelfCollecting
 from marl.errors import CheckpointError, ConfigError
-from marl.learners.alphazero import AlphaZero, AlphaZeroConfig, PolicyValueNet, alphazero_loss, play_self_play
+from marl.planning.alphazero import AlphaZero, AlphaZeroConfig, PolicyValueNet, alphazero_loss, play_self_play
 from marl.train import train
 
 torch.set_num_threads(1)
@@ -174,7 +174,7 @@ def test_rejects_games_it_cannot_search():
                        three.observation_spaces, three.action_spaces, "zero-sum")
     with pytest.raises(ConfigError, match="two-player"):
         AlphaZero(tiny(), three, 0)
-    with pytest.raises(ConfigError, match="num_simulations"):
+    with pytest.raises(ConfigError, match=r"alphazero\.num_simulations: expected a value >= 1"):
         AlphaZeroConfig(num_simulations=0)
 
 
@@ -192,7 +192,7 @@ def test_preset_trains_through_marl_train(preset, tmp_path):
 
 
 def test_numpy_evaluator_matches_the_torch_network():
-    from marl.learners.alphazero import NetworkEvaluator, _state_input
+    from marl.planning.alphazero import NetworkEvaluator, _state_input
 
     torch.manual_seed(0)
     net = PolicyValueNet(29, 9, (16, 8))

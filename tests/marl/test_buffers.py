@@ -9,7 +9,6 @@ from marl.buffers import (
     NStepAccumulator,
     PrioritizedReplayBuffer,
     ReplayBuffer,
-    RolloutBuffer,
     SumTree,
     concat_transitions,
     gae,
@@ -262,23 +261,3 @@ def test_gae_lambda_one_is_the_monte_carlo_advantage() -> None:
                               gamma=0.5, gae_lambda=1.0)
     np.testing.assert_allclose(returns, [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3, 3])
     np.testing.assert_allclose(advantages, returns - values)
-
-
-def test_rollout_buffer_computes_gae_per_stream_and_serves_every_row_once() -> None:
-    t = make(5, rewards=REWARDS, terminated=TERMINATED, truncated=TRUNCATED)
-    t.info["episode_id"] = EPISODES.copy()
-    buffer = RolloutBuffer(gamma=0.9, gae_lambda=0.8)
-    buffer.add(t, VALUES, NEXT_VALUES, np.log(np.full(5, 0.5)))
-    advantages, returns = buffer.compute()
-    np.testing.assert_allclose(advantages, ADVANTAGES, rtol=1e-12)
-    seen = []
-    for batch in buffer.minibatches(2, np.random.default_rng(0)):
-        np.testing.assert_allclose(batch.advantages, ADVANTAGES[batch.indices])
-        np.testing.assert_array_equal(batch.obs[:, 0], batch.indices)
-        seen.extend(batch.indices.tolist())
-    assert sorted(seen) == [0, 1, 2, 3, 4]
-    restored = RolloutBuffer(gamma=0.9, gae_lambda=0.8)
-    restored.load_state_dict(buffer.state_dict())
-    np.testing.assert_allclose(restored.compute()[0], ADVANTAGES, rtol=1e-12)
-    with pytest.raises(ConfigError, match="values"):
-        buffer.add(t, VALUES[:3], NEXT_VALUES, VALUES)

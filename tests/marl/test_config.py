@@ -115,7 +115,8 @@ def test_per_agent_learners_merge_over_the_default_only_for_the_same_learner() -
     [
         ({"learner": "tabular_qq"}, "train.learner: unknown learner 'tabular_qq' (choose from tabular_q, sarsa"),
         ({"learner_config": {"alpha": "fast"}}, "train.learner_config.alpha: expected float, got 'fast'"),
-        ({"learner_config": {"alpha": 2.0}}, "train.learner_config: tabular.alpha must lie in (0, 1]"),
+        ({"learner_config": {"alpha": 2.0}}, "train.learner_config.alpha: expected a value <= 1.0, got 2.0"),
+        ({"learner_config": {"alpha": 0.0}}, "train.learner_config.alpha: expected a value > 0.0, got 0.0"),
         ({"learner_config": {"alhpa": 0.1}}, "train.learner_config.alhpa: unknown key"),
         ({"learner_config": {"num_actions": 4}}, "train.learner_config.num_actions: set from the game's action space"),
         ({"bogus": 1}, "train.bogus: unknown key"),

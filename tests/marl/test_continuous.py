@@ -1,4 +1,4 @@
-"""marl.learners.ddpg / td3 / sac: hand-checked targets, the tanh log-prob, masks, bootstrapping, state, learning.
+"""marl.learners.ddpg / td3 / sac and their kit, marl.learners.off_policy: hand-checked targets, the tanh log-prob, masks, bootstrapping, state, learning.
 
 The learning tests use two tiny games defined here (no gymnasium env inside): `Reach1D`, a
 continuous 1-D point to steer to the origin (10 steps, then a time-limit truncation), and
@@ -19,19 +19,13 @@ from torch import nn
 import games
 from marl.checkpoint import load_checkpoint, save_checkpoint
 from marl.collector import VectorCollector
-from marl.core import DiscretePolicy, Learner, Policy, Transitions, UniformRandomPolicy
+from marl.core import DiscretePolicy, Learner, Policy, Transitions
 from marl.errors import CheckpointError, ConfigError
-from marl.learners.ddpg import (
-    DDPG,
-    ActionScaling,
-    DDPGConfig,
-    ExplorationNoise,
-    bootstrap_weights,
-    polyak_update,
-    tensor_batch,
-)
+from marl.learners.ddpg import DDPG, DDPGConfig
+from marl.learners.off_policy import ActionScaling, ExplorationNoise, bootstrap_weights, polyak_update, tensor_batch
 from marl.learners.sac import SAC, SACConfig, discrete_soft_value, squashed_gaussian_log_prob
 from marl.learners.td3 import TD3, TD3Config
+from marl.play import UniformRandomPolicy
 
 torch.set_num_threads(1)
 
@@ -196,12 +190,12 @@ def data_for(kind: str, n: int, seed: int, **flags) -> Transitions:
 
 def batch_for(learner, transitions: Transitions):
     """The learner's tensor form of `transitions` (what its target and gradient step take)."""
-    return learner._batch(transitions)
+    return learner.batch(transitions)
 
 
 def parameters(learner) -> list[torch.Tensor]:
     """Every parameter of every network of a learner, in a fixed order."""
-    modules, _ = learner._parts()
+    modules, _ = learner.parts()
     return [p.detach().clone() for name in sorted(modules) for p in modules[name].parameters()]
 
 

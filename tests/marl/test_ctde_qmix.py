@@ -7,22 +7,10 @@ import pytest
 import torch
 
 from marl.collector import VectorCollector
-from marl.config import train_config_from_dict
 from marl.ctde.qmix import QMIX, QMIXConfig, QMixer, VDNMixer
 from marl.errors import ConfigError
-from marl.train import Trainer
 
 torch.set_num_threads(1)
-
-
-def run(tmp_path, game: str, trainer_config: dict, steps: int, seed: int = 0, name: str = "run", eval_episodes: int = 0) -> Trainer:
-    config = train_config_from_dict({"train": {
-        "game": game, "trainer": "qmix", "trainer_config": trainer_config, "num_envs": 4, "num_env_steps": steps,
-        "seed": seed, "eval_every": 0, "eval_episodes": eval_episodes, "checkpoint_every": 0, "log_every": steps,
-    }})
-    trainer = Trainer.create(config, tmp_path / name)
-    trainer.run(progress=False)
-    return trainer
 
 
 def params(q: QMIX) -> list[torch.Tensor]:
@@ -48,8 +36,8 @@ def test_vdn_is_the_sum() -> None:
     assert torch.equal(VDNMixer()(q, torch.zeros(4, 7, 9)), q.sum(dim=-1))
 
 
-def test_episodes_are_assembled_in_order_from_aligned_rows(tmp_path) -> None:
-    trainer = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4 * 60)
+def test_episodes_are_assembled_in_order_from_aligned_rows(tmp_path, train_joint) -> None:
+    trainer = train_joint(tmp_path, "qmix", "mpe/simple_spread", {"learning_starts": 10000}, 4 * 60)
     qmix: QMIX = trainer.learners
     assert len(qmix.replay) == 4 * 2  # two finished 25-step episodes per copy; the third is open
     data = qmix.replay.data
@@ -61,11 +49,10 @@ def test_episodes_are_assembled_in_order_from_aligned_rows(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("mixer", ["qmix", "vdn"])
-def test_learns_a_one_step_coordination_game(tmp_path, mixer: str) -> None:
-    trainer = run(tmp_path, "matrix/coordination", {"mixer": mixer, "batch_size": 32, "learning_starts": 32,
-                                                    "train_frequency": 4, "epsilon_anneal_steps": 500,
-                                                    "target_update_interval": 20, "learning_rate": 5e-3},
-                  1500, eval_episodes=10)
+def test_learns_a_one_step_coordination_game(tmp_path, mixer: str, train_joint) -> None:
+    config = {"mixer": mixer, "batch_size": 32, "learning_starts": 32, "train_frequency": 4, "epsilon_anneal_steps": 500,
+              "target_update_interval": 20, "learning_rate": 5e-3}
+    trainer = train_joint(tmp_path, "qmix", "matrix/coordination", config, 1500, eval_episodes=10)
     assert trainer.last_eval["eval/mean_return"] == 1.0
     qmix: QMIX = trainer.learners
     obs = torch.zeros(1, 2, 4)
@@ -76,39 +63,34 @@ def test_learns_a_one_step_coordination_game(tmp_path, mixer: str) -> None:
     assert greedy[0] == greedy[1] and abs(float(q_tot) - 1.0) < 0.15  # Q_tot of the coordinated action ≈ its payoff
 
 
-def test_state_dict_round_trip_and_seeds(tmp_path) -> None:
+def test_state_dict_round_trip_and_seeds(tmp_path, train_joint, check_joint_resume) -> None:
     small = {"batch_size": 4, "learning_starts": 4, "train_frequency": 20}
-    a = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="a").learners
-    b = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="b").learners
-    c = run(tmp_path, "mpe/simple_spread", small, 300, seed=3, name="c").learners
+    a = train_joint(tmp_path, "qmix", "mpe/simple_spread", small, 300, seed=2, name="a").learners
+    b = train_joint(tmp_path, "qmix", "mpe/simple_spread", small, 300, seed=2, name="b").learners
+    c = train_joint(tmp_path, "qmix", "mpe/simple_spread", small, 300, seed=3, name="c").learners
     assert a.num_gradient_steps > 0
     assert all(torch.equal(x, y) for x, y in zip(params(a), params(b)))
     assert not all(torch.equal(x, y) for x, y in zip(params(a), params(c)))
     copy = QMIX(QMIXConfig(**small), a.game, seed=9)
-    copy.load_state_dict(a.state_dict())
-    batch = VectorCollector(a.game.make_env, 4, 3).collect(a.policies(explore=True), 30)
-    for learner in (a, copy):
-        learner.observe(batch)
-        assert learner.update()
-    assert all(torch.equal(x, y) for x, y in zip(params(a), params(copy)))
+    check_joint_resume(a, copy, params, 30)
     assert len(a.replay) == len(copy.replay)
 
 
-def test_recurrent_learns_a_one_step_coordination_game(tmp_path) -> None:
-    trainer = run(tmp_path, "matrix/coordination", {"recurrent": True, "rnn_hidden_dim": 32, "batch_size": 32,
+def test_recurrent_learns_a_one_step_coordination_game(tmp_path, train_joint) -> None:
+    trainer = train_joint(tmp_path, "qmix", "matrix/coordination", {"recurrent": True, "rnn_hidden_dim": 32, "batch_size": 32,
                                                     "learning_starts": 32, "train_frequency": 4,
                                                     "epsilon_anneal_steps": 500, "target_update_interval": 20,
                                                     "learning_rate": 5e-3}, 1500, eval_episodes=10)
     assert trainer.last_eval["eval/mean_return"] == 1.0
 
 
-def test_recurrent_acting_matches_the_training_unroll(tmp_path) -> None:
+def test_recurrent_acting_matches_the_training_unroll(tmp_path, train_joint) -> None:
     """The Q-values the acting policy computes step by step (the collector carrying its hidden states)
     are those of the training unroll over the stored episode; a policy that restarted its state at
     every step, or never at an episode's start, would differ."""
     from marl.ctde.qmix import RecurrentQMIXPolicy
 
-    trainer = run(tmp_path, "mpe/simple_spread", {"recurrent": True, "learning_starts": 10**6}, 4 * 50)
+    trainer = train_joint(tmp_path, "qmix", "mpe/simple_spread", {"recurrent": True, "learning_starts": 10**6}, 4 * 50)
     qmix: QMIX = trainer.learners
     policy = qmix.policies(explore=False)["agent_0"].inner
     assert isinstance(policy, RecurrentQMIXPolicy)
@@ -138,17 +120,15 @@ def test_recurrent_acting_matches_the_training_unroll(tmp_path) -> None:
     collector.collect(qmix.policies(explore=False), 1)
 
 
-def test_recurrent_policy_refuses_stateless_act_and_round_trips(tmp_path) -> None:
+def test_recurrent_policy_refuses_stateless_act_and_round_trips(tmp_path, train_joint, check_joint_resume) -> None:
     from marl.errors import MarlError
 
     small = {"recurrent": True, "rnn_hidden_dim": 16, "batch_size": 4, "learning_starts": 4, "train_frequency": 20}
-    a = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="a").learners
-    b = run(tmp_path, "mpe/simple_spread", small, 300, seed=2, name="b").learners
+    a = train_joint(tmp_path, "qmix", "mpe/simple_spread", small, 300, seed=2, name="a").learners
+    b = train_joint(tmp_path, "qmix", "mpe/simple_spread", small, 300, seed=2, name="b").learners
     assert a.num_gradient_steps > 0
     assert all(torch.equal(x, y) for x, y in zip(params(a), params(b)))
-    copy = QMIX(QMIXConfig(**small), a.game, seed=9)
-    copy.load_state_dict(a.state_dict())
-    assert all(torch.equal(x, y) for x, y in zip(params(a), params(copy)))
+    check_joint_resume(a, QMIX(QMIXConfig(**small), a.game, seed=9), params, 30)
     with pytest.raises(MarlError, match="memory"):
         a.policies()["agent_0"].inner.act(np.zeros((1, a.obs_dim + 3), np.float32), rng=np.random.default_rng(0))
     with pytest.raises(ConfigError, match="qmix.recurrent"):
@@ -159,8 +139,8 @@ def _spread_batch(q: QMIX, steps: int = 30) -> dict:
     return VectorCollector(q.game.make_env, 4, 3).collect(q.policies(explore=True), steps)
 
 
-def test_soft_target_updates_move_the_targets_by_tau_after_every_gradient_step(tmp_path) -> None:
-    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+def test_soft_target_updates_move_the_targets_by_tau_after_every_gradient_step(tmp_path, train_joint) -> None:
+    base = train_joint(tmp_path, "qmix", "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
     q = QMIX(QMIXConfig(batch_size=4, target_tau=0.25), base.game, seed=0)
     vdn = QMIX(QMIXConfig(batch_size=4, target_tau=0.25, mixer="vdn"), base.game, seed=0)
     vdn.observe(_spread_batch(vdn))
@@ -178,10 +158,10 @@ def test_soft_target_updates_move_the_targets_by_tau_after_every_gradient_step(t
         QMIXConfig(target_tau=0.0)
 
 
-def test_standardized_rewards_make_learning_invariant_to_an_affine_reward_change(tmp_path) -> None:
+def test_standardized_rewards_make_learning_invariant_to_an_affine_reward_change(tmp_path, train_joint) -> None:
     import dataclasses
 
-    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+    base = train_joint(tmp_path, "qmix", "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
     batch = _spread_batch(base)
     scaled = {a: dataclasses.replace(t, rewards=10.0 * np.asarray(t.rewards) + 3.0) for a, t in batch.items()}
 
@@ -222,8 +202,8 @@ def test_feature_stats_match_numpy_and_normalise_with_a_clip() -> None:
     assert float(stats.normalize(torch.tensor([[1e6, 0.0, 0.0]]), 1.5)[0, 0]) == 1.5
 
 
-def test_normalize_state_feeds_the_mixer_standardised_clipped_states(tmp_path) -> None:
-    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+def test_normalize_state_feeds_the_mixer_standardised_clipped_states(tmp_path, train_joint) -> None:
+    base = train_joint(tmp_path, "qmix", "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
     q = QMIX(QMIXConfig(batch_size=4, normalize_state=True, state_clip=2.0), base.game, seed=0)
     batch = _spread_batch(q)
     q.observe(batch)
@@ -237,7 +217,7 @@ def test_normalize_state_feeds_the_mixer_standardised_clipped_states(tmp_path) -
         torch.testing.assert_close(q.mix(values, state), q.mixer(values, inside), rtol=1e-4, atol=1e-4)
         assert not torch.allclose(q.mix(values, state), q.mixer(values, state))
     q._gradient_step()
-    # Checkpoints written before the statistics existed load with empty ones.
+    # A state without the statistics (a trainer that never used them) loads with empty ones.
     old = q.state_dict()
     del old["reward_stats"], old["state_stats"]
     restored = QMIX(QMIXConfig(batch_size=4, normalize_state=True), base.game, seed=1)
@@ -264,8 +244,8 @@ def _lambda_return(rewards, terminated, values, length, gamma, lam) -> list[floa
     return out
 
 
-def test_td_lambda_targets_are_the_forward_view_lambda_returns_of_each_episode(tmp_path) -> None:
-    base = run(tmp_path, "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
+def test_td_lambda_targets_are_the_forward_view_lambda_returns_of_each_episode(tmp_path, train_joint) -> None:
+    base = train_joint(tmp_path, "qmix", "mpe/simple_spread", {"learning_starts": 10000}, 4).learners
     gen = torch.Generator().manual_seed(1)
     reward, target = torch.randn(3, 6, generator=gen), torch.randn(3, 6, generator=gen)
     valid = torch.tensor([[1.0] * 6, [1.0] * 4 + [0.0] * 2, [1.0] * 3 + [0.0] * 3])

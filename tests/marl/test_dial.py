@@ -128,12 +128,14 @@ def test_the_pettingzoo_policies_play_as_the_batched_evaluation() -> None:
 
 
 def test_bad_config_and_wrong_game_are_config_errors() -> None:
-    with pytest.raises(ConfigError, match="train.trainer_config: sigma"):
+    with pytest.raises(ConfigError, match=r"train\.trainer_config\.sigma: expected a value >= 0"):
         from_dict(DIALConfig, {"sigma": -1.0}, "train.trainer_config")
-    with pytest.raises(ConfigError, match="epsilon"):
+    with pytest.raises(ConfigError, match=r"dial\.epsilon: expected a value <= 1"):
         DIALConfig(epsilon=2.0)
-    with pytest.raises(ConfigError, match="batch_size"):
+    with pytest.raises(ConfigError, match=r"rial\.batch_size: expected a value >= 1"):
         RIALConfig(batch_size=0)
+    with pytest.raises(ConfigError, match=r"dial\.parameter_sharing: expected bool"):
+        DIALConfig(parameter_sharing=1)
     with pytest.raises(ConfigError, match="switch riddle only"):
         DIAL(DIALConfig(), handle(game_id="matrix/prisoners_dilemma"), 0)
 

@@ -11,7 +11,7 @@ import games
 from marl.buffers import PrioritizedReplayBuffer
 from marl.checkpoint import load_checkpoint, save_checkpoint
 from marl.collector import VectorCollector
-from marl.core import DiscretePolicy, Learner, Transitions
+from marl.core import DiscretePolicy, Learner
 from marl.errors import CheckpointError, ConfigError
 from marl.learners.dqn import DQN, DQNConfig, NoisyLinear
 
@@ -36,21 +36,6 @@ def set_linear(layer: torch.nn.Module, weight, bias) -> None:
     with torch.no_grad():
         layer.weight.copy_(torch.as_tensor(weight, dtype=torch.float32))
         layer.bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
-
-
-def batch(obs, actions, rewards, next_obs, terminated=None, truncated=None, next_mask=None, info=None) -> Transitions:
-    """Transitions over 2-dimensional float observations."""
-    n = len(actions)
-    return Transitions(
-        obs=np.asarray(obs, dtype=np.float32),
-        actions=np.asarray(actions, dtype=np.int64),
-        rewards=np.asarray(rewards, dtype=np.float32),
-        next_obs=np.asarray(next_obs, dtype=np.float32),
-        terminated=np.zeros(n, bool) if terminated is None else np.asarray(terminated, bool),
-        truncated=np.zeros(n, bool) if truncated is None else np.asarray(truncated, bool),
-        next_legal_mask=None if next_mask is None else np.asarray(next_mask, dtype=np.int8),
-        info={} if info is None else info,
-    )
 
 
 # --- configuration -----------------------------------------------------------------------------
@@ -83,7 +68,7 @@ def test_only_discrete_action_spaces_and_valid_seeds_are_accepted() -> None:
     np.testing.assert_allclose(linear.policy(False).q_values(np.array([0, 1, 2])), [[1, 0], [2, 5], [3, 0]])
 
 
-def test_actions_of_a_discrete_space_with_an_offset_start_are_shifted_both_ways() -> None:
+def test_actions_of_a_discrete_space_with_an_offset_start_are_shifted_both_ways(batch) -> None:
     learner = DQN(hand_config(), BOX2, spaces.Discrete(3, start=1), seed=0)
     set_linear(learner.online.head, np.zeros((3, 2)), [0.0, 0.0, 4.0])
     assert learner.policy(False).act(np.zeros((2, 2), np.float32), rng=np.random.default_rng(0)).tolist() == [3, 3]
@@ -115,22 +100,22 @@ def test_acting_never_picks_an_illegal_action_and_breaks_ties_deterministically(
 
 
 @pytest.mark.parametrize("double", [False, True])
-def test_bootstrap_max_ignores_actions_illegal_at_the_next_state(double) -> None:
+def test_bootstrap_max_ignores_actions_illegal_at_the_next_state(double, batch) -> None:
     learner = DQN(hand_config(double=double), BOX2, spaces.Discrete(3), seed=0)
     for net in (learner.online, learner.target):
         set_linear(net.head, np.zeros((3, 2)), [1.0, 5.0, 2.0])  # Q(s', ·) = [1, 5, 2]
-    data = batch([[0, 0]], [0], [1.0], [[1, 1]], next_mask=[[1, 0, 1]])
+    data = batch([[0, 0]], [0], [1.0], [[1, 1]], mask=[[1, 0, 1]])
     # Action 1 (Q = 5) is illegal at s': y = 1 + 0.9 · 2, not 1 + 0.9 · 5.
     assert learner.td_targets(data) == pytest.approx([1.0 + GAMMA * 2.0])
     # The same target in the training step: (y − Q(s, 0))² = (2.8 − 1)² with MSE; ignoring the mask gives 20.25.
     learner.observe(data)
     assert learner.update()["losses/td"] == pytest.approx((1.0 + GAMMA * 2.0 - 1.0) ** 2, rel=1e-6)
     # A terminal next state whose mask is all zero contributes nothing (and no NaN).
-    final = batch([[0, 0]], [0], [3.0], [[1, 1]], terminated=[True], next_mask=[[0, 0, 0]])
+    final = batch([[0, 0]], [0], [3.0], [[1, 1]], terminated=[True], mask=[[0, 0, 0]])
     assert learner.td_targets(final) == pytest.approx([3.0])
 
 
-def test_double_dqn_target_matches_a_hand_computation_on_a_tiny_network() -> None:
+def test_double_dqn_target_matches_a_hand_computation_on_a_tiny_network(batch) -> None:
     config = dict(hidden_sizes=(2,))
     double = DQN(hand_config(double=True, **config), BOX2, spaces.Discrete(2), seed=0)
     plain = DQN(hand_config(double=False, **config), BOX2, spaces.Discrete(2), seed=0)
@@ -164,7 +149,7 @@ def test_double_dqn_target_matches_a_hand_computation_on_a_tiny_network() -> Non
     assert double.update()["losses/td"] == pytest.approx((expected_double[1] - 1.0) ** 2, rel=1e-6)
 
 
-def test_truncation_bootstraps_and_termination_does_not() -> None:
+def test_truncation_bootstraps_and_termination_does_not(batch) -> None:
     learner = DQN(hand_config(), BOX2, spaces.Discrete(2), seed=0)
     set_linear(learner.target.head, [[1.0, 0.0], [0.0, 1.0]], [0.0, 0.0])  # Q⁻(s', ·) = s'
     data = batch(
@@ -173,13 +158,12 @@ def test_truncation_bootstraps_and_termination_does_not() -> None:
     np.testing.assert_allclose(learner.td_targets(data), [1.0 + GAMMA * 4.0, 1.0, 1.0 + GAMMA * 4.0], rtol=1e-6)
 
 
-def test_n_step_returns_are_stored_with_their_discount_and_bootstrap_only_past_truncation() -> None:
+def test_n_step_returns_are_stored_with_their_discount_and_bootstrap_only_past_truncation(batch) -> None:
     learner = DQN(hand_config(n_step=3, learning_starts=100), BOX2, spaces.Discrete(2), seed=0)
     set_linear(learner.target.head, [[1.0, 0.0], [0.0, 1.0]], [0.0, 0.0])  # Q⁻(s', ·) = s'
-    info = {"env_index": np.zeros(3, np.int64), "episode_id": np.zeros(3, np.int64)}
     obs = [[0, 0], [1, 0], [2, 0]]
     next_obs = [[1, 0], [2, 0], [5, 7]]
-    learner.observe(batch(obs, [0, 1, 0], [1.0, 2.0, 4.0], next_obs, truncated=[False, False, True], info=info))
+    learner.observe(batch(obs, [0, 1, 0], [1.0, 2.0, 4.0], next_obs, truncated=[False, False, True], env=[0] * 3, episode=[0] * 3))
     stored = learner.buffer.get(np.arange(3))
     g = GAMMA
     np.testing.assert_allclose(stored.rewards, [1 + g * 2 + g * g * 4, 2 + g * 4, 4], rtol=1e-6)
@@ -188,11 +172,11 @@ def test_n_step_returns_are_stored_with_their_discount_and_bootstrap_only_past_t
     np.testing.assert_array_equal(stored.actions, [0, 1, 0])
     assert learner.num_env_steps == 3
     # Truncated: every row bootstraps from max Q⁻(s'_last) = 7 with its own γ^m.
-    raw = batch(obs, [0, 1, 0], stored.rewards, stored.next_obs, truncated=[True] * 3, info={"discount": stored.info["discount"]})
+    raw = batch(obs, [0, 1, 0], stored.rewards, stored.next_obs, truncated=[True] * 3)
+    raw.info["discount"] = stored.info["discount"]
     np.testing.assert_allclose(learner.td_targets(raw), stored.rewards + stored.info["discount"] * 7.0, rtol=1e-6)
     # Terminated: the same episode ending in termination bootstraps nothing.
-    info2 = {"env_index": np.zeros(2, np.int64), "episode_id": np.ones(2, np.int64)}
-    learner.observe(batch(obs[:2], [0, 0], [1.0, 2.0], next_obs[1:], terminated=[False, True], info=info2))
+    learner.observe(batch(obs[:2], [0, 0], [1.0, 2.0], next_obs[1:], terminated=[False, True], env=[0] * 2, episode=[1] * 2))
     ended = learner.buffer.get(np.arange(3, 5))
     np.testing.assert_allclose(ended.rewards, [1 + g * 2, 2], rtol=1e-6)
     assert ended.terminated.all()
@@ -236,7 +220,7 @@ def test_noisy_layer_uses_factorised_gaussian_noise_and_greedy_acting_uses_the_m
     np.testing.assert_array_equal(twin.policy(True).q_values(s), first)  # the same seed draws the same noise
 
 
-def test_prioritized_replay_gets_absolute_td_errors_back_and_beta_anneals_to_one() -> None:
+def test_prioritized_replay_gets_absolute_td_errors_back_and_beta_anneals_to_one(batch) -> None:
     config = hand_config(prioritized=True, batch_size=2, learning_starts=2, prioritized_alpha=0.5,
                          prioritized_beta_start=0.4, prioritized_beta_steps=10, prioritized_epsilon=1e-6)
     learner = DQN(config, BOX2, spaces.Discrete(2), seed=0)
@@ -256,7 +240,7 @@ def test_prioritized_replay_gets_absolute_td_errors_back_and_beta_anneals_to_one
     assert learner.beta == 1.0 and metrics["charts/beta"] == pytest.approx(0.52)
 
 
-def test_update_schedule_counts_env_steps_and_gradient_steps() -> None:
+def test_update_schedule_counts_env_steps_and_gradient_steps(batch) -> None:
     config = hand_config(learning_starts=10, train_frequency=4, gradient_steps=2, target_update_interval=3,
                          epsilon_start=1.0, epsilon_end=0.1, epsilon_decay_steps=100)
     learner = DQN(config, BOX2, spaces.Discrete(2), seed=0)
@@ -280,7 +264,7 @@ def test_update_schedule_counts_env_steps_and_gradient_steps() -> None:
         assert not torch.equal(online, dict(learner.target.named_parameters())[name])
 
 
-def test_polyak_target_update_blends_with_tau() -> None:
+def test_polyak_target_update_blends_with_tau(batch) -> None:
     learner = DQN(hand_config(tau=0.25, target_update_interval=1), BOX2, spaces.Discrete(2), seed=0)
     before = {k: v.clone() for k, v in learner.target.state_dict().items()}
     learner.observe(batch([[1, 1]], [0], [1.0], [[0, 0]]))
@@ -290,7 +274,7 @@ def test_polyak_target_update_blends_with_tau() -> None:
         torch.testing.assert_close(value, expected)
 
 
-def test_policies_are_frozen_snapshots() -> None:
+def test_policies_are_frozen_snapshots(batch) -> None:
     learner = DQN(hand_config(learning_rate=0.1), BOX2, spaces.Discrete(2), seed=0)
     s = np.array([[1.0, 1.0]], dtype=np.float32)
     policy = learner.policy(False)

@@ -124,6 +124,13 @@ def test_dirichlet_noise_only_at_the_root():
     np.testing.assert_allclose(clean.priors, 1.0 / 9)
 
 
+class ZeroValue:
+    """Uniform priors and value 0 for every player."""
+
+    def evaluate(self, states):
+        return None, np.zeros((len(states), 2))
+
+
 @pytest.mark.parametrize("rule", ["uct", "puct"])
 @pytest.mark.parametrize("batch_size", [1, 3, 8])
 def test_visit_counts_sum_to_simulations(rule, batch_size):
@@ -132,9 +139,40 @@ def test_visit_counts_sum_to_simulations(rule, batch_size):
     for moves in ([], [0, 4, 8, 2, 6, 3]):  # the opening, and a position with terminal leaves two plies down
         result = search.search(position("tic_tac_toe", moves), np.random.default_rng(0))
         assert result.visits.sum() == 37
-        assert (result.visits >= 0).all()
-    # After the search no virtual loss is left: n(s) of every expanded node equals the visits through it.
-    assert (search.edge_n[: search.num_edges] >= 0).all()
+
+
+@pytest.mark.parametrize("rule", ["uct", "puct"])
+@pytest.mark.parametrize("batch_size", [1, 3, 8])
+def test_no_virtual_loss_is_left_after_a_search(rule, batch_size):
+    # Every leaf is worth 0 and no terminal state is reached, so W must end at exactly 0 on every edge, and the
+    # visits of an edge minus those of the edges below it count the simulations that ended at its child.
+    game = pyspiel.load_game("tic_tac_toe")
+    search = MCTS(game, ZeroValue(), MCTSConfig(num_simulations=37, rule=rule, batch_size=batch_size))
+    search.search(game.new_initial_state(), np.random.default_rng(0))
+    edges = search.num_edges
+    assert not (search.node_player[: search.num_nodes] == int(pyspiel.PlayerId.TERMINAL)).any()
+    np.testing.assert_array_equal(search.edge_w[:edges], 0.0)
+    ended = []
+    for edge in np.flatnonzero(search.edge_child[:edges] >= 0):
+        child = int(search.edge_child[edge])
+        first, count = int(search.node_first[child]), int(search.node_count[child])
+        ended.append(search.edge_n[edge] - search.edge_n[first : first + count].sum())
+    assert min(ended) >= 1 and sum(ended) == 37
+
+
+def test_virtual_loss_spreads_a_batch_over_different_leaves():
+    # PUCT, prior 0.6 on move 7 and 0.05 on each other move, values 0, c = 1.5. The first batch of 4 after the
+    # root: the first path takes 7; with virtual loss 1 its Q becomes -1 (score -1 + 1.5·0.6·√2/2 = -0.36 < the
+    # others' 1.5·0.05·√2 = 0.11), so the next paths take the first untried moves 0, 1, 2. Without virtual loss
+    # move 7 still scores highest (0.64), and every path of the batch ends at the same pending leaf.
+    game = pyspiel.load_game("tic_tac_toe")
+    for loss, leaves in ((1.0, [7, 0, 1, 2]), (0.0, [7])):
+        evaluator = FixedPrior(7, 0.6, 9)
+        config = MCTSConfig(num_simulations=4, rule="puct", exploration=1.5, batch_size=4, virtual_loss=loss)
+        result = MCTS(game, evaluator, config).search(game.new_initial_state(), np.random.default_rng(0))
+        assert evaluator.batches == [[-1], leaves]  # the root, then one call for the batch's distinct leaves
+        visits = dict(zip(result.actions.tolist(), result.visits.tolist()))
+        assert visits[7] == (1 if loss else 4) and sum(visits.values()) == 4
 
 
 def test_chance_nodes_are_sampled():
@@ -168,10 +206,12 @@ def test_temperature():
 
 
 def test_rejects_bad_settings_and_games():
-    with pytest.raises(ConfigError, match="num_simulations"):
+    with pytest.raises(ConfigError, match=r"mcts\.num_simulations: expected a value >= 1"):
         MCTSConfig(num_simulations=0)
-    with pytest.raises(ConfigError, match="rule"):
+    with pytest.raises(ConfigError, match=r"mcts\.rule: unknown value 'ucb'"):
         MCTSConfig(rule="ucb")
+    with pytest.raises(ConfigError, match=r"mcts\.dirichlet_epsilon: expected a value <= 1"):
+        MCTSConfig(dirichlet_epsilon=1.5)
     with pytest.raises(ConfigError, match="perfect information"):
         MCTS(pyspiel.load_game("kuhn_poker"), RandomRolloutEvaluator())
     with pytest.raises(ConfigError, match="turn-based"):
@@ -181,13 +221,15 @@ def test_rejects_bad_settings_and_games():
 
 
 class FixedPrior:
-    """Value 0 everywhere and a prior that puts `weight` on one action (the rest spread evenly)."""
+    """Value 0 everywhere and a prior that puts `weight` on one action (the rest spread evenly); records its calls."""
 
     def __init__(self, action: int, weight: float, num_actions: int) -> None:
         self.row = np.full(num_actions, (1.0 - weight) / (num_actions - 1))
         self.row[action] = weight
+        self.batches: list[list[int]] = []  # per call, the last move of each state (-1 for the initial state)
 
     def evaluate(self, states):
+        self.batches.append([s.history()[-1] if s.history() else -1 for s in states])
         return np.tile(self.row, (len(states), 1)), np.zeros((len(states), 2))
 
 

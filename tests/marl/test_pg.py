@@ -13,7 +13,8 @@ from gymnasium import spaces
 import games
 from marl.checkpoint import load_checkpoint, save_checkpoint
 from marl.collector import VectorCollector
-from marl.core import Learner, Transitions, UniformRandomPolicy
+from marl.core import Learner, Transitions
+from marl.play import UniformRandomPolicy
 from marl.errors import ConfigError
 from marl.learners.pg import A2C, A2CConfig, Reinforce, ReinforceConfig, reward_to_go
 
@@ -21,25 +22,6 @@ torch.set_num_threads(1)
 
 BOX1 = spaces.Box(-10.0, 10.0, (1,), np.float32)
 LOG_HALF = math.log(0.5)
-
-
-def batch(obs, actions, rewards, next_obs, terminated=None, truncated=None, env=None, episode=None):
-    """Transitions over 1-D observations [B, 1]."""
-    n = len(rewards)
-    info = {}
-    if env is not None:
-        info["env_index"] = np.asarray(env, dtype=np.int64)
-    if episode is not None:
-        info["episode_id"] = np.asarray(episode, dtype=np.int64)
-    return Transitions(
-        obs=np.asarray(obs, dtype=np.float32).reshape(n, 1),
-        actions=np.asarray(actions, dtype=np.int64),
-        rewards=np.asarray(rewards, dtype=np.float32),
-        next_obs=np.asarray(next_obs, dtype=np.float32).reshape(n, 1),
-        terminated=np.zeros(n, bool) if terminated is None else np.asarray(terminated, bool),
-        truncated=np.zeros(n, bool) if truncated is None else np.asarray(truncated, bool),
-        info=info,
-    )
 
 
 def linear_critic_uniform_actor(learner, weight: float, bias: float) -> None:
@@ -74,7 +56,8 @@ def test_reward_to_go_by_hand() -> None:
     np.testing.assert_allclose(reward_to_go([1, 2, 3], 1.0), [6.0, 5.0, 3.0])
 
 
-def episodes_case() -> Transitions:
+@pytest.fixture
+def episodes(batch) -> Transitions:
     """Two complete episodes and one in progress, over two streams."""
     # Episode A (env 0, id 0): s=1 -> 2 (r 1), s=2 -> 3 (r 1, terminated).
     # Episode B (env 1, id 1): s=0 -> 1 (r 2, truncated by a time limit).
@@ -96,12 +79,12 @@ def episodes_case() -> Transitions:
         ({"bootstrap_truncated": False}, -1.5 - 2.0 + 1.0, (1.5**2 + 4.0**2 + 1.0**2) / 3),
     ],
 )
-def test_reinforce_loss_by_hand_on_complete_episodes_only(overrides, policy_sum, value_loss) -> None:
+def test_reinforce_loss_by_hand_on_complete_episodes_only(overrides, policy_sum, value_loss, episodes) -> None:
     config = ReinforceConfig(num_episodes=2, gamma=0.5, hidden_sizes=(), **overrides)
     learner = Reinforce(config, BOX1, spaces.Discrete(2), seed=0)
     assert isinstance(learner, Learner)
     linear_critic_uniform_actor(learner, 2.0, 1.0)  # V(0)=1, V(1)=3, V(2)=5; log π = log ½
-    data = episodes_case()
+    data = episodes
     learner.observe(Transitions(**{**data.__dict__, "terminated": np.zeros(4, bool)}))  # A not finished yet...
     assert learner.update() == {}  # ...so only B is complete: 1 < N
     learner = Reinforce(config, BOX1, spaces.Discrete(2), seed=0)
@@ -116,9 +99,9 @@ def test_reinforce_loss_by_hand_on_complete_episodes_only(overrides, policy_sum,
     assert learner.num_transitions == 3
 
 
-def test_reinforce_drops_the_rest_of_episodes_begun_before_an_update() -> None:
+def test_reinforce_drops_the_rest_of_episodes_begun_before_an_update(batch, episodes) -> None:
     learner = Reinforce(ReinforceConfig(num_episodes=1, hidden_sizes=()), BOX1, spaces.Discrete(2), seed=0)
-    learner.observe(episodes_case())
+    learner.observe(episodes)
     assert learner.update()["charts/dropped_transitions"] == 1
     # Episode C continues (dropped, through its end); env 1 starts episode 3 (kept) and env 0 then episode 4 (kept).
     later = batch(
@@ -131,10 +114,10 @@ def test_reinforce_drops_the_rest_of_episodes_begun_before_an_update() -> None:
     assert learner.num_transitions == 3 + 2
 
 
-def test_reinforce_state_dict_keeps_partial_episodes_and_stale_streams(tmp_path) -> None:
+def test_reinforce_state_dict_keeps_partial_episodes_and_stale_streams(tmp_path, batch, episodes) -> None:
     config = ReinforceConfig(num_episodes=2, hidden_sizes=(8,))
     original = Reinforce(config, BOX1, spaces.Discrete(2), seed=0)
-    original.observe(episodes_case())
+    original.observe(episodes)
     original.update()  # episode C is now stale
     first = batch([2, 5], [1, 0], [1, 1], [3, 6], terminated=[0, 0], env=[0, 1], episode=[2, 5])
     original.observe(first)  # C's row dropped; episode 5 begins, in progress
@@ -169,7 +152,7 @@ def test_reinforce_learns_the_dominant_action_of_a_one_round_prisoners_dilemma()
 
 
 @pytest.mark.parametrize("terminated, q_est", [(False, [3.25, 4.5]), (True, [1.5, 1.0])])
-def test_a2c_n_step_returns_by_hand(terminated, q_est) -> None:
+def test_a2c_n_step_returns_by_hand(terminated, q_est, batch) -> None:
     # One stream: s=1 -> 2 (r 1), s=2 -> 3 (r 1), then the rollout ends (bootstrap from V(3) = 7) or the episode
     # terminates. γ = .5: Q_est = 1 + .5·1 + .25·7 = 3.25 and 1 + .5·7 = 4.5; terminated: 1.5 and 1.
     config = A2CConfig(rollout_steps=2, gamma=0.5, hidden_sizes=())
@@ -207,14 +190,23 @@ def test_a2c_is_seeded_and_its_state_dict_round_trips(tmp_path) -> None:
         assert all(torch.equal(x, y) for x, y in zip(original.network.parameters(), other.network.parameters()))
 
 
-def test_a2c_box_actions_on_pendulum_give_finite_losses() -> None:
-    env = games.make("gym/Pendulum-v1")
-    learner = A2C(A2CConfig(rollout_steps=100), env.observation_space("agent_0"), env.action_space("agent_0"), seed=0)
-    collector = VectorCollector(lambda: games.make("gym/Pendulum-v1"), 2, seed=0)
-    for _ in range(3):
-        learner.observe(collector.collect(learner.policy(True), 50)["agent_0"])
+def test_a2c_box_actions_learn_a_continuous_bandit(batch) -> None:
+    # One-step episodes from one observation, reward −(a − 1.5)²: the best action is 1.5; the initial mean is near 0.
+    learner = A2C(A2CConfig(rollout_steps=64, learning_rate=0.01, hidden_sizes=(16,)), BOX1,
+                  spaces.Box(-2.0, 2.0, (1,), np.float32), seed=0)
+    obs = np.zeros((64, 1), np.float32)
+    rng = np.random.default_rng(0)
+
+    def greedy_action() -> float:
+        return float(learner.policy(explore=False).act(obs[:1], rng=rng)[0, 0])
+
+    start = greedy_action()
+    for _ in range(100):
+        actions = learner.policy(explore=True).act(obs, rng=rng)
+        learner.observe(batch(obs, actions, -((actions[:, 0] - 1.5) ** 2), obs, terminated=np.ones(64)))
         metrics = learner.update()
-        assert all(math.isfinite(metrics[k]) for k in ("losses/policy", "losses/value", "losses/entropy"))
+    assert abs(start) < 0.2 and abs(greedy_action() - 1.5) < 0.2
+    assert metrics["charts/action_std"] < 0.8  # the Gaussian narrows around the optimum (it starts at std 1)
 
 
 def test_a2c_learns_cartpole() -> None:

@@ -29,29 +29,6 @@ torch.set_num_threads(1)
 BOX1 = spaces.Box(-10.0, 10.0, (1,), np.float32)
 
 
-def batch(obs, actions, rewards, next_obs, terminated=None, truncated=None, env=None, episode=None, mask=None):
-    """Transitions over 1-D observations [B, 1] (or given arrays)."""
-    n = len(rewards)
-    info = {}
-    if env is not None:
-        info["env_index"] = np.asarray(env, dtype=np.int64)
-    if episode is not None:
-        info["episode_id"] = np.asarray(episode, dtype=np.int64)
-    obs = np.asarray(obs, dtype=np.float32)
-    next_obs = np.asarray(next_obs, dtype=np.float32)
-    return Transitions(
-        obs=obs.reshape(n, -1),
-        actions=np.asarray(actions),
-        rewards=np.asarray(rewards, dtype=np.float32),
-        next_obs=next_obs.reshape(n, -1),
-        terminated=np.zeros(n, bool) if terminated is None else np.asarray(terminated, bool),
-        truncated=np.zeros(n, bool) if truncated is None else np.asarray(truncated, bool),
-        legal_mask=None if mask is None else np.asarray(mask, dtype=np.int8),
-        next_legal_mask=None if mask is None else np.asarray(mask, dtype=np.int8),
-        info=info,
-    )
-
-
 def linear_critic(learner: PPO, weight: float, bias: float) -> None:
     """Make V(s) = weight · s + bias exactly (the learner must have hidden_sizes=() and 1-D observations)."""
     (layer,) = [m for m in learner.network.critic if isinstance(m, torch.nn.Linear)]
@@ -101,7 +78,8 @@ def test_clipped_value_loss_matches_a_hand_computation() -> None:
 # --- GAE through the learner -------------------------------------------------------------------
 
 
-def gae_case() -> Transitions:
+@pytest.fixture
+def gae_rollout(batch) -> Transitions:
     """Two streams: a truncation, a termination and a cut at the rollout end."""
     # Stream env 0: s=1 -> 2 (r 1), s=2 -> 3 (r 0, truncated), then a new episode s=0 -> 1 (r 2, terminated).
     # Stream env 1, interleaved: s=1 -> 0 (r 1), cut by the end of the rollout.
@@ -111,11 +89,11 @@ def gae_case() -> Transitions:
     )
 
 
-def test_gae_through_the_learner_bootstraps_truncation_and_the_rollout_end_but_not_termination() -> None:
+def test_gae_through_the_learner_bootstraps_truncation_and_the_rollout_end_but_not_termination(gae_rollout) -> None:
     config = PPOConfig(rollout_steps=4, minibatch_size=4, num_epochs=1, gamma=0.5, gae_lambda=0.5, hidden_sizes=())
     learner = PPO(config, BOX1, spaces.Discrete(2), seed=0)
     linear_critic(learner, 2.0, 1.0)  # V(0)=1, V(1)=3, V(2)=5, V(3)=7
-    estimates = learner.estimate(gae_case(), config.gae_lambda)
+    estimates = learner.estimate(gae_rollout, config.gae_lambda)
     # δ: row0 1 + .5·5 − 3 = .5; row1 1 + .5·1 − 3 = −1.5 (cut: V(next)); row2 0 + .5·7 − 5 = −1.5 (truncated:
     # V(next)); row3 2 − 1 = 1 (terminated: no bootstrap). Â_row0 = .5 + .25 · Â_row2 = .125.
     expected_adv = np.array([0.125, -1.5, -1.5, 1.0])
@@ -124,7 +102,7 @@ def test_gae_through_the_learner_bootstraps_truncation_and_the_rollout_end_but_n
     np.testing.assert_allclose(estimates.advantages, expected_adv, rtol=1e-6)
     np.testing.assert_allclose(estimates.returns, expected_adv + expected_values, rtol=1e-6)
     # The update learns from exactly these targets: its explained variance is 1 − Var(Â) / Var(Â + V).
-    learner.observe(gae_case())
+    learner.observe(gae_rollout)
     metrics = learner.update()
     expected_ev = 1.0 - np.var(expected_adv) / np.var(expected_adv + expected_values)
     assert metrics["charts/explained_variance"] == pytest.approx(expected_ev, rel=1e-5)
@@ -133,7 +111,7 @@ def test_gae_through_the_learner_bootstraps_truncation_and_the_rollout_end_but_n
 # --- the policy: masks, probabilities, Box actions ---------------------------------------------
 
 
-def test_illegal_actions_get_zero_probability_and_are_never_sampled() -> None:
+def test_illegal_actions_get_zero_probability_and_are_never_sampled(batch) -> None:
     learner = PPO(PPOConfig(hidden_sizes=(8,)), spaces.Box(-1, 1, (3,), np.float32), spaces.Discrete(4), seed=3)
     with torch.no_grad():  # make action 1 (illegal in most rows below) by far the most likely
         learner.network.actor[-1].bias.copy_(torch.tensor([0.0, 5.0, 0.0, 0.0]))
@@ -163,7 +141,7 @@ def test_illegal_actions_get_zero_probability_and_are_never_sampled() -> None:
         policy.act(obs[:1], np.zeros((1, 4), np.int8), rng=rng)
 
 
-def test_discrete_actions_numbered_from_a_start_other_than_zero() -> None:
+def test_discrete_actions_numbered_from_a_start_other_than_zero(batch) -> None:
     learner = PPO(PPOConfig(rollout_steps=4, minibatch_size=4), BOX1, spaces.Discrete(3, start=1), seed=0)
     actions = learner.policy(True).act(np.zeros((500, 1), np.float32), rng=np.random.default_rng(0))
     assert set(actions.tolist()) == {1, 2, 3}
@@ -298,7 +276,7 @@ def test_bad_config_raises_config_error_naming_the_field(overrides, field) -> No
         PPOConfig(**overrides)
 
 
-def test_unsupported_spaces_and_seeds_are_rejected() -> None:
+def test_unsupported_spaces_and_seeds_are_rejected(batch) -> None:
     with pytest.raises(ConfigError, match="action_space"):
         PPO(PPOConfig(), BOX1, spaces.MultiDiscrete([2, 2]), seed=0)
     with pytest.raises(ConfigError, match="bounded Box"):
@@ -383,7 +361,7 @@ def test_ppo_learns_cartpole_within_30k_env_steps() -> None:
 def test_conv_torso_correlates_the_leading_features_as_an_image_and_appends_the_rest() -> None:
     from scipy.signal import correlate2d
 
-    from marl.learners.ppo import ConvTorso
+    from marl.learners.actor_critic import ConvTorso
 
     torso = ConvTorso(obs_dim=2 * 3 * 4 + 2, shape=(2, 3, 4), channels=(2,), activation="relu")
     rng = np.random.default_rng(0)

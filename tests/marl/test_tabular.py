@@ -17,33 +17,13 @@ torch.set_num_threads(1)
 UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
 
 
-def batch(obs, actions, rewards, next_obs, terminated=None, truncated=None, next_mask=None, env=None, episode=None):
-    """Transitions over integer observations."""
-    n = len(actions)
-    info = {}
-    if env is not None:
-        info["env_index"] = np.asarray(env, dtype=np.int64)
-    if episode is not None:
-        info["episode_id"] = np.asarray(episode, dtype=np.int64)
-    return Transitions(
-        obs=np.asarray(obs, dtype=np.int64),
-        actions=np.asarray(actions, dtype=np.int64),
-        rewards=np.asarray(rewards, dtype=np.float32),
-        next_obs=np.asarray(next_obs, dtype=np.int64),
-        terminated=np.zeros(n, bool) if terminated is None else np.asarray(terminated, bool),
-        truncated=np.zeros(n, bool) if truncated is None else np.asarray(truncated, bool),
-        next_legal_mask=None if next_mask is None else np.asarray(next_mask, dtype=np.int8),
-        info=info,
-    )
-
-
 def seeded(learner: TabularLearner, state: int, q: list[float]) -> None:
     """Put known Q-values into the table at `state`."""
     row = learner._rows_for(np.array([state]))[0]
     learner._q[row] = q
 
 
-def test_q_learning_update_bootstraps_from_max_at_truncation_but_not_at_termination() -> None:
+def test_q_learning_update_bootstraps_from_max_at_truncation_but_not_at_termination(batch) -> None:
     learner = TabularQLearning(TabularConfig(num_actions=2, alpha=0.5, gamma=0.9))
     seeded(learner, 7, [2.0, 4.0])
     learner.observe(batch([1, 2, 3], [0, 1, 0], [1.0, 1.0, 1.0], [7, 7, 7], terminated=[0, 1, 0], truncated=[0, 0, 1]))
@@ -54,12 +34,12 @@ def test_q_learning_update_bootstraps_from_max_at_truncation_but_not_at_terminat
     assert q[2, 0] == pytest.approx(0.5 * (1 + 0.9 * 4.0))  # truncated: bootstraps like a plain step
     assert metrics["charts/updates"] == 3 and metrics["losses/td_error"] == pytest.approx((4.6 + 1 + 4.6) / 3)
     # The next legal mask restricts the max: with action 1 illegal at 7 the target uses Q(7, 0) = 2.
-    learner.observe(batch([4], [0], [0.0], [7], next_mask=[[1, 0]]))
+    learner.observe(batch([4], [0], [0.0], [7], mask=[[1, 0]]))
     learner.update()
     assert learner.q_values(np.array([4]))[0, 0] == pytest.approx(0.5 * 0.9 * 2.0)
 
 
-def test_expected_sarsa_bootstraps_from_the_epsilon_greedy_expectation() -> None:
+def test_expected_sarsa_bootstraps_from_the_epsilon_greedy_expectation(batch) -> None:
     learner = ExpectedSARSA(TabularConfig(num_actions=3, alpha=1.0, gamma=1.0, epsilon=0.3))
     seeded(learner, 5, [1.0, 4.0, 2.0])
     learner.observe(batch([0], [2], [0.5], [5]))
@@ -68,7 +48,7 @@ def test_expected_sarsa_bootstraps_from_the_epsilon_greedy_expectation() -> None
     assert learner.q_values(np.array([0]))[0, 2] == pytest.approx(0.5 + 3.5)
 
 
-def test_sarsa_bootstraps_from_the_action_actually_taken_next() -> None:
+def test_sarsa_bootstraps_from_the_action_actually_taken_next(batch) -> None:
     learner = SARSA(TabularConfig(num_actions=2, alpha=1.0, gamma=1.0, epsilon=0.2))
     seeded(learner, 5, [10.0, -10.0])
     # Stream (env 0): 4 -a0-> 5 -a1-> 6 (terminal). The first update must use Q(5, a1) = -10, not the max.
@@ -88,7 +68,7 @@ def test_sarsa_bootstraps_from_the_action_actually_taken_next() -> None:
     np.testing.assert_allclose(restored.q_values(np.array([4, 5])), learner.q_values(np.array([4, 5])))
 
 
-def test_sarsa_truncation_and_stream_cuts_use_the_expected_value() -> None:
+def test_sarsa_truncation_and_stream_cuts_use_the_expected_value(batch) -> None:
     learner = SARSA(TabularConfig(num_actions=2, alpha=1.0, gamma=1.0, epsilon=0.2))
     seeded(learner, 5, [10.0, -10.0])
     expected = 0.9 * 10.0 + 0.1 * -10.0  # ε-greedy: 0.1 each + 0.8 on the greedy action
@@ -99,7 +79,7 @@ def test_sarsa_truncation_and_stream_cuts_use_the_expected_value() -> None:
     np.testing.assert_allclose(learner.q_values(np.array([1, 2]))[[0, 1], [0, 1]], [expected, expected])
 
 
-def test_policies_are_epsilon_greedy_over_legal_actions_and_split_ties() -> None:
+def test_policies_are_epsilon_greedy_over_legal_actions_and_split_ties(batch) -> None:
     learner = TabularQLearning(TabularConfig(num_actions=4, epsilon=0.2))
     seeded(learner, 0, [1.0, 5.0, 5.0, 3.0])
     policy = learner.policy(explore=True)
@@ -163,7 +143,7 @@ def test_acting_on_one_observation_equals_the_batch_path(width) -> None:
         policy.act(states[:1], np.zeros((1, 4)), rng=one)
 
 
-def test_bad_config_and_actions_are_rejected() -> None:
+def test_bad_config_and_actions_are_rejected(batch) -> None:
     with pytest.raises(ConfigError, match="alpha"):
         TabularConfig(num_actions=2, alpha=0.0)
     with pytest.raises(ConfigError, match="num_actions"):
@@ -173,7 +153,7 @@ def test_bad_config_and_actions_are_rejected() -> None:
         learner.observe(batch([0], [2], [0.0], [1]))
 
 
-def test_state_dict_round_trip_restores_the_table_exactly() -> None:
+def test_state_dict_round_trip_restores_the_table_exactly(batch) -> None:
     learner = TabularQLearning(TabularConfig(num_actions=3, alpha=0.3))
     learner.observe(batch([0, 1, 2, 1], [0, 1, 2, 0], [1.0, -2.0, 0.5, 3.0], [1, 2, 0, 0]))
     learner.update()

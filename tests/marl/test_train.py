@@ -24,6 +24,20 @@ from marl.learners import registry
 from marl.learners.tabular import TabularQLearning
 from marl.train import Trainer, resume, train
 
+
+@pytest.fixture
+def register_tabular():
+    """``register_tabular(name, learner class, config class)``: a test learner in the registry for one test."""
+    names: list[str] = []
+
+    def register(name: str, learner_class: type, config_class: type) -> None:
+        registry.register_learner(name, learner_class, config_class, tabular=True)
+        names.append(name)
+
+    yield register
+    for name in names:
+        registry.unregister_learner(name)
+
 torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[2]
@@ -133,18 +147,9 @@ def test_resume_before_the_first_checkpoint_starts_over_and_a_corrupt_checkpoint
 
 DRIVER = textwrap.dedent(
     """
-    import argparse, sys
+    import sys
     import marl.cli as cli
-    from marl.cli import train_cmd
 
-    def build_parser():
-        parser = _build()
-        for action in parser._actions:
-            if isinstance(action, argparse._SubParsersAction) and "train" not in action.choices:
-                train_cmd.register(action)
-        return parser
-
-    _build, cli.build_parser = cli.build_parser, build_parser
     sys.exit(cli.main(sys.argv[1:]))
     """
 )
@@ -217,11 +222,10 @@ class NaNAfter(TabularQLearning):
         return metrics
 
 
-def test_a_nan_loss_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_nan_loss_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path: Path, register_tabular) -> None:
     from marl.learners.tabular import TabularConfig
 
-    monkeypatch.setitem(registry._LEARNERS, "nan_q", registry.LearnerEntry("tests", "NaNAfter", "TabularConfig", True,
-                                                                           (NaNAfter, TabularConfig)))
+    register_tabular("nan_q", NaNAfter, TabularConfig)
     config = cliff(learner="nan_q", checkpoint_every=1000, num_env_steps=4000)
     with pytest.raises(MarlError) as caught:
         train(config, tmp_path / "run", progress=False)
@@ -332,11 +336,10 @@ class Recording(TabularQLearning):
         Recording.seen.extend(zip(transitions.info["env_index"].tolist(), transitions.info["episode_id"].tolist()))
 
 
-def test_episode_ids_stay_unique_across_checkpoints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_episode_ids_stay_unique_across_checkpoints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, register_tabular) -> None:
     from marl.learners.tabular import TabularConfig
 
-    monkeypatch.setitem(registry._LEARNERS, "recording", registry.LearnerEntry("tests", "Recording", "TabularConfig", True,
-                                                                               (Recording, TabularConfig)))
+    register_tabular("recording", Recording, TabularConfig)
     monkeypatch.setattr(Recording, "seen", [])
     # Random walks on CliffWalking last far longer than 100 steps: every checkpoint cuts an episode.
     train(cliff(learner="recording", num_envs=2, num_env_steps=600, checkpoint_every=100, learner_config={"epsilon": 1.0}),

@@ -61,9 +61,10 @@ counters) resumes a run exactly: same seed -> same result.
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 import pyspiel
@@ -71,11 +72,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from marl.core import AgentID, Executor, GameHandle, LocalExecutor, TrainStep, Transitions
+from marl.core import AgentID, Executor, GameHandle, TrainStep, Transitions
+from marl.executors import LocalExecutor
 from marl.errors import CheckpointError, ConfigError
-from marl.learners.ppo import check_int, check_number
 from marl.networks import masked_logits, mlp
 from marl.planning.mcts import MCTS, MCTSConfig, SearchResult, check_search_game
+from marl.schema import validate
 
 __all__ = [
     "AlphaZero",
@@ -96,51 +98,31 @@ __all__ = [
 class AlphaZeroConfig:
     """Hyperparameters of AlphaZero (A13.217): search, self-play, replay, loss, gating."""
 
-    hidden_sizes: tuple[int, ...] = (128, 128)  # widths of the ReLU torso
-    num_simulations: int = 50  # N_sim: PUCT simulations per self-play move
-    c_puct: float = 1.5  # PUCT exploration constant
-    search_batch_size: int = 8  # leaves per network call inside one search (virtual loss)
-    dirichlet_alpha: float = 1.0  # root noise Dir(α) in self-play
-    dirichlet_epsilon: float = 0.25  # its weight ε
-    temperature: float = 1.0  # τ of the first `temperature_moves` moves of a self-play game
-    temperature_moves: int = 4  # moves played with τ; later moves take the most visited action
-    games_per_step: int = 8  # N_games: self-play games per train step
-    buffer_size: int = 20_000  # replay capacity in positions
-    batch_size: int = 128  # B: positions per gradient step
-    train_steps: int = 16  # gradient steps per train step
-    min_buffer: int = 256  # positions in replay before the first gradient step
-    learning_rate: float = 1e-3  # η (Adam)
-    l2: float = 1e-4  # c: weight of ‖θ‖² in the loss
-    gate_every: int = 0  # iterations between gating matches; 0 = no gating (AlphaZero)
-    gate_games: int = 20  # games per gating match (half as each player)
-    gate_simulations: int = 25  # simulations per move in gating games
-    gate_threshold: float = 0.55  # score (win 1, draw 0.5) the new network needs to replace the best
-    eval_simulations: int = 50  # simulations per move of `evaluate` and of the greedy search policy
-    max_grad_norm: float | None = 5.0  # clip the global gradient norm; None = no clipping
+    hidden_sizes: tuple[int, ...] = field(default=(128, 128), metadata={"min": 1})  # widths of the ReLU torso
+    num_simulations: int = field(default=50, metadata={"min": 1})  # N_sim: PUCT simulations per self-play move
+    c_puct: float = field(default=1.5, metadata={"min": 0.0})  # PUCT exploration constant
+    search_batch_size: int = field(default=8, metadata={"min": 1})  # leaves per network call in a search (virtual loss)
+    dirichlet_alpha: float = field(default=1.0, metadata={"min": 0.0})  # root noise Dir(α) in self-play
+    dirichlet_epsilon: float = field(default=0.25, metadata={"min": 0.0, "max": 1.0})  # its weight ε
+    temperature: float = field(default=1.0, metadata={"min": 0.0})  # τ of the first `temperature_moves` moves of a game
+    temperature_moves: int = field(default=4, metadata={"min": 0})  # moves played with τ; later: the most visited action
+    games_per_step: int = field(default=8, metadata={"min": 1})  # N_games: self-play games per train step
+    buffer_size: int = field(default=20_000, metadata={"min": 1})  # replay capacity in positions
+    batch_size: int = field(default=128, metadata={"min": 1})  # B: positions per gradient step
+    train_steps: int = field(default=16, metadata={"min": 0})  # gradient steps per train step
+    min_buffer: int = field(default=256, metadata={"min": 0})  # positions in replay before the first gradient step
+    learning_rate: float = field(default=1e-3, metadata={"min": 0.0, "exclusive_min": True})  # η (Adam)
+    l2: float = field(default=1e-4, metadata={"min": 0.0})  # c: weight of ‖θ‖² in the loss
+    gate_every: int = field(default=0, metadata={"min": 0})  # iterations between gating matches; 0 = no gating
+    gate_games: int = field(default=20, metadata={"min": 1})  # games per gating match (half as each player)
+    gate_simulations: int = field(default=25, metadata={"min": 1})  # simulations per move in gating games
+    gate_threshold: float = field(default=0.55, metadata={"min": 0.0, "max": 1.0})  # score (win 1, draw ½) to replace the best
+    eval_simulations: int = field(default=50, metadata={"min": 1})  # per move of `evaluate` and the greedy search policy
+    max_grad_norm: float | None = field(default=5.0, metadata={"min": 0.0, "exclusive_min": True})  # None = no clipping
 
     def __post_init__(self) -> None:
-        """Reject values AlphaZero cannot use, naming the field."""
-        s = "alphazero"
-        hidden = self.hidden_sizes
-        if isinstance(hidden, (str, bytes)) or not isinstance(hidden, (tuple, list)) or any(
-            isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1 for h in hidden
-        ):
-            raise ConfigError(f"{s}.hidden_sizes must be a list of positive ints, got {hidden!r}")
-        self.hidden_sizes = tuple(int(h) for h in hidden)
-        for name in ("num_simulations", "search_batch_size", "games_per_step", "buffer_size", "batch_size",
-                     "gate_games", "gate_simulations", "eval_simulations"):
-            check_int(s, name, getattr(self, name), 1)
-        for name in ("temperature_moves", "train_steps", "min_buffer", "gate_every"):
-            check_int(s, name, getattr(self, name), 0)
-        check_number(s, "c_puct", self.c_puct, low=0.0)
-        check_number(s, "dirichlet_alpha", self.dirichlet_alpha, low=0.0)
-        check_number(s, "dirichlet_epsilon", self.dirichlet_epsilon, low=0.0, high=1.0)
-        check_number(s, "temperature", self.temperature, low=0.0)
-        check_number(s, "learning_rate", self.learning_rate, low=0.0, low_open=True)
-        check_number(s, "l2", self.l2, low=0.0)
-        check_number(s, "gate_threshold", self.gate_threshold, low=0.0, high=1.0)
-        if self.max_grad_norm is not None:
-            check_number(s, "max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
+        """Check every field against its annotation and metadata; errors name ``alphazero.field``."""
+        validate(self, "alphazero")
 
     def search_config(self, simulations: int | None = None) -> MCTSConfig:
         """The PUCT settings of a search with `simulations` (default ``num_simulations``)."""
@@ -284,7 +266,21 @@ class GameRecord:
 
 
 def _sample(probs: np.ndarray, rng: np.random.Generator) -> int:
+    """An index drawn from the (unnormalised) probabilities `probs` with one uniform draw of `rng`."""
     return int(min(np.searchsorted(np.cumsum(probs), rng.random() * probs.sum()), len(probs) - 1))
+
+
+def _decisions(state: pyspiel.State, rng: np.random.Generator) -> Iterator[pyspiel.State]:
+    """`state` at each of its player decisions until it is terminal, chance outcomes sampled with `rng` in between.
+
+    The caller applies the player's action to `state` before asking for the next decision.
+    """
+    while not state.is_terminal():
+        if state.is_chance_node():
+            outcomes, probs = zip(*state.chance_outcomes())
+            state.apply_action(outcomes[_sample(np.asarray(probs), rng)])
+        else:
+            yield state
 
 
 def play_self_play(job: SelfPlayJob) -> GameRecord:
@@ -298,12 +294,7 @@ def play_self_play(job: SelfPlayJob) -> GameRecord:
     rng = np.random.default_rng(job.seed)
     state = game.new_initial_state()
     xs, masks, pis, players = [], [], [], []
-    move = 0
-    while not state.is_terminal():
-        if state.is_chance_node():
-            outcomes, probs = zip(*state.chance_outcomes())
-            state.apply_action(outcomes[_sample(np.asarray(probs), rng)])
-            continue
+    for move, _ in enumerate(_decisions(state, rng)):
         result = search.search(state, rng, add_noise=True)
         xs.append(_state_input([state], 2, method)[0])
         masks.append(np.asarray(state.legal_actions_mask(), dtype=np.int8))
@@ -311,7 +302,6 @@ def play_self_play(job: SelfPlayJob) -> GameRecord:
         players.append(state.current_player())
         tau = job.temperature if move < job.temperature_moves else 0.0
         state.apply_action(_sample(result.policy(tau), rng))
-        move += 1
     returns = np.asarray(state.returns(), dtype=np.float64)
     return GameRecord(np.stack(xs), np.stack(masks), np.stack(pis).astype(np.float32),
                       returns[np.asarray(players)].astype(np.float32), returns)
@@ -341,11 +331,7 @@ def play_match(job: MatchJob) -> tuple[np.ndarray, int]:
     rng = np.random.default_rng(job.seed)
     state = game.new_initial_state()
     move = 0
-    while not state.is_terminal():
-        if state.is_chance_node():
-            outcomes, probs = zip(*state.chance_outcomes())
-            state.apply_action(outcomes[_sample(np.asarray(probs), rng)])
-            continue
+    for _ in _decisions(state, rng):
         search = searches[state.current_player()]
         if search is None:
             legal = state.legal_actions()
@@ -366,8 +352,6 @@ class AlphaZeroPolicy:
     def __init__(self, game: pyspiel.Game, net: PolicyValueNet, player: int, search: MCTSConfig, *,
                  explore: bool, temperature: float = 1.0) -> None:
         """A frozen copy of `net` playing as `player` with `search` settings; `explore` samples instead of argmax."""
-        import copy
-
         self.game = game
         self.net = copy.deepcopy(net).eval()
         self.player = int(player)

@@ -1,0 +1,278 @@
+"""League reports: PNG plots and a ``report.md`` page for a league of either kind (`league.engine.KINDS`).
+
+`write_report(league, out)` draws what both kinds share -- the payoff table as a heatmap and the
+members' Elo (`league.elo`, a Bradley-Terry fit to the payoff table's expected scores) -- and
+what each kind measures:
+
+- psro: exploitability per generation and per second of wall time, the meta-strategy weights of
+  every member over the generations, a table of the history and the final meta-strategy;
+- selfplay: each learner's greedy win rate against uniform play per round, the Elo of each
+  learner's successive snapshots, a table of every round's matches.
+
+Files are written atomically (`games.io`); matplotlib draws off-screen (Agg).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from games.io import atomic_write_bytes, atomic_write_text
+from league.elo import member_elo
+from league.errors import LeagueError
+
+# Exact equilibria come out at +-1e-17; a log axis needs a floor, which the report states.
+_EXPLOITABILITY_FLOOR = 1e-12
+
+
+def write_report(league: Any, out: str | os.PathLike[str]) -> list[Path]:
+    """Write the report of `league` (a `league.engine.LeagueEngine`) into directory `out`; return the files."""
+    writer = _WRITERS.get(league.kind)
+    if writer is None:
+        raise LeagueError(f"no report for league kind {league.kind!r} (known: {', '.join(_WRITERS)})")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    return writer(league, Path(out))
+
+
+def _png(figure: Any, path: Path) -> Path:
+    """Render `figure` to PNG bytes, write them atomically to `path`, close the figure."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.tight_layout()
+    figure.savefig(buffer, format="png", dpi=110)
+    plt.close(figure)
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
+
+
+def _payoff_heatmap(league: Any, path: Path, title: str, label: str) -> Path | None:
+    """Seat 0's mean return for every pair of members (two-seat leagues; None otherwise)."""
+    import matplotlib.pyplot as plt
+
+    means = np.asarray(league.payoffs.mean, dtype=float)
+    if means.ndim != 3 or means.shape[0] != 2:
+        return None
+    figure, axis = plt.subplots(figsize=(6.4, 5.2))
+    limit = float(np.nanmax(np.abs(means[0]))) if np.isfinite(means[0]).any() else 1.0
+    limit = limit or 1.0  # centre the colour scale on 0
+    image = axis.imshow(means[0], cmap="RdBu", vmin=-limit, vmax=limit, aspect="auto", interpolation="nearest")
+    figure.colorbar(image, ax=axis, label=label)
+    axis.set_xlabel("seat-1 member (join order)")
+    axis.set_ylabel("seat-0 member (join order)")
+    axis.set_title(f"payoff table: {title}", fontsize=9)
+    return _png(figure, path)
+
+
+def _elo_bars(league: Any, path: Path, title: str, colour: Callable[[Any], str]) -> tuple[Path, dict[str, float]] | None:
+    """A bar per member (join order) of its Elo from the payoff table; None when the table gives none."""
+    import matplotlib.pyplot as plt
+
+    elo = member_elo(league.payoffs, league.populations, league.seat_population)
+    if elo is None:
+        return None
+    rating = dict(zip(elo["names"], elo["ratings"]))
+    members = [m for p in league.populations for m in p]
+    figure, axis = plt.subplots(figsize=(6.4, 3.6))
+    axis.bar(range(len(members)), [rating[m.id] for m in members], color=[colour(m) for m in members])
+    axis.set_xticks(range(len(members)), [m.id for m in members], rotation=90, fontsize=6)
+    axis.set_ylabel("Elo (mean 0)")
+    axis.set_title(title, fontsize=9)
+    axis.grid(True, axis="y", alpha=0.3)
+    return _png(figure, path), rating
+
+
+# --- psro ------------------------------------------------------------------------------------------------
+
+
+def _psro_report(league: Any, out: Path) -> list[Path]:
+    """Exploitability curves, payoff heatmap, member Elo, meta-strategy weights and report.md of a PSRO league."""
+    import matplotlib.pyplot as plt
+
+    history = league.history
+    generations = np.array([e["generation"] for e in history], dtype=float)
+    times = np.array([e["wall_time"] for e in history], dtype=float)
+    shown = np.maximum(np.array([e["exploitability"] for e in history], dtype=float), _EXPLOITABILITY_FLOOR)
+    summary = league.summary()
+    title = f"{summary['game']} - {summary['meta_solver']} meta-solver, {summary['oracle']} oracle"
+    written = []
+    for name, x, label in (
+        ("exploitability_generation.png", generations, "generation"),
+        ("exploitability_time.png", times, "wall time (s)"),
+    ):
+        figure, axis = plt.subplots(figsize=(6.4, 4.0))
+        axis.plot(x, shown, marker="." if len(x) < 200 else None, linewidth=1.2)
+        axis.set_yscale("log")
+        axis.set_xlabel(label)
+        axis.set_ylabel(f"exploitability (NashConv / N), floor {_EXPLOITABILITY_FLOOR:g}")
+        axis.set_title(title, fontsize=9)
+        axis.grid(True, which="both", alpha=0.3)
+        written.append(_png(figure, out / name))
+
+    heatmap = _payoff_heatmap(league, out / "payoff_heatmap.png", title, "mean return of seat 0")
+    written += [heatmap] if heatmap is not None else []
+    elo = _elo_bars(league, out / "elo.png", f"member Elo from the payoff table: {title}",
+                    lambda m: f"C{m.population}")
+    written += [elo[0]] if elo is not None else []
+
+    # Meta-strategy weights of every member over the generations, one panel per population.
+    panels = len(league.populations)
+    figure, axes = plt.subplots(panels, 1, figsize=(6.4, 2.6 * panels), squeeze=False)
+    for index, axis in enumerate(axes[:, 0]):
+        weights = np.zeros((len(history), len(league.populations[index])))
+        for row, entry in enumerate(history):
+            strategy = entry["meta_strategy"][index]
+            weights[row, : len(strategy)] = strategy
+        axis.stackplot(generations, weights.T, linewidth=0.3)
+        axis.set_xlim(generations[0], generations[-1] if len(generations) > 1 else generations[0] + 1)
+        axis.set_ylim(0, 1)
+        axis.set_ylabel(f"population {index}\nweight")
+    axes[-1, 0].set_xlabel("generation (bands: members in join order)")
+    axes[0, 0].set_title(f"meta-strategy: {title}", fontsize=9)
+    written.append(_png(figure, out / "meta_strategy.png"))
+
+    step = max(1, len(history) // 25)
+    rows = [history[i] for i in range(0, len(history), step)]
+    if rows and rows[-1] is not history[-1]:
+        rows.append(history[-1])
+    floor = f"{_EXPLOITABILITY_FLOOR:g}"
+    lines = [
+        f"# League report: {summary['game']}",
+        "",
+        f"- meta-solver: `{summary['meta_solver']}`, oracle: `{summary['oracle']}`, seed {summary['seed']}",
+        f"- status: {summary['status']} ({summary['stop_reason']}), generation {summary['generation']}"
+        f"/{summary['generations']}",
+        f"- final exploitability: {summary['exploitability']:.6e} (NashConv {summary['nash_conv']:.6e}) "
+        f"after {summary['wall_time']:.3f} s",
+        f"- members per population: {', '.join(map(str, summary['population_sizes']))}",
+        f"- payoff table: {summary['payoffs']['exact']} exact entries, {summary['payoffs']['sampled']} sampled",
+        "",
+        "Exploitability is exact (the meta-strategy mixed by reach probability, best responses by "
+        f"OpenSpiel's C++ or the payoff tensor); values below {floor} are drawn at {floor}.",
+        "",
+        "![exploitability vs generation](exploitability_generation.png)",
+        "",
+        "![exploitability vs wall time](exploitability_time.png)",
+        "",
+        *(["![payoff table](payoff_heatmap.png)", ""] if heatmap is not None else []),
+        "![meta-strategy weights](meta_strategy.png)",
+        "",
+        *(["![member Elo](elo.png)", "",
+           "Elo: a Bradley-Terry fit (Elo scale, mean 0) to each pair's expected score, the mean return "
+           "mapped from [-M, M] to [0, 1] with M the largest |mean return| in the table (`league.elo`).", ""]
+          if elo is not None else []),
+        "| generation | exploitability | NashConv | members | wall time (s) |",
+        "|---:|---:|---:|---|---:|",
+    ]
+    for e in rows:
+        lines.append(
+            f"| {e['generation']} | {e['exploitability']:.4e} | {e['nash_conv']:.4e} | "
+            f"{', '.join(map(str, e['population_sizes']))} | {e['wall_time']:.3f} |"
+        )
+    if elo is not None:
+        lines += ["", "| member | Elo |", "|---|---:|"]
+        lines += [f"| {name} | {rating:.0f} |" for name, rating in sorted(elo[1].items(), key=lambda item: -item[1])]
+    lines += ["", "Final meta-strategy (weight per member):", ""]
+    for index, (members, weights) in enumerate(zip(summary["members"], summary["meta_strategy"])):
+        support = [f"{m} {w:.4f}" for m, w in zip(members, weights) if w > 1e-9]
+        lines.append(f"- population {index}: " + ", ".join(support))
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    return written + [out / "report.md"]
+
+
+# --- selfplay ------------------------------------------------------------------------------------------
+
+
+def _cell(value: float | None) -> str:
+    """A rate or entropy for a table cell: three decimals, blank when not measured."""
+    return "" if value is None else f"{value:.3f}"
+
+
+def policy_entropy(record: dict[str, Any]) -> float | None:
+    """A self-play round's mean policy entropy of a policy-gradient learner (its ``losses/entropy`` metric), or None.
+
+    A value near 0 says the learner's policy has collapsed onto single moves.
+    """
+    value = record.get("metrics", {}).get("losses/entropy")
+    return None if value is None else float(value)
+
+
+def _selfplay_report(league: Any, out: Path) -> list[Path]:
+    """Win rate vs uniform per round, member and snapshot Elo, payoff heatmap and report.md of a self-play league."""
+    import matplotlib.pyplot as plt
+
+    history = league.history
+    algorithms = sorted({name for name, _ in league.algorithms.values()})
+    title = f"{league.config.game} - self-play league ({', '.join(algorithms)})"
+    written: list[Path] = []
+
+    figure, axis = plt.subplots(figsize=(6.4, 4.0))
+    for learner in league.learners:
+        points = [(e["round"], e["learners"][learner]["win_rate_vs_uniform"]) for e in history
+                  if "win_rate_vs_uniform" in e["learners"].get(learner, {})]
+        if points:
+            axis.plot(*zip(*points), marker=".", label=learner)
+    axis.set_xlabel("round")
+    axis.set_ylabel("greedy win rate vs uniform random")
+    axis.set_ylim(0, 1.02)
+    axis.grid(True, alpha=0.3)
+    axis.legend(fontsize=8)
+    axis.set_title(title, fontsize=9)
+    written.append(_png(figure, out / "win_rate_vs_uniform.png"))
+
+    learners = list(league.learners)
+    elo = _elo_bars(league, out / "elo.png", f"member Elo (colour: learner; grey: initial) - {title}",
+                    lambda m: f"C{learners.index(m.info['learner']) if m.info.get('learner') in learners else 7}")
+    snapshots: dict[str, list[tuple[int, float, str]]] = {}
+    if elo is not None:
+        written.append(elo[0])
+        for m in (m for p in league.populations for m in p):
+            owner = m.info.get("learner")
+            if owner is not None:
+                snapshots.setdefault(owner, []).append((m.generation, elo[1][m.id], m.id))
+        figure, axis = plt.subplots(figsize=(6.4, 4.0))
+        for learner, points in snapshots.items():
+            axis.plot([p[0] for p in points], [p[1] for p in points], marker="o", label=learner)
+        axis.set_xlabel("round of the snapshot")
+        axis.set_ylabel("Elo of the snapshot")
+        axis.grid(True, alpha=0.3)
+        axis.legend(fontsize=8)
+        axis.set_title(f"successive snapshots - {title}", fontsize=9)
+        written.append(_png(figure, out / "snapshot_elo.png"))
+
+    heatmap = _payoff_heatmap(league, out / "payoff_heatmap.png", title, "mean return of seat 0 (sampled)")
+    written += [heatmap] if heatmap is not None else []
+
+    summary = league.summary()
+    lines = [f"# Self-play league report: {league.config.game}", "",
+             "- learners: " + ", ".join(f"{k} `{league.algorithms[k][0]}` ({v})" for k, v in summary["roles"].items()),
+             f"- status: {summary['status']}, round {summary['round']}/{summary['rounds']}, {summary['wall_time']:.1f} s",
+             f"- members per population: {', '.join(map(str, summary['population_sizes']))}; payoffs sampled, "
+             f"{league.config.eval_episodes} episodes per pair (both seat orders)", "",
+             "![win rate vs uniform](win_rate_vs_uniform.png)", ""]
+    if elo is not None:
+        lines += ["![member Elo](elo.png)", "", "![snapshot Elo](snapshot_elo.png)", "",
+                  "Elo: Bradley-Terry fit to the sampled payoff table's expected scores (`league.elo`).", ""]
+    if heatmap is not None:
+        lines += ["![payoff table](payoff_heatmap.png)", ""]
+    lines += ["| round | learner | opponent | win rate vs uniform | as player 0 / 1 | policy entropy | snapshot |",
+              "|---:|---|---|---:|---:|---:|---|"]
+    for e in history:
+        for learner, r in e["learners"].items():
+            seats = r.get("win_rate_vs_uniform_by_seat")
+            seat_text = "" if not seats else " / ".join(f"{x:.3f}" for x in seats)
+            lines.append(f"| {e['round']} | {learner} | {r['opponent']} | {_cell(r.get('win_rate_vs_uniform'))} | "
+                         f"{seat_text} | {_cell(policy_entropy(r))} | {r.get('snapshot', '')} |")
+    for learner, points in snapshots.items():
+        lines += ["", f"Snapshots of {learner} (round, Elo): " + ", ".join(f"{p[2]} ({p[0]}, {p[1]:.0f})" for p in points)]
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    return written + [out / "report.md"]
+
+
+_WRITERS: dict[str, Callable[[Any, Path], list[Path]]] = {"psro": _psro_report, "selfplay": _selfplay_report}
