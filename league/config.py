@@ -36,7 +36,7 @@ from league.meta_solvers import META_SOLVERS as _META_SOLVER_REGISTRY
 from league.oracles import ORACLES as _ORACLE_REGISTRY
 from marl.config import ExecutorConfig
 from marl.errors import ConfigError
-from marl.schema import from_dict
+from marl.schema import apply_overrides, from_dict
 
 META_SOLVERS = tuple(_META_SOLVER_REGISTRY)
 ORACLES = tuple(_ORACLE_REGISTRY)
@@ -188,8 +188,8 @@ def config_to_dict(config: Config) -> dict[str, Any]:
     """The fully resolved config as a nested dict (what `config.yaml` of a league directory holds).
 
     The `rl` and `rllib` sections are left out while no oracle uses them and they hold only
-    defaults, and `executor` while it is the default (local), so that the config of an
-    exact-oracle league reads (and is stored) as before those sections existed.
+    defaults, and `executor` while it is the default (local), so that the stored config of an
+    exact-oracle league names only the sections it uses.
     """
     data = dataclasses.asdict(config)
     if config.league.oracle != "rl_br" and config.rl == RLConfig():
@@ -224,13 +224,14 @@ def load_config(path: str | Path) -> Config:
 
 
 def with_overrides(config: Config, overrides: dict[str, Any]) -> Config:
-    """A copy of `config` with dotted-path overrides (``{"league.generations": 5}``), validated."""
-    data = config_to_dict(config)
-    for dotted, value in overrides.items():
-        section, _, key = dotted.partition(".")
-        if section not in {f.name for f in dataclasses.fields(Config)} or not key:
-            raise LeagueConfigError(f"{dotted}: unknown key")
-        data.setdefault(section, {})[key] = value  # a section config_to_dict left out holds defaults
+    """A copy of `config` with dotted-path overrides (``{"league.generations": 5}``), validated.
+
+    The same path as ``--set``: `marl.schema.apply_overrides` on the resolved config's data.
+    """
+    try:
+        data = apply_overrides(config_to_dict(config), list(overrides.items()))
+    except ConfigError as error:
+        raise LeagueConfigError(str(error)) from None
     return config_from_dict(data)
 
 

@@ -67,7 +67,10 @@ class LeagueEngine(Protocol):
 
     @classmethod
     def load(cls, out: str | os.PathLike[str], executor: Any = None, generations: int | None = None) -> "LeagueEngine":
-        """The league saved in `out`; `generations` raises its budget (to continue a finished run)."""
+        """The league saved in `out`, checked; `generations` raises its budget (to continue a finished run).
+
+        Loading without `generations` writes nothing (``marl league status`` and ``report`` rely on it).
+        """
 
     @property
     def finished(self) -> bool:
@@ -111,7 +114,12 @@ def config_from_data(kind: str, data: Any) -> Any:
 
 
 def config_kind(data: Any, source: str = "the config") -> str:
-    """The kind a league config file's data declares: its ``kind:`` key, else its one root section."""
+    """The kind a league config file's data declares: its ``kind:`` key, else its one root section.
+
+    An empty file (None) is a psro config of defaults.
+    """
+    if data is None:
+        return "psro"
     if not isinstance(data, Mapping):
         raise LeagueConfigError(f"{source}: expected a mapping of sections, got {data!r}")
     declared = data.get("kind")

@@ -438,7 +438,6 @@ class League:
             "out": str(self.path) if self.path is not None else None,
         }
 
-
     def report(self, out: str | os.PathLike) -> list[Path]:
         """Write the league's plots and ``report.md`` under `out` (`league.report`); return the files."""
         from league.report import write_report
@@ -458,14 +457,15 @@ def _read(directory: LeagueDirectory) -> tuple[Config, LeagueState]:
         )
     if not directory.is_league():
         raise LeagueStateError(f"{directory.path} is not a league directory (no state.json)")
+    text = directory.read_config_text()
     try:
-        config = config_from_dict(_stored_config_data(directory))
+        config = config_from_dict(_stored_config_data(text, str(directory.config_file)))
     except LeagueError as error:
         raise LeagueStateError(f"the league's config is invalid: {error}") from None
     return config, directory.load()
 
 
-def _stored_config_data(directory: LeagueDirectory) -> Any:
+def _stored_config_data(text: str, source: str) -> Any:
     """The data of a league directory's config.yaml, without the keys format 1 wrote that the schema has dropped.
 
     ``rl.warm_start: false`` (the only value that was ever accepted) is such a key.
@@ -474,7 +474,7 @@ def _stored_config_data(directory: LeagueDirectory) -> Any:
     from marl.schema import load_yaml_text
 
     try:
-        data = load_yaml_text(directory.read_config_text(), str(directory.config_file))
+        data = load_yaml_text(text, source)
     except ConfigError as error:
         raise LeagueConfigError(str(error)) from None
     rl = data.get("rl") if isinstance(data, dict) else None

@@ -128,6 +128,11 @@ def require_fields(data: Mapping[str, Any], expected: Mapping[str, Any], where: 
             raise LeagueStateError(f"{where}: {what} {key!r} is missing or has the wrong type ({value!r:.80})")
 
 
+# The metadata fields of a member and their JSON types.
+_MEMBER_FIELDS = {"id": str, "population": int, "role": str, "generation": int, "created_at": (int, float),
+                  "copies": int, "info": dict}
+
+
 @dataclass
 class Member:
     """One policy of the league, with where it came from (its role, the generation it joined in)."""
@@ -163,16 +168,7 @@ class Member:
         """
         if not isinstance(data, dict):
             raise LeagueStateError(f"{where}: a member must be a JSON object, got {type(data).__name__}")
-        expected = {
-            "id": str,
-            "population": int,
-            "role": str,
-            "generation": int,
-            "created_at": (int, float),
-            "copies": int,
-            "info": dict,
-        }
-        require_fields(data, expected, where, "member field")
+        require_fields(data, _MEMBER_FIELDS, where, "member field")
         if data["copies"] < 1:
             raise LeagueStateError(f"{where}: member {data['id']!r} has copies {data['copies']}, expected >= 1")
         if not isinstance(policy, POLICY_TYPES):

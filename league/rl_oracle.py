@@ -144,9 +144,7 @@ def rl_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
 
     final = learner.policy(explore=not bool(job["greedy"]))
     table = tabularize(game, {seat: final, **{s: final for s in range(game.num_players()) if s != seat}})
-    own = {key: [float(p) for p in table[key]] for key in backend.form.keys[seat]}
-    value, best = backend.response_values(seat, own, opponents)
-    return {"policy": own, "value": value, "best_response_value": best, "steps": taken}
+    return {**backend.trained_response(seat, table, opponents), "steps": taken}
 
 
 class RLBestResponse(TrainedResponseOracle):

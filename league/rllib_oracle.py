@@ -32,6 +32,7 @@ from league.errors import LeagueConfigError, LeagueError
 from league.oracles import TrainedResponseOracle, register_oracle
 from league.payoffs import exact_model
 from marl.errors import ConfigError
+from marl.play import sample_actions
 from marl.schema import from_dict, validate
 
 __all__ = ["RLlibPPOOptions", "RLlibPPOOracle", "TablePolicy", "rllib_ppo_best_response_job"]
@@ -94,14 +95,8 @@ class TablePolicy:
             raise LeagueError("an observation matches no information state of the opponent's table") from None
 
     def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
-        """Sample one action per row of the table."""
-        probs = self.action_probabilities(obs, legal_mask)
-        cumulative = probs.cumsum(axis=1)
-        draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
-        actions = np.minimum((draws >= cumulative).sum(axis=1), probs.shape[1] - 1)
-        for i in np.flatnonzero(probs[np.arange(len(probs)), actions] <= 0.0):
-            actions[i] = np.flatnonzero(probs[i] > 0.0)[-1]  # round-off at an edge: never a zero-probability action
-        return actions.astype(np.int64)
+        """Sample one action per row of the table (`marl.play.sample_actions`)."""
+        return sample_actions(self.action_probabilities(obs, legal_mask), rng)
 
 
 class _Greedy:
@@ -182,9 +177,7 @@ def rllib_ppo_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
         algo.stop()
         if started:
             ray.shutdown()
-    own = {key: [float(p) for p in table[key]] for key in backend.form.keys[seat]}
-    value, best = backend.response_values(seat, own, opponents)
-    return {"policy": own, "value": value, "best_response_value": best, "episodes": episodes}
+    return {**backend.trained_response(seat, table, opponents), "episodes": episodes}
 
 
 class RLlibPPOOracle(TrainedResponseOracle):

@@ -83,6 +83,10 @@ from games.io import json_safe
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
 from league.matchmaking import (
     FICTITIOUS_SELF_PLAY,
+    LATEST_SELF_PLAY,
+    LEAGUE_EXPLOITER,
+    MAIN_AGENT,
+    MAIN_EXPLOITER,
     PRIORITIZED_FICTITIOUS_SELF_PLAY,
     FictitiousSelfPlay,
     LatestSelfPlay,
@@ -123,10 +127,10 @@ def _strategy(role: str, rule: SnapshotRule, anchor_share: float = 0.0) -> Any:
     """The matchmaking strategy of a role with this league's snapshot rule (team games: pool "league");
     main agents give `anchor_share` of their matches to the anchor members."""
     return {
-        "main_agent": lambda: MainAgent(snapshot=rule, anchor_share=anchor_share),
-        "main_exploiter": lambda: MainExploiter(snapshot=rule),
-        "league_exploiter": lambda: LeagueExploiter(snapshot=rule),
-        "self_play": lambda: LatestSelfPlay(snapshot=rule),
+        MAIN_AGENT: lambda: MainAgent(snapshot=rule, anchor_share=anchor_share),
+        MAIN_EXPLOITER: lambda: MainExploiter(snapshot=rule),
+        LEAGUE_EXPLOITER: lambda: LeagueExploiter(snapshot=rule),
+        LATEST_SELF_PLAY: lambda: LatestSelfPlay(snapshot=rule),
         FICTITIOUS_SELF_PLAY: lambda: FictitiousSelfPlay(pool="league", snapshot=rule),
         PRIORITIZED_FICTITIOUS_SELF_PLAY: lambda: PrioritizedFictitiousSelfPlay(pool="league", snapshot=rule),
     }[role]()

@@ -237,17 +237,8 @@ class LeagueDirectory:
         if not isinstance(document, dict) or document.get("format") != STATE_FORMAT:
             found = document.get("format") if isinstance(document, dict) else type(document).__name__
             raise LeagueStateError(f"{where} is not a {STATE_FORMAT} file (format: {found!r})")
-        expected = {
-            "generation": int,
-            "status": str,
-            "seat_population": list,
-            "populations": list,
-            "payoffs": dict,
-            "meta_strategy": list,
-            "rng_state": dict,
-            "counters": dict,
-            "history_length": int,
-        }
+        expected = {"generation": int, "status": str, "seat_population": list, "populations": list, "payoffs": dict,
+                    "meta_strategy": list, "rng_state": dict, "counters": dict, "history_length": int}
         require_fields(document, expected, where)
         if document["status"] not in STATUSES:
             raise LeagueStateError(f"{where}: unknown status {document['status']!r}")

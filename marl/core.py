@@ -139,10 +139,28 @@ class JointLearner(Protocol):
 
 @runtime_checkable
 class Collector(Protocol):
-    """Steps K copies of a game in lockstep with batched policy calls."""
+    """Steps K copies of a game in lockstep with batched policy calls (`marl.collector.VectorCollector`).
+
+    ``num_env_steps`` counts the environment steps taken so far over all copies (in turn-based
+    games: moves).
+    """
+
+    num_env_steps: int
 
     def collect(self, policies: Mapping[AgentID, Policy], num_steps: int) -> dict[AgentID, Transitions]:
         """Run `num_steps` lockstep steps and return each agent's transitions."""
+        ...
+
+    def collect_episodes(self, policies: Mapping[AgentID, Policy], num_episodes: int) -> dict[AgentID, Transitions]:
+        """Play exactly `num_episodes` fresh, complete episodes over the copies and return each agent's transitions."""
+        ...
+
+    def episode_stats(self) -> Any:
+        """Returns and lengths of the episodes that ended since the last call (``returns`` per agent, ``lengths``)."""
+        ...
+
+    def close(self) -> None:
+        """Close every copy of the game."""
         ...
 
 

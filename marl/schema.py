@@ -219,8 +219,13 @@ def from_dict(cls: Any, data: Any, path: str = "") -> Any:
     try:
         return cls(**values)
     except ConfigError as error:
-        # The dataclass's own range checks know the value, not where it was written.
-        raise ConfigError(f"{path or cls.__name__}: {error}") from None
+        # The dataclass's own checks know the value, not where it was written: a message that
+        # names the class's `section` ("ppo.hidden_sizes: ...") is re-rooted at `path`.
+        message = str(error)
+        section = getattr(cls, "section", None)
+        if isinstance(section, str) and path and message.startswith(f"{section}."):
+            raise ConfigError(f"{path}.{message[len(section) + 1:]}") from None
+        raise ConfigError(f"{path or cls.__name__}: {message}") from None
     except (TypeError, ValueError) as error:
         raise ConfigError(f"{path or cls.__name__}: {error}") from None
 

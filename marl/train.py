@@ -4,11 +4,12 @@
 run that stopped or was killed (SIGKILL included) from its last checkpoint. Both return the
 run's summary (also written to ``summary.json``).
 
-The loop. ``num_envs`` copies of the game are stepped in lockstep by a
-`marl.collector.VectorCollector`; every iteration collects ``steps_per_update`` lockstep steps
-with the exploring policies, hands the transitions to the run's JointLearner (independent
-learners, one shared learner for a parameter-sharing group, and fixed opponents whose data is
-dropped) and calls ``update()`` once. Learners decide themselves when there is enough data to
+The loop. ``num_envs`` copies of the game (`marl.envs.game_handle`) are stepped in lockstep by a
+`marl.collector.VectorCollector`; every iteration (`collect_and_update`) collects
+``steps_per_update`` lockstep steps with the exploring policies, hands the transitions to the
+run's JointLearner (`marl.independent.RunLearners`: independent learners, one shared learner for
+a parameter-sharing group, and fixed opponents whose data is dropped, or a joint trainer of
+`marl.ctde.registry`) and calls ``update()`` once. Learners decide themselves when there is enough data to
 learn (``update()`` returns ``{}`` otherwise). Environment steps count every copy's steps (in
 turn-based games: moves), and the run stops once ``num_env_steps`` are done.
 
@@ -21,7 +22,7 @@ The run directory (``train.out``) holds:
   ``charts/<agent>/episode_return``, ``charts/episode_length``, ``charts/episodes``,
   ``charts/env_steps_per_second``, and after an evaluation ``eval/...`` (see `Trainer.evaluate`);
 - ``tensorboard/``   the same scalars, when ``torch.utils.tensorboard`` imports (it needs the
-  tensorboard package; without it this is skipped silently);
+  tensorboard package; without it this is skipped silently; `marl.metrics.MetricsLog`);
 - ``checkpoint.pt``  the last checkpoint (`marl.checkpoint`: atomic, loaded with
   ``weights_only=True``): every learner's ``state_dict()`` (weights, optimiser, buffers and
   their RNGs, counters), torch's and numpy's global RNG states, the step counter, the schedule
@@ -45,8 +46,9 @@ Divergence. A non-finite ``losses/*`` value from ``update()`` stops the run with
 ``"diverged"``.
 
 Evaluation uses the greedy policies (``policy(explore=False)``) in a separate collector whose
-seed does not change during the run, so every evaluation plays the same episodes and training
-data never depends on when evaluations happen. See `marl.config` for ``eval_opponent``.
+seed does not change during the run (`marl.metrics.evaluate_greedy`), so every evaluation plays
+the same episodes and training data never depends on when evaluations happen. See `marl.config`
+for ``eval_opponent``.
 """
 
 from __future__ import annotations
@@ -65,14 +67,16 @@ import numpy as np
 from games.io import atomic_write_text, json_safe
 from marl.buffers import EPISODE_ID
 from marl.config import TrainConfig, dump_train_config, train_config_from_dict, train_config_to_dict
-from marl.core import AgentID, DescribesProtocol, Policy, SelfCollecting, Transitions, UsesExecutor
+from marl.core import (AgentID, Collector, DescribesProtocol, JointLearner, Policy, SelfCollecting, Transitions,
+                       UsesExecutor)
 from marl.envs import flat_obs_space, game_handle, seed_int
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.metrics import EVAL_STREAM, MetricsLog, MetricsWindow, evaluate_greedy, learner_key
 from marl.play import UniformRandomPolicy
 from marl.schema import apply_overrides, load_yaml_text, parse_overrides
 
-__all__ = ["RESUME_KEYS", "TrainedRun", "Trainer", "load_policies", "resume", "train"]
+__all__ = ["RESUME_KEYS", "TrainedRun", "Trainer", "collect_and_update", "load_policies", "renumber_episodes", "resume",
+           "train"]
 
 CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.jsonl"
@@ -92,6 +96,37 @@ _SEGMENT_ID_BITS = 32
 # Streams of SeedSequence([seed, stream, ...]) for the learners and the training collectors (the
 # evaluation's is `marl.metrics.EVAL_STREAM`).
 _LEARNER_STREAM, _COLLECTOR_STREAM = 1, 2
+
+
+# --- one step of the loop --------------------------------------------------------------------------
+
+
+def renumber_episodes(batch: Mapping[AgentID, Transitions], segment: int) -> dict[AgentID, Transitions]:
+    """`batch` with its episode ids offset to ``segment << 32``: each collector numbers its episodes from 0 again."""
+    offset = segment << _SEGMENT_ID_BITS
+    if not offset:
+        return dict(batch)
+    out = {}
+    for agent, transitions in batch.items():
+        info = dict(transitions.info)
+        if EPISODE_ID in info:
+            info[EPISODE_ID] = np.asarray(info[EPISODE_ID], dtype=np.int64) + offset
+        out[agent] = dataclasses.replace(transitions, info=info)
+    return out
+
+
+def collect_and_update(collector: Collector, learners: JointLearner, steps: int, segment: int) -> tuple[int, dict[str, float]]:
+    """One collect -> observe -> update: `steps` lockstep steps with the exploring policies, then one update.
+
+    The transitions reach `learners` with the episode ids of collector number `segment`
+    (`renumber_episodes`). Returns the env steps taken (``collector.num_env_steps`` before and
+    after) and the update's metrics.
+    """
+    before = collector.num_env_steps
+    batch = collector.collect(learners.policies(explore=True), steps)
+    done = collector.num_env_steps - before
+    learners.observe(renumber_episodes(batch, segment))
+    return done, learners.update()
 
 
 # --- the trainer -----------------------------------------------------------------------------------
@@ -376,16 +411,12 @@ class Trainer:
             return self._self_collecting_iteration(bar)
         if self._collector is None:
             self._collector = self._new_collector()
-        collector = self._collector
         remaining = config.num_env_steps - self.env_steps
         steps = min(config.steps_per_update, -(-remaining // config.num_envs))
-        before = collector.num_env_steps
-        batch = collector.collect(self.learners.policies(explore=True), steps)
-        done = collector.num_env_steps - before
+        done, update = collect_and_update(self._collector, self.learners, steps, self.segment)
         self.env_steps += done
         bar.update(min(done, max(0, config.num_env_steps - bar.n)))
-        self.learners.observe(self._renumber(batch))
-        return self._after_update(self.learners.update(), collector.episode_stats(), done)
+        return self._after_update(update, self._collector.episode_stats(), done)
 
     def _after_update(self, update: Mapping[str, float], episodes: Any, done: int) -> bool:
         """Check and record one update's metrics and finished episodes; evaluate when due (True if it did)."""
@@ -413,19 +444,6 @@ class Trainer:
         self.env_steps += done
         bar.update(min(done, max(0, config.num_env_steps - bar.n)))
         return self._after_update(step.metrics, step, done)
-
-    def _renumber(self, batch: Mapping[AgentID, Transitions]) -> dict[AgentID, Transitions]:
-        """Episode ids made unique across segments: each collector numbers its episodes from 0 again."""
-        offset = self.segment << _SEGMENT_ID_BITS
-        if not offset:
-            return dict(batch)
-        out = {}
-        for agent, transitions in batch.items():
-            info = dict(transitions.info)
-            if EPISODE_ID in info:
-                info[EPISODE_ID] = np.asarray(info[EPISODE_ID], dtype=np.int64) + offset
-            out[agent] = dataclasses.replace(transitions, info=info)
-        return out
 
     def _divergence_message(self, key: str, value: float) -> str:
         where = self.out / CHECKPOINT_FILE

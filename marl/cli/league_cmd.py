@@ -57,30 +57,23 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=non_negative_int, metavar="S", help="random seed (overrides the config)")
     _add_run_options(p, "number of generations, or rounds of a self-play league (overrides the config)")
 
-    p = add_command(
-        group, "resume", "continue a league that was stopped or killed",
-        "Continue the league in DIR from its last saved step; a PSRO league with a fixed seed ends "
-        "exactly as an uninterrupted run. Example: marl league resume runs/kuhn --generations 40",
-        _resume,
-    )
-    p.add_argument("directory", metavar="DIR")
-    _add_run_options(p, "raise the total number of generations (rounds)")
-
-    p = add_command(
-        group, "status", "show where a league stands",
-        "Progress, latest measurements and population sizes of the league in DIR (reads and checks "
-        "the state; writes nothing). Example: marl league status runs/kuhn --json",
-        _status,
-    )
-    p.add_argument("directory", metavar="DIR")
-
-    p = add_command(
-        group, "report", "plot a league and write a markdown page",
-        "Write the league's PNG plots and report.md into DIR/report (or --out). Example: marl league report runs/kuhn",
-        _report,
-    )
-    p.add_argument("directory", metavar="DIR")
-    p.add_argument("--out", metavar="REPORT_DIR", help="where to write the report (default DIR/report)")
+    for name, help, description, handler in (
+        ("resume", "continue a league that was stopped or killed",
+         "Continue the league in DIR from its last saved step; a PSRO league with a fixed seed ends "
+         "exactly as an uninterrupted run. Example: marl league resume runs/kuhn --generations 40", _resume),
+        ("status", "show where a league stands",
+         "Progress, latest measurements and population sizes of the league in DIR (reads and checks "
+         "the state; writes nothing). Example: marl league status runs/kuhn --json", _status),
+        ("report", "plot a league and write a markdown page",
+         "Write the league's PNG plots and report.md into DIR/report (or --out). Example: marl league report runs/kuhn",
+         _report),
+    ):
+        p = add_command(group, name, help, description, handler)
+        p.add_argument("directory", metavar="DIR")
+        if name == "resume":
+            _add_run_options(p, "raise the total number of generations (rounds)")
+        elif name == "report":
+            p.add_argument("--out", metavar="REPORT_DIR", help="where to write the report (default DIR/report)")
 
 
 # --- text per kind ------------------------------------------------------------------------------------

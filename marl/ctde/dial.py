@@ -50,7 +50,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from games.switch_riddle import horizon as riddle_horizon
@@ -119,6 +118,7 @@ class CommQNetwork(nn.Module):
     """Embeddings of (in room, day, agent id, previous action, message) summed -> GRU layers -> Q-values and message outputs."""
 
     def __init__(self, num_agents: int, days: int, message_outputs: int, hidden: int, layers: int) -> None:
+        """Embeddings of width `hidden` for `num_agents` prisoners and `days` days, `layers` GRU cells, the head."""
         super().__init__()
         self.room = nn.Embedding(2, hidden)
         self.day = nn.Embedding(days, hidden)
@@ -151,6 +151,7 @@ class DIAL:
     differentiable = True  # DIAL: real-valued messages with gradients; RIAL: Q-learned bits
 
     def __init__(self, config: DIALConfig, game: GameHandle, seed: int) -> None:
+        """Networks (and their target copies) initialised from `seed`; the batched riddle for `game`'s prisoners."""
         if game.game_id != "switch_riddle":
             raise ConfigError(f"train.game: {type(self).__name__.lower()} plays the switch riddle only, got {game.game_id!r}")
         self.config = config
@@ -450,6 +451,7 @@ class DIALPolicy:
     """
 
     def __init__(self, owner: DIAL, nets: nn.ModuleList, index: int, epsilon: float) -> None:
+        """Prisoner `index` of `owner`'s game played by (its network in) `nets`, ε-greedy with `epsilon`."""
         self.n = owner.n
         self.horizon = owner.horizon
         self.index = index

@@ -33,6 +33,7 @@ class BatchedSwitchRiddle:
     """``batch_size`` independent n-prisoner switch riddles in lockstep (numpy arrays, one row per episode)."""
 
     def __init__(self, n: int, batch_size: int, rng: np.random.Generator) -> None:
+        """`batch_size` riddles of `n` prisoners whose schedules `reset` draws from `rng`."""
         self.n = int(n)
         self.horizon = horizon(self.n)
         self.batch_size = int(batch_size)

@@ -10,8 +10,9 @@ with Polyak-averaged target networks. The steps of A13.184 and where they happen
 5. sample a minibatch of B transitions: ``update`` (``train_frequency`` / ``gradient_steps``);
 6. target, 7. critic step, 8. actor step, 9. soft update every K steps: `DDPG.update_step`.
 
-The protocol, replay schedule, unit-box actions, OU streams, bootstrapping at truncation but
-not at termination and the state layout are the off-policy kit's (`marl.learners.off_policy`).
+Everything around these steps is the off-policy kit's (`marl.learners.off_policy`): the learner
+protocol, the replay schedule, unit-box actions, OU noise per env stream, bootstrapping at
+truncation but not at termination, and the state layout.
 """
 
 from __future__ import annotations
@@ -22,21 +23,8 @@ from typing import Any
 import torch
 
 from marl.learners.off_policy import (
-    AT_LEAST_ONE,
-    NOISE_TYPES,
-    NON_NEGATIVE,
-    LEFT_OPEN_UNIT,
-    ActionScaling,
-    Critic,
-    DeterministicActor,
-    DeterministicPolicy,
-    ExplorationNoise,
-    OffPolicyConfig,
-    OffPolicyLearner,
-    TensorBatch,
-    adam,
-    frozen_copy,
-    polyak_update,
+    AT_LEAST_ONE, ActionScaling, Critic, DeterministicActor, DeterministicPolicy, ExplorationConfig, ExplorationNoise,
+    OffPolicyLearner, TensorBatch, adam, frozen_copy, polyak_update,
 )
 from marl.schema import validate
 
@@ -44,13 +32,10 @@ __all__ = ["DDPG", "DDPGConfig"]
 
 
 @dataclass
-class DDPGConfig(OffPolicyConfig):
-    """Hyperparameters of DDPG (A13.184): the off-policy fields plus K and the noise; noise scales are fractions of the half-range."""
+class DDPGConfig(ExplorationConfig):
+    """Hyperparameters of DDPG (A13.184): the off-policy fields, the exploration noise and K."""
 
     target_network_frequency: int = field(default=1, metadata=AT_LEAST_ONE)  # K: soft-update the targets every K steps
-    noise_type: str = field(default="gaussian", metadata={"choices": NOISE_TYPES})  # fresh N(0, σ²), or "ou" (A13.183)
-    exploration_noise: float = field(default=0.1, metadata=NON_NEGATIVE)  # σ
-    ou_theta: float = field(default=0.15, metadata=LEFT_OPEN_UNIT)  # θ, OU mean reversion per step (noise_type "ou")
 
     def __post_init__(self) -> None:
         """Check every field against its bounds (errors name ``ddpg.<field>``)."""

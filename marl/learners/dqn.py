@@ -53,7 +53,7 @@ from marl.buffers import DISCOUNT, NStepAccumulator, PrioritizedReplayBuffer, Re
 from marl.core import Transitions
 from marl.errors import CheckpointError, ConfigError
 from marl.learners.off_policy import (
-    AT_LEAST_ONE, LEFT_OPEN_UNIT, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, check_seed, torch_generator,
+    AT_LEAST_ONE, LEFT_OPEN_UNIT, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, check_config, check_seed, torch_generator,
 )
 from marl.networks import encode_obs, obs_size
 from marl.schema import validate
@@ -314,8 +314,7 @@ class DQN:
 
     def __init__(self, config: DQNConfig, observation_space: spaces.Space, action_space: spaces.Space, seed: int) -> None:
         """Networks, optimiser, replay buffer and generators for one agent (the uniform learner constructor)."""
-        if not isinstance(config, DQNConfig):
-            raise ConfigError(f"DQN needs a DQNConfig, got {type(config).__name__}")
+        check_config("DQN", config, DQNConfig)
         if not isinstance(action_space, spaces.Discrete):
             raise ConfigError(f"dqn: action_space must be gymnasium.spaces.Discrete, got {action_space}")
         self.config = config

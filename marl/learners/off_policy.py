@@ -77,6 +77,7 @@ __all__ = [
     "Critic",
     "DeterministicActor",
     "DeterministicPolicy",
+    "ExplorationConfig",
     "ExplorationNoise",
     "FrozenMLP",
     "OffPolicyConfig",
@@ -87,6 +88,7 @@ __all__ = [
     "bootstrap_weights",
     "build_mlp",
     "check_actions",
+    "check_config",
     "check_seed",
     "frozen_copy",
     "learner_state",
@@ -128,7 +130,22 @@ class OffPolicyConfig:
     hidden_sizes: tuple[int, ...] = field(default=(256, 256), metadata=AT_LEAST_ONE)  # of the actor and of each critic
 
 
+@dataclass
+class ExplorationConfig(OffPolicyConfig):
+    """The off-policy fields plus the exploration noise of a deterministic actor (`ExplorationNoise`, A13.183)."""
+
+    noise_type: str = field(default="gaussian", metadata={"choices": NOISE_TYPES})  # fresh N(0, σ²), or "ou"
+    exploration_noise: float = field(default=0.1, metadata=NON_NEGATIVE)  # σ, a fraction of the action half-range
+    ou_theta: float = field(default=0.15, metadata=LEFT_OPEN_UNIT)  # θ, OU mean reversion per step (noise_type "ou")
+
+
 # --- seeding, networks, targets -------------------------------------------------------------------
+
+
+def check_config(learner: str, config: Any, config_class: type) -> None:
+    """ConfigError unless `config` is a `config_class`, the config the constructor of `learner` takes."""
+    if not isinstance(config, config_class):
+        raise ConfigError(f"{learner} needs a {config_class.__name__}, got {type(config).__name__}")
 
 
 def check_seed(seed: Any) -> int:
@@ -225,7 +242,7 @@ class FrozenMLP:
 
 
 def adam(parameters: Any, learning_rate: float) -> torch.optim.Adam:
-    """Adam over `parameters` with the fused kernel: on CPU its step takes under half the time of the per-tensor loop."""
+    """Adam over `parameters` with the fused kernel, which steps faster on CPU than the per-tensor loop."""
     return torch.optim.Adam(parameters, lr=learning_rate, fused=True)
 
 
@@ -528,8 +545,7 @@ class OffPolicyLearner:
 
     def __init__(self, config: Any, observation_space: Any, action_space: Any, seed: int) -> None:
         """Check `config`, seed the generators (`seeded_generators`) and open the replay buffer D."""
-        if not isinstance(config, self.config_class):
-            raise ConfigError(f"{type(self).__name__} needs a {self.config_class.__name__}, got {type(config).__name__}")
+        check_config(type(self).__name__, config, self.config_class)
         self.config = config
         self.observation_space = observation_space
         self.action_space = action_space

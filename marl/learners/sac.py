@@ -103,7 +103,7 @@ class SACConfig(OffPolicyConfig):
         """Check every field against its bounds (errors name ``sac.<field>``), and the log-std bounds' order."""
         validate(self, "sac")
         if self.log_std_min >= self.log_std_max:
-            raise ConfigError(f"sac.log_std_min must be below sac.log_std_max, got {self.log_std_min} >= {self.log_std_max}")
+            raise ConfigError(f"sac.log_std_min: must be below sac.log_std_max, got {self.log_std_min} >= {self.log_std_max}")
 
 
 class SAC(OffPolicyLearner):

@@ -129,14 +129,13 @@ class TabularPolicy:
         draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
         return (draws < cumulative).argmax(axis=1).astype(np.int64)
 
-
     def _act_one(self, obs: np.ndarray, legal_mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """`act` for one observation in plain Python floats: the same key, probabilities, draw and action.
 
         An RL best-response job (league.rl_oracle) acts one decision at a time, where numpy's
-        per-call overhead was most of the cost. Every operation is the batch path's, in the same
-        order and IEEE double precision, so the action is identical for the same `rng` state
-        (tests/marl/learners/test_tabular.py checks it).
+        per-call overhead would dominate. Every operation is the batch path's, in the same order
+        and IEEE double precision, so the action is identical for the same `rng` state
+        (tests/marl/test_tabular.py checks it).
         """
         array = np.asarray(obs)
         if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):

@@ -12,8 +12,8 @@ happen:
 4. the smoothed target action and 5. the clipped double-Q target: `TD3.target`;
 6. both critic steps and 7. every d steps the actor step and the three soft updates: `TD3.update_step`.
 
-The protocol, replay schedule, unit-box actions, OU streams, bootstrapping at truncation but
-not at termination and the state layout are the off-policy kit's (`marl.learners.off_policy`).
+The off-policy kit (`marl.learners.off_policy`) provides the rest, as for DDPG: unit-box actions
+and noise scales, OU streams, the learning schedule, bootstrapping and the state layout.
 """
 
 from __future__ import annotations
@@ -24,21 +24,8 @@ from typing import Any
 import torch
 
 from marl.learners.off_policy import (
-    AT_LEAST_ONE,
-    LEFT_OPEN_UNIT,
-    NOISE_TYPES,
-    NON_NEGATIVE,
-    ActionScaling,
-    Critic,
-    DeterministicActor,
-    DeterministicPolicy,
-    ExplorationNoise,
-    OffPolicyConfig,
-    OffPolicyLearner,
-    TensorBatch,
-    adam,
-    frozen_copy,
-    polyak_update,
+    AT_LEAST_ONE, NON_NEGATIVE, ActionScaling, Critic, DeterministicActor, DeterministicPolicy, ExplorationConfig,
+    ExplorationNoise, OffPolicyLearner, TensorBatch, adam, frozen_copy, polyak_update,
 )
 from marl.schema import validate
 
@@ -46,15 +33,12 @@ __all__ = ["TD3", "TD3Config"]
 
 
 @dataclass
-class TD3Config(OffPolicyConfig):
-    """Hyperparameters of TD3 (A13.185): the off-policy fields plus d, σ_target, c and the exploration noise."""
+class TD3Config(ExplorationConfig):
+    """Hyperparameters of TD3 (A13.185): the off-policy fields, the exploration noise, d, σ_target and c."""
 
     policy_delay: int = field(default=2, metadata=AT_LEAST_ONE)  # d: actor and target updates every d critic updates
     target_policy_noise: float = field(default=0.2, metadata=NON_NEGATIVE)  # σ_target of the smoothing noise ξ
     noise_clip: float = field(default=0.5, metadata=NON_NEGATIVE)  # c: ξ is clipped to [-c, c]
-    noise_type: str = field(default="gaussian", metadata={"choices": NOISE_TYPES})  # exploration: "gaussian" or "ou"
-    exploration_noise: float = field(default=0.1, metadata=NON_NEGATIVE)  # σ
-    ou_theta: float = field(default=0.15, metadata=LEFT_OPEN_UNIT)  # θ, OU mean reversion per step (noise_type "ou")
 
     def __post_init__(self) -> None:
         """Check every field against its bounds (errors name ``td3.<field>``)."""

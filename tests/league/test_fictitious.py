@@ -10,7 +10,7 @@ import pytest
 from league.config import config_from_dict, load_config, with_overrides
 from league.errors import LeagueError
 from league.fictitious import TIE_TOLERANCE, best_pure_action
-from league.loop import League, load, resume
+from league.loop import League
 
 PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
 
@@ -90,8 +90,8 @@ def test_a_block_league_resumes_identical(tmp_path):
     for k in (1, 4, 7):
         out = tmp_path / f"killed-{k}"
         League.create(config, out).run(max_generations=k)
-        assert _state(resume(out)) == expected
-        assert _state(load(out)) == expected
+        assert _state(League.load(out).run()) == expected
+        assert _state(League.load(out)) == expected
 
 
 @pytest.mark.parametrize(

@@ -87,5 +87,5 @@ def test_soccer_psro_meta_game_value_approaches_the_shapley_value(tmp_path, socc
     assert last["exploitability_bound"].startswith("lower bound")
     assert all(e["exploitability"] >= -1e-9 for e in league.history)
     # Resumable like every league: the saved state reloads to the same payoffs.
-    again = League.resume(tmp_path / "soccer")
+    again = League.load(tmp_path / "soccer")
     np.testing.assert_array_equal(again.payoffs.values(), league.payoffs.values())

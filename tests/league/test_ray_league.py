@@ -13,14 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import ray
 
-ray = pytest.importorskip("ray")
-
-from league.config import load_config, with_overrides  # noqa: E402
-from league.loop import League  # noqa: E402
-from league.psro import exact_best_response_job  # noqa: E402
-from marl.core import LocalExecutor  # noqa: E402
-from marl.executors.ray import RayExecutor  # noqa: E402
+from league.backends import exact_best_response_job
+from league.config import load_config, with_overrides
+from league.loop import League
+from marl.executors import LocalExecutor
+from marl.executors.ray import RayExecutor
 
 ROOT = Path(__file__).resolve().parents[2]
 KUHN = ROOT / "configs" / "league" / "kuhn_psro_exact.yaml"
@@ -150,6 +149,4 @@ def test_a_driver_killed_mid_run_is_resumed_by_the_cli_on_ray(local_league, tmp_
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     document = json.loads(resumed.stdout)
     assert document["generation"] == GENERATIONS and document["status"] == "finished"
-    from league.loop import load
-
-    assert_same_league(local_league, load(out))
+    assert_same_league(local_league, League.load(out))

@@ -13,7 +13,6 @@ from league.backends import make_backend, mix_tables, tabular_best_response
 from league.loop import League
 from league.oracles import ResponseRequest, make_oracle
 from league.payoffs import exact_model, sequence_form
-from league.rl_oracle import rl_best_response_job
 
 PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
 KUHN = "openspiel/kuhn_poker"

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import ray
 
-ray = pytest.importorskip("ray")
-
-from league.config import load_config, with_overrides  # noqa: E402
-from league.errors import LeagueConfigError  # noqa: E402
-from league.loop import League  # noqa: E402
-from league.rllib_oracle import RLlibPPOOracle, TablePolicy, options_from_dict  # noqa: E402
+from league.config import load_config, with_overrides
+from league.errors import LeagueConfigError
+from league.loop import League
+from league.rllib_oracle import TablePolicy, options_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 PRESET = ROOT / "configs" / "league" / "kuhn_psro_rllib.yaml"

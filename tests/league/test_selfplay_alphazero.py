@@ -152,7 +152,7 @@ def test_alphazero_needs_a_symmetric_openspiel_game():
             {"id": "x", "learner": "alphazero"}]}}), None)
 
 
-def test_leagues_without_overrides_store_their_config_as_before():
+def test_unset_per_learner_overrides_are_left_out_of_the_stored_config():
     config = config_from_dict({"selfplay": {"game": "openspiel/tic_tac_toe"}})
     assert "learner_config: null" not in dump_config(config) and "- id: main\n    role: self_play\n" in dump_config(config)
     assert config_from_dict({"selfplay": {"game": "openspiel/tic_tac_toe", "learner_config": {"rollout_steps": 64},

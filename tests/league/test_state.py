@@ -42,9 +42,10 @@ from league.state import LeagueDirectory
 
 ROOT = Path(__file__).resolve().parents[2]
 PRESETS = ROOT / "configs" / "league"
-# League directories written by the code before league.json, typed policies and the removal of
-# Member.parent and rl.warm_start (a Kuhn exact league at generation 2, a Kuhn rl_br league at
-# generation 1, a rock-paper-scissors fictitious-play league at generation 3).
+# Format-1 league directories without league.json, as marl wrote them before the manifest: member
+# metadata with "parent": null, an rl_br config with rl.warm_start: false (a Kuhn exact league at
+# generation 2, a Kuhn rl_br league at generation 1, a rock-paper-scissors fictitious-play league at
+# generation 3, a tic-tac-toe self-play league after one round).
 HEAD_DATA = Path(__file__).resolve().parent / "data"
 
 

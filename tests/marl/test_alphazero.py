@@ -16,7 +16,7 @@ from marl.checkpoint import load_checkpoint, save_checkpoint
 from marl.config import train_config_from_dict
 from marl.core import GameHandle, SelfCollecting
 from marl.errors import CheckpointError, ConfigError
-from marl.planning.alphazero import AlphaZero, AlphaZeroConfig, PolicyValueNet, alphazero_loss, play_self_play
+from marl.planning.alphazero import AlphaZero, AlphaZeroConfig, PolicyValueNet, alphazero_loss
 from marl.train import train
 
 torch.set_num_threads(1)

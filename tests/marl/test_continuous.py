@@ -8,6 +8,7 @@ continuous 1-D point to steer to the origin (10 steps, then a time-limit truncat
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -274,8 +275,25 @@ def mean_return(policy: Policy, make_env, episodes: int, seed: int) -> float:
     ],
 )
 def test_bad_config_values_raise_config_error_naming_the_field(make, field) -> None:
-    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+    with pytest.raises(ConfigError, match="^" + re.escape(field) + ": "):
         make()
+
+
+def test_configs_from_a_file_name_the_key_path_and_normalise_values() -> None:
+    from marl.learners.registry import learner_config
+
+    with pytest.raises(ConfigError, match=r"^train\.learner_config\.tau: expected a value > 0\.0, got 0"):
+        learner_config("ddpg", {"tau": 0}, "train")
+    with pytest.raises(ConfigError, match=r"^train\.learner_config\.noise_type: unknown value 'pink' \(choose from gaussian, ou\)"):
+        learner_config("td3", {"noise_type": "pink"}, "train")
+    with pytest.raises(ConfigError, match=r"^train\.learner_config\.hidden_sizes\[1\]: expected int"):
+        learner_config("sac", {"hidden_sizes": [8, "x"]}, "train")
+    with pytest.raises(ConfigError, match=r"^train\.learner_config: sac\.log_std_min: must be below sac\.log_std_max"):
+        learner_config("sac", {"log_std_min": 1.0, "log_std_max": 0.5}, "train")
+    config = learner_config("td3", {"hidden_sizes": [8, 8], "gamma": 1, "policy_delay": 3.0}, "train")
+    assert config.hidden_sizes == (8, 8) and type(config.gamma) is float and config.policy_delay == 3
+    with pytest.raises(ConfigError, match=r"^ddpg\.exploration_noise: expected a value < inf"):
+        DDPGConfig(exploration_noise=math.inf)
 
 
 def test_constructors_reject_wrong_configs_spaces_and_seeds() -> None:

@@ -9,11 +9,9 @@ import pytest
 import torch
 
 from marl.buffers import ENV_INDEX, EPISODE_ID, EPISODE_STEP
-from marl.config import train_config_from_dict
 from marl.core import GameHandle, Transitions
 from marl.ctde.maddpg import MADDPG, MADDPGConfig, align_agents, gumbel_softmax_straight_through
 from marl.errors import ConfigError
-from marl.train import Trainer
 
 torch.set_num_threads(1)
 
@@ -34,17 +32,6 @@ def params(trainer: MADDPG) -> list[torch.Tensor]:
     return [p.detach().clone() for m in trainer._modules().values() for p in m.state_dict().values()]
 
 
-def run_trainer(tmp_path, game: str, trainer_config: dict, steps: int, seed: int = 0, name: str = "run",
-                options: dict | None = None) -> Trainer:
-    config = train_config_from_dict({"train": {
-        "game": game, "game_options": options or {}, "trainer": "maddpg", "trainer_config": trainer_config, "num_envs": 4, "num_env_steps": steps,
-        "seed": seed, "eval_every": 0, "eval_episodes": 0, "checkpoint_every": 0, "log_every": steps,
-    }})
-    trainer = Trainer.create(config, tmp_path / name)
-    trainer.run(progress=False)
-    return trainer
-
-
 def test_gumbel_straight_through_is_one_hot_forward_with_a_softmax_gradient() -> None:
     logits = torch.tensor([[0.5, -1.0, 2.0, 0.0], [0.0, 0.0, 0.0, 0.0]], requires_grad=True)
     sample = gumbel_softmax_straight_through(logits, 1.0, torch.Generator().manual_seed(3))
@@ -56,12 +43,12 @@ def test_gumbel_straight_through_is_one_hot_forward_with_a_softmax_gradient() ->
     assert torch.allclose(logits.grad.sum(dim=1), torch.zeros(2), atol=1e-6)
 
 
-def test_centralized_critic_learns_the_exact_joint_payoffs_of_a_one_step_game(tmp_path) -> None:
+def test_centralized_critic_learns_the_exact_joint_payoffs_of_a_one_step_game(tmp_path, train_joint) -> None:
     # Prisoner's dilemma, one round (terminates): Q_i(x0, a1, a2) must equal player i's payoff.
-    trainer = run_trainer(tmp_path, "matrix/prisoners_dilemma", {
+    trainer = train_joint(tmp_path, "maddpg", "matrix/prisoners_dilemma", {
         "batch_size": 128, "learning_starts": 256, "train_frequency": 4, "actor_learning_rate": 1e-3,
         "critic_learning_rate": 1e-2, "buffer_size": 4096,
-    }, steps=3000)
+    }, 3000)
     maddpg = trainer.learners
     payoffs = [np.array([[5, 0], [10, 1]]), np.array([[5, 10], [0, 1]])]
     obs = torch.zeros(4, 8)  # both players see the all-zero "no previous round" observation
@@ -135,23 +122,12 @@ def test_rows_are_aligned_by_episode_keys_not_by_order() -> None:
     assert list(left) == ["a"] and np.array_equal(left["a"].actions, [4])
 
 
-def test_state_dict_round_trip_resumes_exactly(tmp_path) -> None:
+def test_state_dict_round_trip_resumes_exactly(tmp_path, train_joint, check_joint_resume) -> None:
     small = {"batch_size": 32, "learning_starts": 100, "train_frequency": 20}
-    trainer = run_trainer(tmp_path, "mpe/simple_spread", small, steps=400)
+    trainer = train_joint(tmp_path, "maddpg", "mpe/simple_spread", small, 400)
     original: MADDPG = trainer.learners
-    state = original.state_dict()
     copy = MADDPG(MADDPGConfig(**small), original.game, seed=99)
-    copy.load_state_dict(state)
-    for p, q in zip(params(original), params(copy)):
-        assert torch.equal(p, q)
-    from marl.collector import VectorCollector
-
-    batch = VectorCollector(original.game.make_env, 4, 5).collect(original.policies(explore=True), 30)
-    for learner in (original, copy):
-        learner.observe(batch)
-        assert learner.update()
-    for p, q in zip(params(original), params(copy)):
-        assert torch.equal(p, q)
+    check_joint_resume(original, copy, params, 30)
     # The policies act identically after the resume too (same rng in, same actions out).
     obs = np.random.default_rng(0).normal(size=(5, 18)).astype(np.float32)
     for agent in original.agents:
@@ -160,29 +136,35 @@ def test_state_dict_round_trip_resumes_exactly(tmp_path) -> None:
         assert np.array_equal(x, y)
 
 
-def test_same_seed_same_result_and_other_seed_differs(tmp_path) -> None:
+def test_same_seed_same_result_and_other_seed_differs(tmp_path, train_joint) -> None:
     small = {"batch_size": 32, "learning_starts": 100, "train_frequency": 20}
-    runs = [run_trainer(tmp_path, "mpe/simple_spread", small, 300, seed=s, name=f"r{k}") for k, s in enumerate((3, 3, 4))]
+    runs = [train_joint(tmp_path, "maddpg", "mpe/simple_spread", small, 300, seed=s, name=f"r{k}") for k, s in enumerate((3, 3, 4))]
     a, b, c = (params(r.learners) for r in runs)
     assert all(torch.equal(x, y) for x, y in zip(a, b))
     assert not all(torch.equal(x, y) for x, y in zip(a, c))
 
 
-def test_ddpg_baseline_shared_parameters_and_continuous_actions(tmp_path) -> None:
+def test_ddpg_baseline_shared_parameters_and_continuous_actions(tmp_path, train_joint) -> None:
     game = handle("mpe/simple_speaker_listener")
     ddpg = MADDPG(MADDPGConfig(centralized_critic=False), game, seed=0)
     assert ddpg.critics[0][0].in_features == 3 + 3 and ddpg.critics[1][0].in_features == 11 + 5
     central = MADDPG(MADDPGConfig(), game, seed=0)
     assert central.critics[0][0].in_features == 3 + 11 + 3 + 5
-    with pytest.raises(ConfigError, match="shared_parameters"):
+    with pytest.raises(ConfigError, match=r"^train\.trainer_config\.shared_parameters: maddpg shares one actor and one critic"):
         MADDPG(MADDPGConfig(shared_parameters=True), game, seed=0)
     shared = MADDPG(MADDPGConfig(shared_parameters=True), handle("mpe/simple_spread"), seed=0)
     assert shared.actors[0] is shared.actors[2] and shared.actors[0][0].in_features == 18 + 3
-    trainer = run_trainer(tmp_path, "mpe/simple_spread", {"batch_size": 32, "learning_starts": 100, "train_frequency": 20},
-                          300, name="cont", options={"continuous_actions": True})
+    trainer = train_joint(tmp_path, "maddpg", "mpe/simple_spread?continuous_actions=true",
+                          {"batch_size": 32, "learning_starts": 100, "train_frequency": 20}, 300, name="cont")
     maddpg = trainer.learners
     assert maddpg.num_gradient_steps > 0 and not any(maddpg.discrete.values())
     actions = maddpg.policies(True)["agent_0"].act(np.zeros((4, 18), dtype=np.float32), rng=np.random.default_rng(0))
     assert actions.dtype == np.float32 and actions.shape == (4, 5) and actions.min() >= 0.0 and actions.max() <= 1.0
-    with pytest.raises(ConfigError, match="gumbel_temperature"):
+    with pytest.raises(ConfigError, match=r"^maddpg\.gumbel_temperature: expected a value > 0\.0"):
         dataclasses.replace(MADDPGConfig(), gumbel_temperature=0.0)
+    from marl.ctde.registry import trainer_config
+
+    with pytest.raises(ConfigError, match=r"^train\.trainer_config\.tau: expected a value <= 1\.0, got 2"):
+        trainer_config("maddpg", {"tau": 2}, "train")
+    recipe = trainer_config("maddpg", {"hidden_sizes": [32]}, "train")
+    assert recipe.hidden_sizes == (32,) and (recipe.batch_size, recipe.gamma, recipe.tau) == (1024, 0.95, 0.01)

@@ -44,7 +44,7 @@ def test_episodes_are_assembled_in_order_from_aligned_rows(tmp_path, train_joint
     assert np.all(data["valid"][:8].sum(axis=1) == 25)
     assert np.allclose(data["obs"][:8, 1:], data["next_obs"][:8, :-1])  # step t+1 starts where step t ended
     assert np.all(data["terminated"][:8] == 0)  # MPE truncates: those steps bootstrap
-    with pytest.raises(ConfigError, match="mixer"):
+    with pytest.raises(ConfigError, match=r"^qmix\.mixer: unknown value 'sum' \(choose from qmix, vdn\)"):
         QMIXConfig(mixer="sum")
 
 
@@ -77,10 +77,9 @@ def test_state_dict_round_trip_and_seeds(tmp_path, train_joint, check_joint_resu
 
 
 def test_recurrent_learns_a_one_step_coordination_game(tmp_path, train_joint) -> None:
-    trainer = train_joint(tmp_path, "qmix", "matrix/coordination", {"recurrent": True, "rnn_hidden_dim": 32, "batch_size": 32,
-                                                    "learning_starts": 32, "train_frequency": 4,
-                                                    "epsilon_anneal_steps": 500, "target_update_interval": 20,
-                                                    "learning_rate": 5e-3}, 1500, eval_episodes=10)
+    config = {"recurrent": True, "rnn_hidden_dim": 32, "batch_size": 32, "learning_starts": 32, "train_frequency": 4,
+              "epsilon_anneal_steps": 500, "target_update_interval": 20, "learning_rate": 5e-3}
+    trainer = train_joint(tmp_path, "qmix", "matrix/coordination", config, 1500, eval_episodes=10)
     assert trainer.last_eval["eval/mean_return"] == 1.0
 
 
@@ -131,7 +130,7 @@ def test_recurrent_policy_refuses_stateless_act_and_round_trips(tmp_path, train_
     check_joint_resume(a, QMIX(QMIXConfig(**small), a.game, seed=9), params, 30)
     with pytest.raises(MarlError, match="memory"):
         a.policies()["agent_0"].inner.act(np.zeros((1, a.obs_dim + 3), np.float32), rng=np.random.default_rng(0))
-    with pytest.raises(ConfigError, match="qmix.recurrent"):
+    with pytest.raises(ConfigError, match=r"^qmix\.recurrent: expected bool"):
         QMIXConfig(recurrent="yes")
 
 
@@ -154,7 +153,7 @@ def test_soft_target_updates_move_the_targets_by_tau_after_every_gradient_step(t
     for old, new, theta in zip(before, after, online):
         torch.testing.assert_close(new, old + 0.25 * (theta - old))
     assert not all(torch.equal(old, new) for old, new in zip(before, after))
-    with pytest.raises(ConfigError, match="target_tau"):
+    with pytest.raises(ConfigError, match=r"^qmix\.target_tau: expected a value > 0\.0"):
         QMIXConfig(target_tau=0.0)
 
 
@@ -223,7 +222,7 @@ def test_normalize_state_feeds_the_mixer_standardised_clipped_states(tmp_path, t
     restored = QMIX(QMIXConfig(batch_size=4, normalize_state=True), base.game, seed=1)
     restored.load_state_dict(old)
     assert restored.state_stats.count == 0 and restored.reward_stats.count == 0
-    with pytest.raises(ConfigError, match="state_clip"):
+    with pytest.raises(ConfigError, match=r"^qmix\.state_clip: expected a value > 0\.0"):
         QMIXConfig(state_clip=0)
 
 
@@ -259,5 +258,5 @@ def test_td_lambda_targets_are_the_forward_view_lambda_returns_of_each_episode(t
             np.testing.assert_allclose(y[b, :length].numpy(), expected, rtol=1e-5, atol=1e-6)
     one_step = reward + 0.9 * (1.0 - terminated) * target
     torch.testing.assert_close(QMIX(QMIXConfig(gamma=0.9), base.game, seed=0).td_targets(reward, terminated, target, valid), one_step)
-    with pytest.raises(ConfigError, match="td_lambda"):
+    with pytest.raises(ConfigError, match=r"^qmix\.td_lambda: expected a value <= 1\.0"):
         QMIXConfig(td_lambda=1.5)

@@ -50,7 +50,7 @@ def set_linear(layer: torch.nn.Module, weight, bias) -> None:
     ],
 )
 def test_bad_config_raises_config_error_naming_the_field(field, value) -> None:
-    with pytest.raises(ConfigError, match=field):
+    with pytest.raises(ConfigError, match=rf"^dqn\.{field}(\[0\])?: "):
         DQNConfig(**{field: value})
 
 

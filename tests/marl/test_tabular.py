@@ -144,10 +144,12 @@ def test_acting_on_one_observation_equals_the_batch_path(width) -> None:
 
 
 def test_bad_config_and_actions_are_rejected(batch) -> None:
-    with pytest.raises(ConfigError, match="alpha"):
+    with pytest.raises(ConfigError, match=r"^tabular\.alpha: expected a value > 0\.0, got 0\.0"):
         TabularConfig(num_actions=2, alpha=0.0)
-    with pytest.raises(ConfigError, match="num_actions"):
+    with pytest.raises(ConfigError, match=r"^tabular\.num_actions: expected a value >= 1, got 0"):
         TabularConfig(num_actions=0)
+    with pytest.raises(ConfigError, match=r"^tabular\.initial_q: expected a value > -inf"):
+        TabularConfig(num_actions=2, initial_q=-np.inf)
     learner = TabularQLearning(TabularConfig(num_actions=2))
     with pytest.raises(ConfigError, match="actions must lie"):
         learner.observe(batch([0], [2], [0.0], [1]))

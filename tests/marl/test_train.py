@@ -38,6 +38,7 @@ def register_tabular():
     for name in names:
         registry.unregister_learner(name)
 
+
 torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[2]
@@ -356,3 +357,75 @@ def test_a_checkpoint_from_elsewhere_is_refused(tmp_path: Path) -> None:
     save_checkpoint(tmp_path / "run" / "checkpoint.pt", {"learner": {}}, {"env_steps": 5})
     with pytest.raises(CheckpointError, match=r"not a checkpoint of `marl train`"):
         Trainer.resume_from(tmp_path / "run")
+
+
+# --- the loop's helpers ------------------------------------------------------------------------------
+
+
+def test_a_game_handle_merges_the_id_options_and_builds_fresh_picklable_copies() -> None:
+    import pickle
+
+    from games.errors import GameError
+    from marl.envs import game_handle
+
+    handle = game_handle("matrix/biased_rps?rounds=3", {"rounds": 5})
+    assert handle.game_id == "matrix/biased_rps" and handle.game_options == {"rounds": 5}
+    assert handle.agents == ("player_0", "player_1") and handle.kind == "zero-sum"
+    assert handle.action_spaces["player_0"].n == 3
+    first, second = handle.make_env(), pickle.loads(pickle.dumps(handle.make_env))()
+    assert first is not second and list(second.possible_agents) == list(handle.agents)
+    first.reset(seed=0)
+    rounds = 0
+    while first.agents:
+        first.step({a: 0 for a in first.agents})
+        rounds += 1
+    assert rounds == 5  # the options of `options` win over the id's query
+    with pytest.raises(GameError, match="unknown game"):
+        game_handle("matrix/no_such_game")
+
+
+def test_the_metrics_window_restored_from_a_checkpoint_gives_the_same_row() -> None:
+    from types import SimpleNamespace
+
+    from marl.metrics import MetricsWindow, learner_key
+
+    window = MetricsWindow()
+    window.add_metrics({"losses/a/td": 1.0, "charts/a/eps": 0.5})
+    window.add_metrics({"losses/a/td": 3.0})
+    window.add_episodes(SimpleNamespace(returns={"a": [1.0, 3.0], "b": [9.0]}, lengths=[4, 6]), ["a"])
+    window.steps = 10
+    restored = MetricsWindow.from_state(window.state())
+    row = window.flush(window.started + 2.0)
+    assert restored.flush(restored.started + 2.0) == row
+    assert row == {"charts/a/eps": 0.5, "losses/a/td": 2.0, "charts/episodes": 2.0, "charts/episode_length": 5.0,
+                   "charts/a/episode_return": 2.0, "charts/env_steps_per_second": 5.0}
+    assert not window.has_data()
+    assert learner_key("agent_0/losses/td_error") == "losses/agent_0/td_error"
+    assert learner_key("shared/charts/epsilon") == "charts/shared/epsilon"
+    assert learner_key("joint/iteration") == "charts/joint/iteration"
+
+
+def test_collect_and_update_offsets_the_episode_ids_of_later_segments() -> None:
+    from marl.collector import VectorCollector
+    from marl.independent import IndependentLearners
+    from marl.learners.tabular import TabularConfig
+    from marl.train import collect_and_update
+
+    class Seen(TabularQLearning):
+        def __init__(self) -> None:
+            super().__init__(TabularConfig(num_actions=3))
+            self.ids: list[int] = []
+
+        def observe(self, transitions: Any) -> None:
+            super().observe(transitions)
+            self.ids.extend(transitions.info["episode_id"].tolist())
+
+    import games
+
+    for segment in (0, 3):
+        learner = Seen()
+        collector = VectorCollector(lambda: games.make("matrix/rps", rounds=2), 2, seed=1)
+        done, update = collect_and_update(collector, IndependentLearners({"player_0": learner, "player_1": Seen()}), 4, segment)
+        collector.close()
+        assert done == 8 and isinstance(update, dict)
+        assert learner.ids and min(learner.ids) >> 32 == segment and max(learner.ids) - (segment << 32) < 8
