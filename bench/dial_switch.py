@@ -50,15 +50,10 @@ def _command() -> str:
 
 
 def _trainer(name: str, n: int, config: dict[str, Any] | None = None, seed: int = 0) -> Any:
-    import games
-    from marl.core import GameHandle
     from marl.ctde.registry import build_trainer
+    from marl.envs import game_handle
 
-    env = games.make("switch_riddle", n=n)
-    agents = tuple(env.possible_agents)
-    handle = GameHandle("switch_riddle", {"n": n}, lambda: games.make("switch_riddle", n=n), agents,
-                        {a: env.observation_space(a) for a in agents}, {a: env.action_space(a) for a in agents}, "cooperative")
-    return build_trainer(name, config or {}, handle, seed)
+    return build_trainer(name, config or {}, game_handle("switch_riddle", {"n": n}), seed)
 
 
 def speed(args: argparse.Namespace) -> None:

@@ -1,1 +1,1 @@
-"""league: populations of agents, payoff tables, matchmaking, PSRO and the resumable league loop."""
+"""league: populations of agents, payoff tables, matchmaking, and the two league engines (PSRO, self-play) behind one interface (`league.engine`)."""

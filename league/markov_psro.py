@@ -1,8 +1,9 @@
 """PSRO over a tabular Markov game (seed A13.259, A13.262): members are stationary policies.
 
-A member of seat p is a stationary policy, a table ``[S][A_p]`` of action probabilities (plain
-lists, so a league state stays JSON). Everything a league needs is computed exactly from the
-`games.markov.MarkovGame`, except one thing, said where it is used:
+A member of seat p is a stationary policy, a table ``[S][A_p]`` of action probabilities (a
+`league.population.MarkovPolicy`; plain lists in jobs, so a league state stays JSON); the league
+reaches these functions through `league.backends.MarkovBackend`. Everything a league needs is
+computed exactly from the `games.markov.MarkovGame`, except one thing, said where it is used:
 
 - payoffs: the values of a pair of members at the initial distribution, by exact policy
   evaluation (A13.110, `games.markov_solvers.evaluate_profile`);

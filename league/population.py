@@ -164,7 +164,7 @@ class Member:
     def from_metadata(data: Any, policy: Any, where: str) -> "Member":
         """Inverse of `metadata` plus the policy (a record, or its JSON); malformed data raises LeagueStateError.
 
-        Other keys (``parent``, which older league states hold as null) are ignored.
+        Other keys are ignored (``parent``, null in the members of some format-1 league states).
         """
         if not isinstance(data, dict):
             raise LeagueStateError(f"{where}: a member must be a JSON object, got {type(data).__name__}")

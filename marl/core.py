@@ -66,15 +66,15 @@ class DiscretePolicy(Policy, Protocol):
 class Transitions:
     """A batch of one agent's transitions, as a Collector hands them to a Learner."""
 
-    obs: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    next_obs: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    legal_mask: np.ndarray | None = None
+    obs: np.ndarray  # [B, ...] what the agent observed when it acted
+    actions: np.ndarray  # [B] (Discrete) or [B, *shape] (Box)
+    rewards: np.ndarray  # [B] everything the agent received until its next move or the episode's end
+    next_obs: np.ndarray  # [B, ...] its observation at that next move (or the final one)
+    terminated: np.ndarray  # [B] bool: the episode ended (nothing to bootstrap from)
+    truncated: np.ndarray  # [B] bool: cut by a time limit (bootstrap from next_obs)
+    legal_mask: np.ndarray | None = None  # [B, A] int8, 1 = legal, where the game has action masks
     next_legal_mask: np.ndarray | None = None
-    info: dict[str, np.ndarray] = field(default_factory=dict)
+    info: dict[str, np.ndarray] = field(default_factory=dict)  # per-row extras: env_index, episode_id, ...
 
     def __len__(self) -> int:
         """The number of transitions in the batch."""

@@ -16,7 +16,7 @@ EPILOG = """examples:
   marl games play openspiel/kuhn_poker --episodes 100 --seed 0
   marl eval nash --game matrix/battle_of_sexes --all
   marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json
-  marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn
+  marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn --set league.generations=40
   marl train configs/train/ppo_cartpole.yaml --out runs/ppo_cartpole
 """
 

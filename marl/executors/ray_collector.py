@@ -60,14 +60,17 @@ class _Shard:
         self.collector = VectorCollector(env_factory, num_envs, seed)
 
     def collect(self, policies: Any, num_steps: int) -> tuple[dict[AgentID, Transitions], Any, int]:
+        """`VectorCollector.collect` on this shard, with the episode stats and the step count since the start."""
         out = self.collector.collect(policies, num_steps)
         return out, self.collector.episode_stats(), self.collector.num_env_steps
 
     def collect_episodes(self, policies: Any, num_episodes: int) -> tuple[dict[AgentID, Transitions], Any, int]:
+        """`VectorCollector.collect_episodes` on this shard, with the episode stats and the step count."""
         out = self.collector.collect_episodes(policies, num_episodes)
         return out, self.collector.episode_stats(), self.collector.num_env_steps
 
     def close(self) -> None:
+        """Close the shard's copies."""
         self.collector.close()
 
 

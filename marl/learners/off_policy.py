@@ -139,13 +139,13 @@ class ExplorationConfig(OffPolicyConfig):
     ou_theta: float = field(default=0.15, metadata=LEFT_OPEN_UNIT)  # θ, OU mean reversion per step (noise_type "ou")
 
 
-# --- seeding, networks, targets -------------------------------------------------------------------
-
-
 def check_config(learner: str, config: Any, config_class: type) -> None:
     """ConfigError unless `config` is a `config_class`, the config the constructor of `learner` takes."""
     if not isinstance(config, config_class):
         raise ConfigError(f"{learner} needs a {config_class.__name__}, got {type(config).__name__}")
+
+
+# --- seeding, networks, targets -------------------------------------------------------------------
 
 
 def check_seed(seed: Any) -> int:

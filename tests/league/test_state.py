@@ -380,7 +380,7 @@ def test_a_directory_written_before_the_manifest_loads_as_format_1_and_resumes_e
     reference = League.create(config_from_dict({**config, "league": {**config["league"], "generations": generations}})).run()
     assert resumed.generation == generations
     assert _snapshot(resumed) == _snapshot(reference)
-    # The first save wrote the manifest; the config dropped the keys the schema no longer has.
+    # The first save wrote the manifest; the stored config holds only keys of the schema.
     assert read_manifest(out) == {"kind": "psro", "format_version": 1}
     assert "warm_start" not in (out / "config.yaml").read_text()
     assert "parent" not in (out / "state.json").read_text()

@@ -288,17 +288,22 @@ def test_a_learner_against_a_fixed_opponent_and_win_rates_in_zero_sum_games(tmp_
     _, q = q_table(tmp_path / "pd", "player_0")
     assert q.shape[1] == 2
 
-    # Zero-sum rock-paper-scissors, both agents trained: each is evaluated against uniform play,
-    # where any policy wins a third of the time and scores 0 on average.
-    rps = train_config_from_dict({"train": {
-        "game": "matrix/rps", "learner": "tabular_q", "num_env_steps": 50, "eval_episodes": 600,
+    # Zero-sum biased rock-paper-scissors, both agents trained: each is evaluated against uniform
+    # play, where its greedy action scores 25/3, 20/3 or -15 on average (uniform mixing scores 0).
+    brps = train_config_from_dict({"train": {
+        "game": "matrix/biased_rps", "learner": "tabular_q", "num_env_steps": 50, "eval_episodes": 600,
         "eval_every": 0, "checkpoint_every": 0, "num_envs": 8,
     }})
-    result = train(rps, tmp_path / "rps", progress=False)
+    trainer = Trainer.create(brps, tmp_path / "brps")
+    result = trainer.run(progress=False)
     assert result["eval_opponent"] == "uniform"
-    for agent in ("player_0", "player_1"):
-        assert result["eval"][f"eval/{agent}/win_rate"] == pytest.approx(1 / 3, abs=0.06)
-        assert result["eval"][f"eval/{agent}/mean_return"] == pytest.approx(0.0, abs=0.12)
+    value_vs_uniform = np.array([25.0, 20.0, -45.0]) / 3  # rock, paper, scissors; same for both seats
+    payoff_std = np.array([[0, -25, 50], [25, 0, -5], [-50, 5, 0]], dtype=float).std(axis=1)
+    first_obs, _ = trainer.make_env().reset(seed=0)
+    for agent, policy in trainer.learners.policies(explore=False).items():
+        greedy = int(np.argmax(policy.action_probabilities(first_obs[agent][None])[0]))
+        tolerance = 4 * payoff_std[greedy] / np.sqrt(600) + 1e-9
+        assert result["eval"][f"eval/{agent}/mean_return"] == pytest.approx(value_vs_uniform[greedy], abs=tolerance)
 
 
 def test_scalars_go_to_tensorboard_when_it_imports(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
