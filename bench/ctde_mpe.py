@@ -60,7 +60,7 @@ RUNS: dict[str, tuple[str, str, float]] = {
 RANDOM_ANCHOR_EPISODES = 100
 # Labels of the simple_spread runs made with today's presets (a tag whose --set overrides equal the
 # preset's settings: maddpg_spread-shared-h128 is maddpg_shared_simple_spread.yaml, qmix_spread-h256
-# qmix_simple_spread.yaml); the figure draws them apart from the variants the presets' comments list.
+# qmix_simple_spread.yaml); the figure draws them apart from the variants (docs/benchmarks.md lists both).
 CURRENT_SPREAD_LABELS = ("maddpg_spread", "maddpg_spread-shared-h128", "qmix_spread-h256")
 
 

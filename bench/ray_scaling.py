@@ -9,7 +9,7 @@ What is timed (`marl.executors.ray.RayExecutor.map`, the call a league makes):
   so 16 jobs fill the 16 x 16 table. This is how a league evaluates games without an exact model,
   and it is CPU-bound, so it shows what workers buy. Each job's episodes are seeded by the job,
   so the table is identical for every worker count (checked).
-* payoff table, exact: the same population through the league's own `league.payoffs.
+* payoff table, exact: the same population through the league's own `league.backends.
   payoff_block_job` (sequence form) with the same 16 row jobs: milliseconds of work per job, so
   it measures how overhead compares with small jobs.
 * the same jobs through `LocalExecutor` (in this process) as the baseline.
@@ -89,7 +89,7 @@ def sampled_row_job(job: dict[str, Any]) -> list[float]:
 
 def exact_row_job(job: dict[str, Any]) -> list[float]:
     """Seat 0's exact expected return of member `row` against every seat-1 member (the league's payoff job)."""
-    from league.payoffs import payoff_block_job
+    from league.backends import payoff_block_job
 
     values = payoff_block_job({"game": job["game"], "policies": [[job["row"]], job["columns"]]})
     return [float(v) for v in np.asarray(values)[0, 0]]

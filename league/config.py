@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from games.nash_methods import EXACT_METHODS
 from league import rl_oracle, rllib_oracle  # noqa: F401  (each registers its oracle)
 from league.backends import BACKENDS, INITIAL_POLICIES
 from league.errors import LeagueConfigError
@@ -43,7 +44,7 @@ ORACLES = tuple(_ORACLE_REGISTRY)
 POPULATION_MODES = ("auto", "per_seat", "shared")
 # The exact (non-iterative) methods of games.nash.solve_nash; iterative ones would make the
 # meta-strategy approximate without saying so.
-NASH_METHODS = ("auto", "lp", "enumerate", "lemke-howson", "simplicial", "gnm", "logit")
+NASH_METHODS = EXACT_METHODS
 
 
 @dataclass
@@ -213,7 +214,7 @@ def load_config_text(text: str, source: str) -> Config:
 
 
 def load_config(path: str | Path) -> Config:
-    """Read and validate a YAML config file (reading and YAML errors as in `marl.config.load_yaml`)."""
+    """Read and validate a YAML config file (reading and YAML errors as in `marl.schema.load_yaml`)."""
     from marl.schema import load_yaml
 
     try:

@@ -3,7 +3,7 @@
 A member's expected score against another is its mean return mapped linearly from
 [-M, M] to [0, 1], where M is the largest absolute mean return in the table (so +-1 games map as
 (1 + mean) / 2), averaged over the seat orders that were evaluated — the same mapping
-`league.matchmaking.WinRates.from_payoffs` uses for matchmaking. Each evaluated pair counts as
+`league.win_rates.WinRates.from_payoffs` uses for matchmaking. Each evaluated pair counts as
 `virtual_games` games with that expected score: exact tables have no game count, and the ratings
 (a Bradley-Terry fit, Elo scale, mean 0) do not depend on it except through the fit's tiny prior;
 the standard deviations do, so they are reported only for sampled tables, where
@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from league.matchmaking import WinRates
+from league.win_rates import WinRates
 
 
 def member_elo(table: Any, populations: Sequence[Any], seat_population: Sequence[int],

@@ -5,46 +5,63 @@ learned best responses) and ``selfplay`` (`league.selfplay.SelfPlayLeague`: RL l
 matchmaking roles). `KINDS` declares each kind: its engine, its config loader, the root section
 of its config files, the key path of its step budget and whether it runs jobs on an executor.
 
-A league directory records its kind and format version in ``league.json`` (`write_manifest` /
-`read_manifest`), so the CLI dispatches on what the directory declares. A directory without the
-manifest was written before manifests existed; its state file names its kind (``state.json``:
-psro, ``league.pt``: selfplay), format version 1. A config file declares its kind with a
+A league directory records its kind and format version in ``league.json`` (`league.manifest`),
+so the CLI dispatches on what the directory declares (`open_league`). A config file declares its kind with a
 top-level ``kind:`` key, or by its one root section (``league:`` is psro, ``selfplay:`` is selfplay).
 """
 
 from __future__ import annotations
 
-import importlib
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
-from league.errors import LeagueConfigError, LeagueStateError
-
-MANIFEST_FILE = "league.json"
+from league.errors import LeagueConfigError
+from league.manifest import read_manifest
 
 
 @dataclass(frozen=True)
 class Kind:
-    """What the CLI needs to know of a league kind; the "module:name" strings are imported on use."""
+    """What the CLI needs to know of a league kind."""
 
-    engine: str  # "module:Class" implementing LeagueEngine
-    config_loader: str  # "module:function": raw config data -> the validated config
+    engine: Callable[[], type]  # imports and returns the class implementing LeagueEngine
+    config_loader: Callable[[], Callable[[Any], Any]]  # imports and returns: raw config data -> the validated config
     root: str  # the root section of its config files
     single_root: bool  # whether every key sits under `root` (then --set paths may leave it out)
     budget: str  # key path of its number of steps (what --generations sets)
     step: str  # what one step is called in its summaries and history ("generation", "round")
     executor: str | None  # key path of its executor section (None: it trains in this process)
-    legacy_state: str  # the state file of its directories written before league.json
 
 
+def _psro_engine() -> type:
+    from league.loop import League
+
+    return League
+
+
+def _psro_config() -> Callable[[Any], Any]:
+    from league.config import config_from_dict
+
+    return config_from_dict
+
+
+def _selfplay_engine() -> type:
+    from league.selfplay import SelfPlayLeague
+
+    return SelfPlayLeague
+
+
+def _selfplay_config() -> Callable[[Any], Any]:
+    from league.selfplay_config import config_from_dict
+
+    return config_from_dict
+
+
+# Each kind's engine and config loader are imported on use, so that the CLI loads only the one it runs.
 KINDS: dict[str, Kind] = {
-    "psro": Kind("league.loop:League", "league.config:config_from_dict", "league", False, "league.generations",
-                 "generation", "executor", "state.json"),
-    "selfplay": Kind("league.selfplay:SelfPlayLeague", "league.selfplay:config_from_dict", "selfplay", True,
-                     "selfplay.rounds", "round", None, "league.pt"),
+    "psro": Kind(_psro_engine, _psro_config, "league", False, "league.generations", "generation", "executor"),
+    "selfplay": Kind(_selfplay_engine, _selfplay_config, "selfplay", True, "selfplay.rounds", "round", None),
 }
 # The root section of a config file of each kind.
 ROOT_SECTIONS: dict[str, str] = {name: kind.root for name, kind in KINDS.items()}
@@ -96,21 +113,16 @@ def kind_info(kind: str) -> Kind:
     return KINDS[kind]
 
 
-def _resolve(reference: str) -> Any:
-    module, name = reference.split(":")
-    return getattr(importlib.import_module(module), name)
-
-
 def engine_class(kind: str) -> type:
     """The engine class of `kind` (LeagueConfigError naming the kinds for an unknown one)."""
-    return _resolve(kind_info(kind).engine)
+    return kind_info(kind).engine()
 
 
 def config_from_data(kind: str, data: Any) -> Any:
     """The validated config of `kind` from a config file's data (the ``kind:`` key, if any, left out)."""
     if isinstance(data, Mapping) and "kind" in data:
         data = {key: value for key, value in data.items() if key != "kind"}
-    return _resolve(kind_info(kind).config_loader)(data)
+    return kind_info(kind).config_loader()(data)
 
 
 def config_kind(data: Any, source: str = "the config") -> str:
@@ -133,38 +145,6 @@ def config_kind(data: Any, source: str = "the config") -> str:
     if roots:
         raise LeagueConfigError(f"{source}: has both a league: and a selfplay: section; give kind: psro or kind: selfplay")
     return "psro"  # every section of a PSRO config is optional
-
-
-def write_manifest(out: str | os.PathLike[str], kind: str, format_version: int) -> None:
-    """Write ``league.json`` (kind and format version) atomically into the league directory `out`."""
-    path = Path(out) / MANIFEST_FILE
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"kind": kind, "format_version": format_version}) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
-    """``{"kind", "format_version"}`` of the league directory `out` (LeagueStateError if it is none).
-
-    A directory without ``league.json`` whose state file is one kind's `Kind.legacy_state` is
-    that kind's format version 1.
-    """
-    path = Path(out) / MANIFEST_FILE
-    if not Path(out).is_dir():
-        raise LeagueStateError(f"{out} is not a league directory (no such directory)")
-    if not path.exists():
-        for name, kind in KINDS.items():
-            if (Path(out) / kind.legacy_state).is_file():
-                return {"kind": name, "format_version": 1}
-        files = ", ".join([MANIFEST_FILE, *(kind.legacy_state for kind in KINDS.values())])
-        raise LeagueStateError(f"{out} is not a league directory (none of {files})")
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as error:
-        raise LeagueStateError(f"{path}: unreadable league manifest ({error})") from None
-    if not isinstance(manifest, dict) or manifest.get("kind") not in KINDS or not isinstance(manifest.get("format_version"), int):
-        raise LeagueStateError(f"{path}: not a league manifest (expected kind in {sorted(KINDS)} and an integer format_version)")
-    return manifest
 
 
 def open_league(out: str | os.PathLike[str], executor: Any = None, generations: int | None = None) -> Any:

@@ -35,7 +35,7 @@ import numpy as np
 from league import fictitious
 from league.backends import exploitability_job, make_backend, payoff_block_job
 from league.config import Config, config_from_dict, dump_config, with_overrides
-from league.engine import read_manifest, write_manifest
+from league.manifest import read_manifest, write_manifest
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
 from league.meta_solvers import solve_meta_game
 from league.oracles import ResponseRequest, make_oracle

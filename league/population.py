@@ -68,7 +68,7 @@ class CheckpointPolicy:
 
 @dataclass(frozen=True)
 class AnchorPolicy:
-    """A fixed scripted opponent, named by `anchor` (one of `league.selfplay.ANCHOR_POLICIES`)."""
+    """A fixed scripted opponent, named by `anchor` (one of `league.selfplay_config.ANCHOR_POLICIES`)."""
 
     anchor: str
 

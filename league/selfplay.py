@@ -31,7 +31,7 @@ After every round the whole league -- learners (weights, optimisers, buffers, RN
 matchmaker's state, the population, the payoff table, the league RNG and the history -- is written
 atomically as one checkpoint (``league.pt``, `marl.checkpoint`, loaded with
 ``weights_only=True``), so a killed run resumes from its last round; ``league.json`` declares the
-directory's kind and format version (`league.engine.write_manifest`). Each history row records
+directory's kind and format version (`league.manifest.write_manifest`). Each history row records
 every learner's win rate against uniform random play (both seats) and the Elo of the members
 (`league.elo`, from the sampled table).
 
@@ -498,7 +498,7 @@ class SelfPlayLeague:
         """Write ``league.pt`` atomically (and ``league.json`` where the directory has none yet)."""
         if self.out is None:
             return
-        from league.engine import MANIFEST_FILE, write_manifest
+        from league.manifest import MANIFEST_FILE, write_manifest
         from marl.checkpoint import save_checkpoint
 
         tensors = {
@@ -529,7 +529,7 @@ class SelfPlayLeague:
                executor: Any = None) -> "SelfPlayLeague":
         """A new league in `out` (default ``config.out``; it must not hold a league yet), with its generation-0 members."""
         from games.io import atomic_write_text
-        from league.engine import MANIFEST_FILE
+        from league.manifest import MANIFEST_FILE
 
         _check_executor(executor)
         if out is None:
@@ -631,9 +631,9 @@ class SelfPlayLeague:
 def _check_format(out: Path) -> None:
     """LeagueStateError unless `out` holds a self-play league of a format this code reads (one line naming it).
 
-    A directory without ``league.json`` holding ``league.pt`` is format version 1 (`league.engine.read_manifest`).
+    A directory without ``league.json`` holding ``league.pt`` is format version 1 (`league.manifest.read_manifest`).
     """
-    from league.engine import read_manifest
+    from league.manifest import read_manifest
 
     manifest = read_manifest(out)
     if manifest["kind"] != SelfPlayLeague.kind:

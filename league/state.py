@@ -2,7 +2,7 @@
 
 A league directory holds::
 
-    league.json            the manifest: kind "psro" and format version (`league.engine`)
+    league.json            the manifest: kind "psro" and format version (`league.manifest`)
     config.yaml            the resolved config (every key, defaults included)
     state.json             populations (metadata), counters, RNG state, meta-strategy, file checksums
     members/<id>.json      one frozen policy per member, written once when the member joins
@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from games.io import atomic_write_bytes, atomic_write_text
-from league.engine import MANIFEST_FILE
+from league.manifest import MANIFEST_FILE
 from league.errors import LeagueStateError
 from league.payoffs import PayoffTable
 from league.population import Member, Population, policy_to_json, require_fields

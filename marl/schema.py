@@ -65,7 +65,9 @@ def _type_name(kind: Any) -> str:
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(kind))
     if origin in (typing.Union, types.UnionType):
-        return " or ".join(_type_name(a) for a in typing.get_args(kind))
+        # null first (as the Optional message below), whichever order typing lists the arms in
+        arms = sorted(typing.get_args(kind), key=lambda a: a is not type(None))
+        return " or ".join(_type_name(a) for a in arms)
     if origin in (list, tuple, dict) or origin is not None:
         return str(kind).replace("typing.", "")
     if dataclasses.is_dataclass(kind):

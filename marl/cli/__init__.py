@@ -51,9 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
 def _limit_torch_threads() -> None:
     """One torch thread unless MARL_TORCH_THREADS says otherwise.
 
-    RL networks here are small: with torch's default (a thread per core) a DIAL step took 4 s
-    instead of 0.2 s on the 2-core machines while other work ran, and NFSP and MADDPG were several
-    times slower; one intra-op thread is never much slower on these sizes.
+    The networks here are small: torch's default of one thread per core makes their updates
+    several times slower on a machine whose cores are busy, while one intra-op thread is never
+    much slower on these sizes.
     """
     import os
 

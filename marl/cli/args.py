@@ -1,9 +1,9 @@
-"""Argument types shared by the CLI's subcommands (argparse turns their errors into one line, exit 2)."""
+"""Argument types and parser builders shared by the CLI's subcommands (argparse turns their errors into one line, exit 2)."""
 
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import Any, Callable
 
 
 def _integer(text: str, what: str) -> int:
@@ -46,3 +46,19 @@ def executor_overrides(args: Any) -> dict[str, Any]:
     if getattr(args, "num_workers", None) is not None:
         out["executor.num_workers"] = args.num_workers
     return out
+
+
+def add_command_group(sub: Any, name: str, help: str, description: str) -> Any:
+    """Add `marl NAME SUBCOMMAND ...` to `sub`; returns the subparsers that its subcommands join."""
+    parser = sub.add_parser(name, help=help, description=description)
+    group = parser.add_subparsers(dest=f"{name}_command", metavar="SUBCOMMAND", parser_class=type(parser))
+    group.required = True
+    return group
+
+
+def add_command(group: Any, name: str, help: str, description: str, handler: Callable[[argparse.Namespace], int]) -> Any:
+    """Add a subcommand with a `--json` flag that runs `handler`; returns its parser for its own arguments."""
+    parser = group.add_parser(name, help=help, description=description)
+    parser.add_argument("--json", action="store_true", help="print one JSON document")
+    parser.set_defaults(handler=handler)
+    return parser

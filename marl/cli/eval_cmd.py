@@ -16,7 +16,7 @@ from typing import Any, Callable
 from games.io import read_json
 from games.nash_methods import METHODS as NASH_METHODS
 from marl.cli.args import positive_int
-from marl.cli.games_cmd import add_command, add_command_group
+from marl.cli.args import add_command, add_command_group
 from marl.cli.output import emit, table
 
 CFR_METHODS = ("cfr", "cfr+", "mccfr")

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any, Callable
+from typing import Any
 
-from marl.cli.args import positive_int
+from marl.cli.args import add_command, add_command_group, positive_int
 from marl.cli.output import emit, table
 
 
@@ -20,22 +20,6 @@ def parse_options(pairs: list[str] | None) -> dict[str, str]:
         key, value = pair.split("=", 1)
         options[key.strip()] = value.strip()
     return options
-
-
-def add_command_group(sub: Any, name: str, help: str, description: str) -> Any:
-    """Add `marl NAME SUBCOMMAND ...` to `sub`; returns the subparsers that its subcommands join."""
-    parser = sub.add_parser(name, help=help, description=description)
-    group = parser.add_subparsers(dest=f"{name}_command", metavar="SUBCOMMAND", parser_class=type(parser))
-    group.required = True
-    return group
-
-
-def add_command(group: Any, name: str, help: str, description: str, handler: Callable[[argparse.Namespace], int]) -> Any:
-    """Add a subcommand with a `--json` flag that runs `handler`; returns its parser for its own arguments."""
-    parser = group.add_parser(name, help=help, description=description)
-    parser.add_argument("--json", action="store_true", help="print one JSON document")
-    parser.set_defaults(handler=handler)
-    return parser
 
 
 def register(sub: Any) -> None:

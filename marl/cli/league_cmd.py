@@ -7,7 +7,7 @@
     marl league report runs/kuhn
 
 The kind of league (`league.engine.KINDS`: psro, selfplay) is what the config declares
-(`league.engine.config_kind`) or what the directory's manifest says (`league.engine.read_manifest`);
+(`league.engine.config_kind`) or what the directory's manifest says (`league.manifest.read_manifest`);
 every kind implements `league.engine.LeagueEngine`, so the commands are the same for all. ``--set
 key.path=value`` overrides one config key before validation, as in `marl train`; ``--generations``,
 ``--seed``, ``--out`` and the executor flags are shorthands for the kind's keys. A run prints a
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from marl.cli.args import add_executor_arguments, executor_overrides, non_negative_int, positive_int
-from marl.cli.games_cmd import add_command, add_command_group
+from marl.cli.args import add_command, add_command_group
 from marl.cli.output import emit, table
 
 
@@ -261,7 +261,8 @@ def _run(args: argparse.Namespace) -> int:
 def _resume(args: argparse.Namespace) -> int:
     from functools import reduce
 
-    from league.engine import engine_class, kind_info, read_manifest
+    from league.engine import engine_class, kind_info
+    from league.manifest import read_manifest
     from marl.config import ExecutorConfig
     from marl.executors import make_executor
     from marl.schema import from_dict, to_dict

@@ -1,4 +1,4 @@
-"""The example files the README documents load and solve to the values stated there."""
+"""The example files that docs/algorithms.md and docs/formats.md document load and solve to the values stated there."""
 
 from __future__ import annotations
 

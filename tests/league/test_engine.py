@@ -7,25 +7,16 @@ import json
 import pytest
 
 from league.config import Config
-from league.engine import (
-    KINDS,
-    MANIFEST_FILE,
-    LeagueEngine,
-    config_from_data,
-    config_kind,
-    engine_class,
-    kind_info,
-    open_league,
-    read_manifest,
-    write_manifest,
-)
+from league.engine import KINDS, LeagueEngine, config_from_data, config_kind, engine_class, kind_info, open_league
 from league.errors import LeagueConfigError, LeagueStateError
 from league.loop import League
+from league.manifest import LEGACY_STATES, MANIFEST_FILE, read_manifest, write_manifest
 from league.selfplay import SelfPlayLeague
 
 
 def test_each_kind_names_its_engine_and_the_engine_declares_it():
     assert engine_class("psro") is League and engine_class("selfplay") is SelfPlayLeague
+    assert set(KINDS) == set(LEGACY_STATES)  # every kind's pre-manifest directories are recognised
     for name in KINDS:
         engine = engine_class(name)
         assert engine.kind == name and isinstance(engine.format_version, int)

@@ -24,7 +24,7 @@ from league.config import (
     load_config_text,
     with_overrides,
 )
-from league.engine import MANIFEST_FILE, read_manifest, write_manifest
+from league.manifest import MANIFEST_FILE, read_manifest, write_manifest
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
 from league.loop import League
 from league.population import (
@@ -308,7 +308,7 @@ def test_config_errors_name_the_key_path(text, message):
     assert message in str(error.value)
     assert "\n" not in str(error.value)
     if "target_exploitability" in text:  # a union's members may be named in either order
-        assert re.search(r"expected (float or null|null or float), got 'small'", str(error.value))
+        assert re.search(r"expected null or float, got 'small'", str(error.value))
 
 
 def test_config_defaults_overrides_and_round_trip(tmp_path):
