@@ -35,13 +35,14 @@ import numpy as np
 from league import fictitious
 from league.backends import exploitability_job, make_backend, payoff_block_job
 from league.config import Config, config_from_dict, dump_config, with_overrides
-from league.manifest import read_manifest, write_manifest
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
+from league.manifest import read_manifest, write_manifest
 from league.meta_solvers import solve_meta_game
 from league.oracles import ResponseRequest, make_oracle
 from league.payoffs import PayoffTable, new_blocks
 from league.population import Member, Population, check_distribution
 from league.state import LeagueDirectory, LeagueState
+from marl.executors import LocalExecutor
 
 Callback = Callable[["League", dict[str, Any]], None]
 
@@ -55,7 +56,8 @@ class League:
     def __init__(self, config: Config, directory: LeagueDirectory | None = None, executor: Any = None) -> None:
         self.config = config
         self.directory = directory
-        self._executor = executor
+        # Where the jobs run: the caller's executor (the CLI makes it from `config.executor`), else this process.
+        self.executor = executor if executor is not None else LocalExecutor()
         self.game = make_backend(config.league.game)
         self.oracle = make_oracle(config.league.oracle, config)
         self.rng = np.random.default_rng(config.league.seed)
@@ -73,15 +75,6 @@ class League:
         self._elapsed_before = 0.0
         self._mixtures: list[Any] | None = None
         self.path: Path | None = directory.path if directory is not None else None
-
-    @property
-    def executor(self) -> Any:
-        """Where the league's jobs run: the one it was given, else the one `config.executor` names (made on first use)."""
-        if self._executor is None:
-            from marl.executors import make_executor
-
-            self._executor = make_executor(self.config.executor)
-        return self._executor
 
     # --- construction ---------------------------------------------------------------------------
 

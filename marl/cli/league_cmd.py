@@ -255,7 +255,10 @@ def _run(args: argparse.Namespace) -> int:
     out = (data.get(info.root) or {}).get("out")
     if out is None:
         raise LeagueError(f"{args.config}: no output directory; give --out DIR or set {info.root}.out")
-    return _drive(engine_class(kind).create(config, out), args)
+    from marl.executors import make_executor
+
+    executor = make_executor(getattr(config, info.executor)) if info.executor is not None else None
+    return _drive(engine_class(kind).create(config, out, executor), args)
 
 
 def _resume(args: argparse.Namespace) -> int:
