@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from games.io import atomic_write_text
 from league.errors import LeagueStateError
 
 MANIFEST_FILE = "league.json"
@@ -21,10 +22,7 @@ LEGACY_STATES: dict[str, str] = {"psro": "state.json", "selfplay": "league.pt"}
 
 def write_manifest(out: str | os.PathLike[str], kind: str, format_version: int) -> None:
     """Write ``league.json`` (kind and format version) atomically into the league directory `out`."""
-    path = Path(out) / MANIFEST_FILE
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"kind": kind, "format_version": format_version}) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    atomic_write_text(Path(out) / MANIFEST_FILE, json.dumps({"kind": kind, "format_version": format_version}) + "\n")
 
 
 def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:

@@ -6,7 +6,7 @@ A league directory holds::
     config.yaml            the resolved config (every key, defaults included)
     state.json             populations (metadata), counters, RNG state, meta-strategy, file checksums
     members/<id>.json      one frozen policy per member, written once when the member joins
-    payoffs/<version>.npz  the payoff table's arrays (numpy, loaded without pickle)
+    payoffs/payoffs-NNNNNN.npz  the payoff table's arrays (numpy, loaded without pickle)
     history.jsonl          one line per step, i.e. per generation or fictitious-play block
                            (exploitability, wall time, meta-strategy, ...)
 

@@ -7,11 +7,11 @@ A training config file holds overrides only (the dataclasses hold the defaults),
       game: mpe/simple_spread?N=3      # a registered game id; options as a query string ...
       game_options: {max_cycles: 25}   # ... and/or here (these win over the query string)
       learner: ppo                     # the learner of every trained agent (marl.learners.registry)
-      learner_config: {lr: 3.0e-4}     # overrides of that learner's config dataclass
+      learner_config: {learning_rate: 3.0e-4}  # overrides of that learner's config dataclass
       parameter_sharing: true          # one learner for all trained agents (same spaces needed)
       append_agent_id: true            # with sharing: append each agent's one-hot id to its observation
       agents:                          # per-agent learners (these agents never share parameters)
-        agent_2: {learner: dqn, learner_config: {lr: 1.0e-3}}
+        agent_2: {learner: dqn, learner_config: {learning_rate: 1.0e-3}}
       opponents: {}                    # agent id -> fixed policy ("uniform"); not trained
       num_env_steps: 100000            # environment steps over all copies (AEC games: moves)
       num_envs: 8                      # copies stepped in lockstep
@@ -43,7 +43,7 @@ Keys, in detail:
 Validation and overrides come from `marl.schema` (one validator for every config in marl and
 league): unknown keys, missing required keys, wrong types and out-of-range values raise
 `marl.errors.ConfigError` whose message starts with the key's path
-(``"train.learner_config.lr: expected float, got 'fast'"``). Learner and trainer names and
+(``"train.learner_config.learning_rate: expected float, got 'fast'"``). Learner and trainer names and
 their configs are checked against `marl.learners.registry` / `marl.ctde.registry` when the config
 is loaded. ``--set key.path=value`` values are parsed with ``yaml.safe_load``; a path that does
 not start with ``train.`` is taken inside ``train``.
@@ -87,7 +87,7 @@ class ExecutorConfig:
     address: str | None = None  # ray: ``auto``, ``ray://host:10001``, or None for a local Ray started here
     num_workers: int | None = field(default=None, metadata={"min": 1})  # ray: CPUs for a local Ray (None: all)
     max_retries: int = field(default=3, metadata={"min": 0})  # ray: retries of a job whose worker died or raised
-    timeout_s: float | None = field(default=None, metadata={"min": 0.0})  # ray: per-job wall-clock limit
+    timeout_s: float | None = field(default=None, metadata={"min": 0.0, "exclusive_min": True})  # ray: per-job wall-clock limit
 
 
 @dataclass
