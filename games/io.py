@@ -4,44 +4,165 @@ Writes never leave half a file: write to a temporary file in the target's direct
 `os.replace` it over the target, then fsync the directory so the rename itself survives a crash.
 Reads turn every failure (missing file, a directory, not UTF-8, empty, not JSON) into one line of
 the caller's error type, starting with the file's path.
+
+Reads are bounded, so a hostile file is refused before it costs much: at most `MAX_FILE_BYTES`
+per file, JSON nested at most `MAX_JSON_DEPTH` deep, integers of at most `MAX_INT_DIGITS`
+digits, numbers that fit a float, and strings that are valid Unicode (no lone surrogates).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+MAX_FILE_BYTES = 256 * 1024 * 1024
+MAX_JSON_DEPTH = 64
+# A float64 holds at most 309 integer digits; a longer integer is no payoff, count or seed.
+MAX_INT_DIGITS = 300
 
-def read_text(path: str | os.PathLike[str], error: Callable[[str], Exception], what: str = "") -> str:
-    """The UTF-8 text of a non-empty file; any problem raises `error("[what ]path: problem")`."""
-    file = Path(path)
-    where = f"{what} {path}" if what else f"{path}"
-    if not file.exists():
-        raise error(f"{where}: no such file")
-    if not file.is_file():
-        raise error(f"{where}: not a regular file")
+
+def display_path(path: str | os.PathLike[str]) -> str:
+    """`path` as it may appear in a one-line message: quoted (repr) when it holds control or unencodable characters."""
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        return repr(text)
+    if any(not c.isprintable() for c in text):
+        return repr(text)
     try:
-        text = file.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise error(f"{where}: not a UTF-8 text file") from None
-    except OSError as e:
-        raise error(f"{where}: cannot read the file ({e.strerror})") from None
-    if not text.strip():
-        raise error(f"{where}: the file is empty")
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return ascii(text)
     return text
 
 
-def read_json(path: str | os.PathLike[str], error: Callable[[str], Exception], what: str = "") -> Any:
-    """The parsed JSON of a file; any problem (see `read_text`, or invalid JSON) raises `error`."""
-    text = read_text(path, error, what)
+def _where(path: str | os.PathLike[str], what: str) -> str:
+    shown = display_path(path)
+    return f"{what} {shown}" if what else shown
+
+
+def read_bytes(
+    path: str | os.PathLike[str],
+    error: Callable[[str], Exception],
+    what: str = "",
+    max_bytes: int = MAX_FILE_BYTES,
+) -> bytes:
+    """The bytes of a non-empty regular file of at most `max_bytes`; any problem raises `error("[what ]path: problem")`."""
+    where = _where(path, what)
     try:
-        return json.loads(text)
+        file = Path(path)
+        exists = file.exists()
+        regular = exists and file.is_file()
+    except (OSError, ValueError) as e:
+        raise error(f"{where}: not a usable path ({getattr(e, 'strerror', None) or e})") from None
+    if not exists:
+        raise error(f"{where}: no such file")
+    if not regular:
+        raise error(f"{where}: not a regular file")
+    try:
+        size = file.stat().st_size
+        if size > max_bytes:
+            raise error(f"{where}: the file is {size} bytes, more than the limit of {max_bytes}")
+        with file.open("rb") as stream:
+            data = stream.read(max_bytes + 1)
+    except OSError as e:
+        raise error(f"{where}: cannot read the file ({e.strerror})") from None
+    if len(data) > max_bytes:
+        raise error(f"{where}: the file is more than the limit of {max_bytes} bytes")
+    if not data.strip():
+        raise error(f"{where}: the file is empty")
+    return data
+
+
+def read_text(
+    path: str | os.PathLike[str],
+    error: Callable[[str], Exception],
+    what: str = "",
+    max_bytes: int = MAX_FILE_BYTES,
+) -> str:
+    """The UTF-8 text of a non-empty file of at most `max_bytes`; any problem raises `error("[what ]path: problem")`."""
+    data = read_bytes(path, error, what, max_bytes)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{_where(path, what)}: not a UTF-8 text file") from None
+    if not text.strip():
+        raise error(f"{_where(path, what)}: the file is empty")
+    return text
+
+
+class _JSONLimit(Exception):
+    """A JSON value past one of the reader's bounds (turned into the caller's error)."""
+
+
+def _parse_int(text: str) -> int:
+    digits = len(text.lstrip("-"))
+    if digits > MAX_INT_DIGITS:
+        raise _JSONLimit(f"an integer of {digits} digits (at most {MAX_INT_DIGITS} are read)")
+    return int(text)
+
+
+def _parse_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        shown = text if len(text) <= 40 else text[:37] + "..."
+        raise _JSONLimit(f"the number {shown} does not fit a float")
+    return value
+
+
+def check_json_value(value: Any, max_depth: int = MAX_JSON_DEPTH) -> str | None:
+    """What is wrong with parsed JSON `value` (nesting deeper than `max_depth`, a string that is not valid Unicode), or None."""
+    stack: list[tuple[Any, int]] = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, str):
+            try:
+                item.encode("utf-8")
+            except UnicodeEncodeError:
+                return "a string holds a lone surrogate (not valid Unicode)"
+            continue
+        if isinstance(item, (dict, list)):
+            if depth > max_depth:
+                return f"nested more than {max_depth} levels deep"
+            if isinstance(item, dict):
+                for key, child in item.items():
+                    stack.append((key, depth + 1))
+                    stack.append((child, depth + 1))
+            else:
+                stack.extend((child, depth + 1) for child in item)
+    return None
+
+
+def parse_json(text: str, error: Callable[[str], Exception], where: str, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """JSON `text` parsed within the reader's bounds; any problem raises `error("where: problem")`."""
+    try:
+        value = json.loads(text, parse_int=_parse_int, parse_float=_parse_float)
     except json.JSONDecodeError as e:
-        where = f"{what} {path}" if what else f"{path}"
         raise error(f"{where}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+    except _JSONLimit as e:
+        raise error(f"{where}: not read: {e}") from None
+    except RecursionError:
+        raise error(f"{where}: not read: nested more than {max_depth} levels deep") from None
+    except (ValueError, OverflowError) as e:
+        raise error(f"{where}: not valid JSON ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+    problem = check_json_value(value, max_depth)
+    if problem is not None:
+        raise error(f"{where}: not read: {problem}")
+    return value
+
+
+def read_json(
+    path: str | os.PathLike[str],
+    error: Callable[[str], Exception],
+    what: str = "",
+    max_bytes: int = MAX_FILE_BYTES,
+) -> Any:
+    """The parsed JSON of a file, within the bounds above; any problem (see `read_text`, or invalid JSON) raises `error`."""
+    text = read_text(path, error, what, max_bytes)
+    return parse_json(text, error, _where(path, what))
 
 
 def _fsync_directory(directory: Path) -> None:
@@ -58,12 +179,22 @@ def _fsync_directory(directory: Path) -> None:
         os.close(handle)
 
 
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Replace `path` with `data` atomically (temporary file, fsync, os.replace, directory fsync)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        # mkstemp creates the file 0600; the file that replaces `path` gets the mode an ordinary
+        # open() would give it (0666 less the umask), so colleagues read what a run writes.
+        os.fchmod(handle, 0o666 & ~_umask())
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
             stream.flush()
