@@ -60,6 +60,9 @@ from games.errors import PayoffError, SolverError
 
 # Below this log-probability the linear-space GTH could underflow in its fill-in products.
 _LINEAR_GTH_LOG_FLOOR = -300.0
+# GTH is dense and O(P^3) in the number of profiles P: past this many (a 50 x 50 bimatrix has
+# 2500) the chain is refused before its P x P matrix is allocated.
+MAX_PROFILES = 2500
 
 
 @dataclass
@@ -362,6 +365,12 @@ def alpharank(
         raise SolverError(f"population size must be an integer >= 2, got {population_size!r}")
     m = int(population_size)
     tables, names = _tables(payoffs, symmetric)
+    count = tables[0].shape[0] if len(tables) == 1 else int(np.prod(tables[0].shape))
+    if count > MAX_PROFILES:
+        raise SolverError(
+            f"alpha-rank over {count} profiles (payoff shape {list(tables[0].shape)}) needs a dense "
+            f"{count} x {count} chain; at most {MAX_PROFILES} profiles are ranked"
+        )
     single = len(tables) == 1
     profiles, log_c, edges = _chain(tables, float(alpha), m, local and single)
     pi = stationary_distribution(log_c)

@@ -71,6 +71,13 @@ def game_params(game: pyspiel.Game) -> dict[str, Any]:
     return json.loads(json.dumps(game.get_parameters(), default=str))
 
 
+def full_game_params(game: pyspiel.Game) -> dict[str, Any]:
+    """Every parameter of the game, OpenSpiel's defaults filled in where it was loaded without them, as JSON-ready values."""
+    defaults = dict(game.get_type().parameter_specification)
+    merged = {**defaults, **dict(game.get_parameters())}
+    return json.loads(json.dumps(merged, default=str))
+
+
 def describe_game(game: pyspiel.Game) -> str:
     """``name(key=value,...)`` with every parameter, as used in error messages."""
     return _game_label(game_name(game), game_params(game))
@@ -382,35 +389,59 @@ def save_tabular_policy(path: str | os.PathLike, game: pyspiel.Game, table: Mapp
 
 def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
     """The parsed document of a policy file, with its header checked (not yet against a game)."""
-    path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as stream:
-            document = json.load(stream)
-    except FileNotFoundError:
-        raise PolicyError(f"policy file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise PolicyError(f"cannot read policy file {path}: {error}") from None
-    except json.JSONDecodeError as error:
-        raise PolicyError(f"policy file {path} is not valid JSON ({error.msg} at line {error.lineno})") from None
+    from games.io import display_path, read_json
+
+    shown = display_path(path)
+    document = read_json(path, PolicyError, "policy file")
     if not isinstance(document, dict) or document.get("format") != POLICY_FORMAT:
         found = document.get("format") if isinstance(document, dict) else type(document).__name__
-        raise PolicyError(f"policy file {path} is not a {POLICY_FORMAT} file (format: {found!r})")
+        if isinstance(found, str) and len(found) > 40:
+            found = found[:37] + "..."
+        raise PolicyError(f"policy file {shown} is not a {POLICY_FORMAT} file (format: {found!r})")
     for field, kind in (("game", str), ("game_params", dict), ("num_actions", int), ("policy", dict)):
-        if not isinstance(document.get(field), kind):
-            raise PolicyError(f"policy file {path}: field {field!r} is missing or not a {kind.__name__}")
+        value = document.get(field)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise PolicyError(f"policy file {shown}: field {field!r} is missing or not a {kind.__name__}")
     return document
 
 
+def _file_game(path: str | os.PathLike, document: Mapping[str, Any], game: pyspiel.Game) -> pyspiel.Game:
+    """The game a policy file names, loaded with OpenSpiel's defaults filled in (a PolicyError if it cannot be)."""
+    from games.errors import GameError
+    from games.io import display_path
+    from games.openspiel_env import load_game
+
+    name = document["game"]
+    label = _game_label(name, document["game_params"])
+    if len(label) > 200:
+        label = label[:197] + "..."
+    if name != game_name(game):
+        raise PolicyError(f"policy file {display_path(path)} is for game {label}, not {describe_game(game)}")
+    try:
+        return load_game(name, dict(document["game_params"]))
+    except GameError as error:
+        raise PolicyError(f"policy file {display_path(path)} is for game {label}, which cannot be loaded: {error}") from None
+
+
 def load_tabular_policy(path: str | os.PathLike, game: pyspiel.Game) -> PolicyTable:
-    """Load a policy file written by `save_tabular_policy`, checked against `game`."""
+    """Load a policy file written by `save_tabular_policy` (or by hand), checked against `game`.
+
+    The file's game is loaded with its parameters and OpenSpiel's defaults, so ``"game_params": {}``
+    names the same game as the defaults written out in full; another game or other parameters are refused.
+    """
+    from games.io import display_path
+
     document = read_policy_file(path)
-    file_game = _game_label(document["game"], document["game_params"])
-    if document["game"] != game_name(game) or document["game_params"] != game_params(game):
-        raise PolicyError(f"policy file {os.fspath(path)} is for game {file_game}, not {describe_game(game)}")
+    shown = display_path(path)
+    file_game = _file_game(path, document, game)
+    if full_game_params(file_game) != full_game_params(game):
+        wanted = _game_label(game_name(game), full_game_params(game))
+        found = _game_label(game_name(file_game), full_game_params(file_game))
+        raise PolicyError(f"policy file {shown} is for game {found}, not {wanted}")
     if document["num_actions"] != game.num_distinct_actions():
-        raise PolicyError(f"policy file {os.fspath(path)} has {document['num_actions']} actions, "
+        raise PolicyError(f"policy file {shown} has {document['num_actions']} actions, "
                           f"{describe_game(game)} has {game.num_distinct_actions()}")
-    return check_table(game, document["policy"], f"policy file {os.fspath(path)}")
+    return check_table(game, document["policy"], f"policy file {shown}")
 
 
 def to_openspiel_policy(game: pyspiel.Game, table: Mapping[str, Any]):
@@ -451,6 +482,38 @@ def from_openspiel_policy(policy: Any, game: pyspiel.Game | None = None) -> Poli
                 table[key] = _dense(pairs, num_actions) if pairs else _dense([(a, 1 / len(legal)) for a in legal], num_actions)
         return table
     raise PolicyError(f"{type(policy).__name__} is not an OpenSpiel policy")
+
+
+def _state_policy_table(game: pyspiel.Game, policy: pyspiel.Policy) -> PolicyTable:
+    """A table from a pyspiel policy that answers only for states (MCCFR's average policy), one query per information state.
+
+    MCCFR's average policy implements ``GetStatePolicy(state)`` but not the lookup by information
+    state string; states it never sampled (a few iterations) get an empty answer, played uniformly.
+    """
+    from games.openspiel_env import info_state_key
+
+    num_actions = game.num_distinct_actions()
+    table: PolicyTable = {}
+    stack = [game.new_initial_state()]
+    while stack:
+        state = stack.pop()
+        if state.is_terminal():
+            continue
+        if state.is_chance_node():
+            stack.extend(state.child(action) for action, _ in state.chance_outcomes())
+            continue
+        player = state.current_player()
+        key = info_state_key(state, player)
+        if key not in table:
+            legal = state.legal_actions(player)
+            answer = policy.get_state_policy(state, player)
+            pairs = [(int(a), float(p)) for a, p in answer]
+            total = sum(p for _, p in pairs)
+            if not pairs or not total > 0:
+                pairs = [(a, 1.0 / len(legal)) for a in legal]
+            table[key] = _dense(pairs, num_actions)
+        stack.extend(state.child(action) for action in state.legal_actions())
+    return table
 
 
 def _dense(pairs: Sequence[tuple[int, float]], num_actions: int) -> np.ndarray:
@@ -500,7 +563,7 @@ def solve(game: pyspiel.Game, method: str = "cfr+", iterations: int = 100, seed:
         solver = pyspiel.ExternalSamplingMCCFRSolver(game, seed=int(seed), avg_type=pyspiel.MCCFRAverageType.SIMPLE)
         for _ in range(int(iterations)):
             solver.run_iteration()
-        return check_table(game, from_openspiel_policy(solver.average_policy(), game), "MCCFR average policy")
+        return check_table(game, _state_policy_table(game, solver.average_policy()), "MCCFR average policy")
     solver = pyspiel.CFRSolver(game) if method == "cfr" else pyspiel.CFRPlusSolver(game)
     for _ in range(int(iterations)):
         solver.evaluate_and_update_policy()
@@ -541,6 +604,7 @@ __all__ = [
     "exploitability",
     "exploitability_from_file",
     "from_openspiel_policy",
+    "full_game_params",
     "game_name",
     "game_params",
     "load_tabular_policy",

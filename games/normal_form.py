@@ -31,8 +31,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
-from games.errors import PayoffError, PolicyError, UnknownGameError
-from games.io import read_json, read_text
+from games.errors import GameError, PayoffError, PolicyError, UnknownGameError
+from games.io import MAX_FILE_BYTES, display_path, read_json, read_text
 from games.validation import check_env_options, check_names, is_sequence, joint_action, nested_to_array
 
 # Probability vectors from solvers carry round-off; these tolerances accept it and nothing more.
@@ -58,6 +58,8 @@ class NormalFormGame:
         name: str | None = None,
     ) -> None:
         array = nested_to_array(payoffs, PayoffError, "payoffs", _player_of_path)
+        if array.ndim == 0:
+            raise PayoffError("payoffs are a single number: expected [N, A_0, ..., A_(N-1)], one payoff tensor per player")
         if array.ndim <= 1 and array.size == 0:
             raise PayoffError("payoffs are empty: a normal-form game needs at least 2 players")
         num_players = array.shape[0]
@@ -366,20 +368,30 @@ class RepeatedMatrixEnv(ParallelEnv):
 def load_payoffs(path: str | Path) -> NormalFormGame:
     """Load a normal-form game from a .json, .npy or .csv file (formats in the module docstring)."""
     path = Path(path)
+    shown = display_path(path)
     suffix = path.suffix.lower()
     loaders = {".json": _load_json, ".npy": _load_npy, ".csv": _load_csv}
     if suffix not in loaders:
-        raise PayoffError(f"{path}: unknown payoff file type {suffix or '(no suffix)'!r} (expected .json, .npy or .csv)")
-    if not path.exists():
-        raise PayoffError(f"{path}: no such file")
-    if not path.is_file():
-        raise PayoffError(f"{path}: not a regular file")
+        raise PayoffError(f"{shown}: unknown payoff file type {suffix or '(no suffix)'!r} (expected .json, .npy or .csv)")
     try:
+        if not path.exists():
+            raise PayoffError(f"{shown}: no such file")
+        if not path.is_file():
+            raise PayoffError(f"{shown}: not a regular file")
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise PayoffError(f"{shown}: the file is {path.stat().st_size} bytes, more than the limit of {MAX_FILE_BYTES}")
         return loaders[suffix](path)
     except PayoffError as e:
-        if str(e).startswith(f"{path}:"):
-            raise
-        raise PayoffError(f"{path}: {e}") from None
+        message = str(e)
+        if shown != str(path):
+            message = message.replace(str(path), shown)
+        if message.startswith(f"{shown}:"):
+            raise PayoffError(message) from None
+        raise PayoffError(f"{shown}: {message}") from None
+    except GameError:
+        raise
+    except (OSError, ValueError) as e:
+        raise PayoffError(f"{shown}: cannot read the file ({getattr(e, 'strerror', None) or e})") from None
 
 
 def _load_json(path: Path) -> NormalFormGame:
@@ -389,18 +401,62 @@ def _load_json(path: Path) -> NormalFormGame:
     return NormalFormGame.from_dict(data)
 
 
-def _load_npy(path: Path) -> NormalFormGame:
+# A payoff array larger than this is refused from its header, before any memory is allocated.
+MAX_PAYOFF_ENTRIES = 50_000_000
+# Payoff tensors have one dimension per player and one for the players: [N, A_0, ..., A_(N-1)].
+_MAX_PAYOFF_DIMENSIONS = 33
+
+
+def _npy_header(path: Path) -> tuple[tuple[int, ...], np.dtype, int]:
+    """The shape, dtype and data offset of a .npy file, read from its header alone."""
+    from numpy.lib import format as npy_format
+
     with path.open("rb") as f:
         magic = f.read(6)
-    if not magic:
-        raise PayoffError(f"{path}: the file is empty")
-    if magic != b"\x93NUMPY":
-        raise PayoffError(f"{path}: not a valid .npy file (no NumPy header)")
+        if not magic:
+            raise PayoffError(f"{path}: the file is empty")
+        if magic != b"\x93NUMPY":
+            raise PayoffError(f"{path}: not a valid .npy file (no NumPy header)")
+        f.seek(0)
+        try:
+            version = npy_format.read_magic(f)
+            if version == (1, 0):
+                shape, _, dtype = npy_format.read_array_header_1_0(f)
+            elif version in ((2, 0), (3, 0)):
+                shape, _, dtype = npy_format.read_array_header_2_0(f)
+            else:
+                raise ValueError(f"unsupported .npy version {version}")
+        except (ValueError, SyntaxError, TypeError, OverflowError, EOFError) as e:
+            raise PayoffError(f"{path}: not a valid .npy file ({str(e).splitlines()[0] if str(e) else 'bad header'})") from None
+        return tuple(int(n) for n in shape), np.dtype(dtype), f.tell()
+
+
+def _load_npy(path: Path) -> NormalFormGame:
+    shape, dtype, offset = _npy_header(path)
+    if dtype.hasobject:
+        # Object arrays need pickle, which is refused: nothing loaded from disk may run code.
+        raise PayoffError(f"{path}: not a numeric .npy array (it holds pickled objects, which are not loaded)")
+    if dtype.kind not in "biuf":
+        raise PayoffError(f"{path}: a payoff array must hold numbers, not dtype {dtype}")
+    if not shape:
+        raise PayoffError(f"{path}: a single number (a 0-d array), not payoffs of shape [N, A_0, ..., A_(N-1)]")
+    if len(shape) > _MAX_PAYOFF_DIMENSIONS:
+        raise PayoffError(f"{path}: an array of {len(shape)} dimensions (at most {_MAX_PAYOFF_DIMENSIONS} are read)")
+    entries = math.prod(shape)
+    if entries > MAX_PAYOFF_ENTRIES:
+        raise PayoffError(
+            f"{path}: the header claims shape {shape} ({entries} entries); at most {MAX_PAYOFF_ENTRIES} are read"
+        )
+    size = path.stat().st_size
+    if offset + entries * dtype.itemsize > size:
+        raise PayoffError(
+            f"{path}: the header claims shape {shape} ({entries * dtype.itemsize} bytes of data) "
+            f"but the file holds {max(size - offset, 0)} bytes after it"
+        )
     try:
         array = np.load(path, allow_pickle=False)
     except ValueError as e:
         if "pickle" in str(e):
-            # Object arrays need pickle, which is refused: nothing loaded from disk may run code.
             raise PayoffError(f"{path}: not a numeric .npy array (it holds pickled objects, which are not loaded)") from None
         raise PayoffError(f"{path}: not a valid .npy file ({e})") from None
     except (OSError, EOFError) as e:
@@ -408,13 +464,25 @@ def _load_npy(path: Path) -> NormalFormGame:
     return NormalFormGame(array, name=path.stem)
 
 
+def _shown(cell: str) -> str:
+    """A cell as quoted in an error line: repr, cut to 40 characters."""
+    text = cell.strip()
+    return repr(text) if len(text) <= 40 else repr(text[:37]) + "..."
+
+
 def _load_csv(path: Path) -> NormalFormGame:
     text = read_text(path, PayoffError)
     rows: list[tuple[int, list[str]]] = []
-    for line_number, cells in enumerate(csv.reader(text.splitlines()), start=1):
-        if not cells or all(not c.strip() for c in cells) or cells[0].lstrip().startswith("#"):
-            continue
-        rows.append((line_number, cells))
+    reader = csv.reader(text.splitlines())
+    try:
+        for line_number, cells in enumerate(reader, start=1):
+            if not cells or all(not c.strip() for c in cells) or cells[0].lstrip().startswith("#"):
+                continue
+            rows.append((line_number, cells))
+    except csv.Error as e:
+        raise PayoffError(f"{path}: not a valid CSV file (line {reader.line_num}: {e})") from None
+    if len(rows) * max((len(cells) for _, cells in rows), default=0) > MAX_PAYOFF_ENTRIES:
+        raise PayoffError(f"{path}: more than {MAX_PAYOFF_ENTRIES} payoff cells")
     if not rows:
         raise PayoffError(f"{path}: the file has no payoff rows")
     width = len(rows[0][1])
@@ -431,21 +499,21 @@ def _load_csv(path: Path) -> NormalFormGame:
             parts = cell.split()
             where = f"{path}: line {line_number}, cell {c + 1}"
             if len(parts) not in (1, 2):
-                raise PayoffError(f"{where}: {cell.strip()!r} must be one number or two numbers separated by a space")
+                raise PayoffError(f"{where}: {_shown(cell)} must be one number or two numbers separated by a space")
             if numbers_per_cell is None:
                 numbers_per_cell, first_cell = len(parts), f"line {line_number}, cell {c + 1}"
             elif len(parts) != numbers_per_cell:
                 raise PayoffError(
-                    f"{where}: {cell.strip()!r} has {len(parts)} number(s) but {first_cell} has {numbers_per_cell}; "
+                    f"{where}: {_shown(cell)} has {len(parts)} number(s) but {first_cell} has {numbers_per_cell}; "
                     "use one number per cell (zero-sum) or two (bimatrix) throughout"
                 )
             try:
                 values = [float(x) for x in parts]
             except ValueError:
-                raise PayoffError(f"{where}: {cell.strip()!r} is not a number") from None
+                raise PayoffError(f"{where}: {_shown(cell)} is not a number") from None
             for v in values:
                 if not math.isfinite(v):
-                    raise PayoffError(f"{where}: {cell.strip()!r} is not a finite number")
+                    raise PayoffError(f"{where}: {_shown(cell)} is not a finite number")
             row_payoffs[r, c] = values[0]
             col_payoffs[r, c] = values[1] if len(values) == 2 else -values[0]
     return NormalFormGame(np.stack([row_payoffs, col_payoffs]), name=path.stem)

@@ -16,6 +16,7 @@ truncation, and chance moves are never counted against ``max_game_length``.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import numbers
 import operator
@@ -120,6 +121,9 @@ def load_game(name: str, params: dict[str, Any] | None = None) -> pyspiel.Game:
             valid = ", ".join(sorted(spec)) or "none"
             raise GameOptionError(f"OpenSpiel game {name!r} has no parameter {key!r} (valid parameters: {valid})")
         converted[key] = _convert_parameter(name, key, value, spec[key])
+    for key, value in converted.items():
+        _check_range(name, key, value, spec[key])
+    _check_relations(name, {**dict(spec), **converted})
     players = converted.get("players")
     # Checked here because pyspiel prints its own failure to stderr before raising.
     if players is not None and not game_type.min_num_players <= players <= game_type.max_num_players:
@@ -131,12 +135,94 @@ def load_game(name: str, params: dict[str, Any] | None = None) -> pyspiel.Game:
     game = _GAME_CACHE.get(cache_key)
     if game is None:
         try:
-            game = pyspiel.load_game(name, converted)
-        except pyspiel.SpielError as error:
-            raise GameOptionError(f"OpenSpiel game {name!r} rejected parameters {converted}: {error}") from None
+            with _quiet_stderr():
+                game = pyspiel.load_game(name, converted)
+                game.new_initial_state()  # some parameter checks only run when a state is made
+        except (pyspiel.SpielError, RuntimeError, ValueError) as error:
+            reason = str(error).strip().splitlines()[-1] if str(error).strip() else type(error).__name__
+            raise GameOptionError(f"OpenSpiel game {name!r} rejected parameters {converted}: {reason}") from None
         # pyspiel games are immutable, so one instance can be shared by every env and evaluator.
         _GAME_CACHE[cache_key] = game
     return game
+
+
+# Integer parameters whose default is positive are counts (players, cards, dice, rows, ...):
+# OpenSpiel asserts on, or crashes (a segfault for connect_four's rows=0) at, a count below 1, so
+# such a value is refused before it reaches OpenSpiel. Sizes are bounded too, so that an option
+# cannot ask for a board or deck too large to allocate or to play out.
+MAX_COUNT = 10_000
+_MAX_SIZES: dict[str, dict[str, int]] = {
+    "connect_four": {"rows": 100, "columns": 100, "x_in_row": 100},
+    "tic_tac_toe": {},
+    "goofspiel": {"num_cards": 100},
+    "liars_dice": {"numdice": 20, "dice_sides": 100},
+    "leduc_poker": {"suits": 100, "cards": 100},
+}
+
+
+def _check_range(game: str, key: str, value: Any, default: Any) -> None:
+    """Refuse a count (an int parameter with a positive default) below 1 or above its bound."""
+    if isinstance(default, bool) or not isinstance(default, int) or isinstance(value, bool) or not isinstance(value, int):
+        return
+    if default < 1:
+        return
+    if value < 1:
+        raise GameOptionError(f"parameter {key!r} of OpenSpiel game {game!r} is a count and must be >= 1, got {value}")
+    high = _MAX_SIZES.get(game, {}).get(key, MAX_COUNT)
+    if value > high:
+        raise GameOptionError(f"parameter {key!r} of OpenSpiel game {game!r} must be <= {high}, got {value}")
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Any:
+    """Silence file descriptor 2 for a block: OpenSpiel prints a failed check to it before raising SpielError."""
+    import os
+    import sys
+
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+# String parameters of the built-in games and the values OpenSpiel accepts.
+_CHOICES: dict[str, dict[str, tuple[str, ...]]] = {
+    "goofspiel": {
+        "points_order": ("random", "descending", "ascending"),
+        "returns_type": ("win_loss", "point_difference", "total_points"),
+    },
+    "liars_dice": {"bidding_rule": ("reset-face", "reset-quantity")},
+}
+
+
+def _check_relations(game: str, params: dict[str, Any]) -> None:
+    """Refuse the parameter values and combinations of the built-in games that OpenSpiel cannot play or checks noisily."""
+    for key, choices in _CHOICES.get(game, {}).items():
+        if key in params and params[key] not in choices:
+            raise GameOptionError(
+                f"parameter {key!r} of OpenSpiel game {game!r} must be one of {', '.join(choices)}, got {params[key]!r}"
+            )
+    if game == "goofspiel":
+        turns, cards = params.get("num_turns"), params.get("num_cards")
+        if isinstance(turns, int) and isinstance(cards, int) and turns != -1 and not 1 <= turns <= cards:
+            raise GameOptionError(
+                f"parameter 'num_turns' of OpenSpiel game 'goofspiel' must be -1 (all cards) or in [1, num_cards={cards}], got {turns}"
+            )
+    if game == "leduc_poker":
+        first, players = params.get("starting_player"), params.get("players")
+        if isinstance(first, int) and isinstance(players, int) and not 0 <= first < players:
+            raise GameOptionError(
+                f"parameter 'starting_player' of OpenSpiel game 'leduc_poker' must be in [0, {players - 1}], got {first}"
+            )
 
 
 def _convert_parameter(game: str, key: str, value: Any, default: Any) -> Any:

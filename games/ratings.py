@@ -62,13 +62,25 @@ class EloFit:
         }
 
 
+# Bounds on a results matrix: the fit inverts an n x n Hessian (O(n^3)), and counts past
+# MAX_COUNT lose the precision of a float64 sum.
+MAX_PLAYERS = 2000
+MAX_COUNT = 1e12
+
+
 def _matrix(data: Any, what: str, n: int | None = None) -> np.ndarray:
     try:
-        array = np.asarray(data, dtype=np.float64)
-    except (TypeError, ValueError):
+        raw = np.asarray(data)
+    except (TypeError, ValueError, OverflowError):
         raise PayoffError(f"{what} must be a square matrix of numbers (it is ragged or not numeric)") from None
-    if array.ndim != 2 or array.shape[0] != array.shape[1]:
-        raise PayoffError(f"{what} must be a square matrix, got shape {array.shape}")
+    if raw.dtype.kind not in "iuf" or raw.dtype.kind == "b":
+        # Strings, booleans and objects are not counts, even where numpy would convert them.
+        raise PayoffError(f"{what} must be a square matrix of numbers (it is ragged or holds non-numbers)")
+    if raw.ndim != 2 or raw.shape[0] != raw.shape[1]:
+        raise PayoffError(f"{what} must be a square matrix, got shape {raw.shape}")
+    if raw.shape[0] > MAX_PLAYERS:
+        raise PayoffError(f"{what} is {raw.shape[0]}x{raw.shape[0]}; at most {MAX_PLAYERS} players are rated")
+    array = raw.astype(np.float64)
     if n is not None and array.shape[0] != n:
         raise PayoffError(f"{what} is {array.shape[0]}x{array.shape[0]} but wins is {n}x{n}")
     if not np.all(np.isfinite(array)):
@@ -76,10 +88,19 @@ def _matrix(data: Any, what: str, n: int | None = None) -> np.ndarray:
     if np.any(array < 0):
         i, j = (int(k) for k in np.argwhere(array < 0)[0])
         raise PayoffError(f"{what}[{i}][{j}] is {array[i, j]}; counts cannot be negative")
+    if np.any(array > MAX_COUNT):
+        i, j = (int(k) for k in np.argwhere(array > MAX_COUNT)[0])
+        raise PayoffError(f"{what}[{i}][{j}] is {array[i, j]:g}; counts above {MAX_COUNT:g} are not read")
     if np.any(np.diag(array) != 0):
         i = int(np.flatnonzero(np.diag(array) != 0)[0])
         raise PayoffError(f"{what}[{i}][{i}] is {array[i, i]}; a player does not play itself")
     return array
+
+
+# The prior's sd in Elo points: below MIN_PRIOR_SD its precision (1 / sd^2) swamps every result
+# (and overflows as sd -> 0); above MAX_PRIOR_SD it is numerically no prior at all.
+MIN_PRIOR_SD = 1e-3
+MAX_PRIOR_SD = 1e9
 
 
 def fit_elo(
@@ -112,8 +133,12 @@ def fit_elo(
         names = [str(x) for x in names]
         if len(names) != n:
             raise PayoffError(f"{len(names)} names for {n} players")
-    if not (math.isfinite(prior_sd) and prior_sd > 0):
-        raise SolverError(f"prior_sd must be a positive number, got {prior_sd!r}")
+    if isinstance(prior_sd, bool) or not isinstance(prior_sd, (int, float, np.integer, np.floating)) or not (
+        math.isfinite(prior_sd) and MIN_PRIOR_SD <= prior_sd <= MAX_PRIOR_SD
+    ):
+        raise SolverError(f"prior_sd must be a number in [{MIN_PRIOR_SD:g}, {MAX_PRIOR_SD:g}] (Elo points), got {prior_sd!r}")
+    if isinstance(offset, bool) or not isinstance(offset, (int, float, np.integer, np.floating)) or not math.isfinite(offset):
+        raise SolverError(f"offset must be a finite number, got {offset!r}")
     games = w + w.T
     precision = 1.0 / prior_sd**2
 

@@ -38,7 +38,19 @@ class GameSpec:
 
     def players(self, **options: Any) -> int:
         """Number of players under the given options."""
-        return self.players_fn(self.resolve_options(options))
+        return self._players(self.resolve_options(options))
+
+    def _players(self, resolved: dict[str, Any]) -> int:
+        """`players_fn` on resolved options; a value it cannot read (``players=abc``) is a GameOptionError."""
+        try:
+            count = self.players_fn(resolved)
+        except (TypeError, ValueError, OverflowError):
+            raise GameOptionError(
+                f"game {self.id!r}: option 'players' must be a positive integer, got {resolved.get('players')!r}"
+            ) from None
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise GameOptionError(f"game {self.id!r}: option 'players' must be a positive integer, got {count!r}")
+        return count
 
     def resolve_options(self, options: dict[str, Any]) -> dict[str, Any]:
         """Defaults overlaid with `options`, converted to the defaults' types; unknown keys rejected."""
@@ -56,7 +68,7 @@ class GameSpec:
         return {
             "id": self.id,
             "description": self.description,
-            "players": self.players_fn(resolved),
+            "players": self._players(resolved),
             "moves": "simultaneous" if self.simultaneous else "turn-based",
             "api": self.api,
             "kind": self.kind,

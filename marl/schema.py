@@ -13,7 +13,8 @@ has limits, metadata read here::
 - `validate(obj, path)` checks an instance built in Python the same way (call it from
   ``__post_init__``); it normalises in place what YAML cannot say (lists to tuples, ints to floats).
 - `load_yaml`, `parse_overrides` (``--set key.path=value``) and `apply_overrides` read files and
-  command-line overrides for every config kind; everything goes through ``yaml.safe_load``.
+  command-line overrides for every config kind; everything goes through ``yaml.SafeLoader``, bounded in
+  size, nesting depth, alias expansion and integer digits (`MAX_YAML_BYTES` and the rest).
 
 Numbers written as ``1e-3`` are read as floats: PyYAML follows YAML 1.1 and would otherwise hand
 them over as strings.
@@ -73,6 +74,12 @@ def _type_name(kind: Any) -> str:
     if dataclasses.is_dataclass(kind):
         return f"a mapping ({kind.__name__})"
     return getattr(kind, "__name__", str(kind))
+
+
+def _short(value: Any) -> str:
+    """repr of `value`, cut to 60 characters for an error line."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _number_text(value: Any) -> Any:
@@ -172,10 +179,14 @@ def _check_type(path: str, value: Any, kind: Any) -> Any:
     if kind is float:
         value = _number_text(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{path}: expected float, got {value!r}")
-        if math.isnan(value):
+            raise ConfigError(f"{path}: expected float, got {_short(value)}")
+        try:
+            number = float(value)
+        except OverflowError:
+            raise ConfigError(f"{path}: the number {_short(value)} does not fit a float") from None
+        if math.isnan(number):
             raise ConfigError(f"{path}: expected a number, got NaN")
-        return float(value)
+        return number
     if kind is str:
         if not isinstance(value, str):
             raise ConfigError(f"{path}: expected str, got {value!r}")
@@ -271,26 +282,126 @@ def _yaml_error(error: Exception) -> str:
     return f"not valid YAML{where}: {problem}"
 
 
-def load_yaml_text(text: str, source: str) -> Any:
-    """The data in YAML `text` (``yaml.safe_load``); bad YAML raises a one-line ConfigError naming `source`."""
+# Bounds on what a config may be, so that a hostile file is refused before it costs much: its
+# size, how deep it nests, how many nodes it has once every alias is expanded (the "billion
+# laughs" bomb is a few hundred bytes of nested anchors that expand to billions of nodes), and
+# how many digits an integer may have.
+MAX_YAML_BYTES = 1024 * 1024
+MAX_YAML_DEPTH = 64
+MAX_YAML_NODES = 200_000
+MAX_YAML_INT_DIGITS = 300
+
+
+class _Limit(Exception):
+    """A YAML document past one of the bounds above (turned into a ConfigError)."""
+
+
+def _bounded_loader() -> Any:
+    """A `yaml.SafeLoader` subclass that refuses documents past the bounds above while composing them."""
     import yaml
 
+    class BoundedLoader(yaml.SafeLoader):
+        """SafeLoader composing at most MAX_YAML_DEPTH levels; the expanded node count is checked after."""
+
+        depth = 0
+
+        def compose_node(self, parent: Any, index: Any) -> Any:
+            """Compose one node, refusing nesting deeper than MAX_YAML_DEPTH."""
+            self.depth += 1
+            try:
+                if self.depth > MAX_YAML_DEPTH:
+                    raise _Limit(f"nested more than {MAX_YAML_DEPTH} levels deep")
+                return super().compose_node(parent, index)
+            finally:
+                self.depth -= 1
+
+    return BoundedLoader
+
+
+def _check_nodes(root: Any) -> None:
+    """Refuse a composed document whose expanded size (aliases counted each time) is past the bounds."""
+    import yaml
+
+    sizes: dict[int, int] = {}
+    visiting: set[int] = set()
+
+    def size(node: Any, depth: int) -> int:
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if depth > MAX_YAML_DEPTH:
+            raise _Limit(f"nested more than {MAX_YAML_DEPTH} levels deep (aliases expanded)")
+        if key in visiting:
+            raise _Limit("an alias refers to a node that contains it (a recursive document)")
+        visiting.add(key)
+        total = 1
+        if isinstance(node, yaml.SequenceNode):
+            children: list[Any] = list(node.value)
+        elif isinstance(node, yaml.MappingNode):
+            children = [item for pair in node.value for item in pair]
+        else:
+            children = []
+            text = node.value
+            if node.tag == "tag:yaml.org,2002:int" and len(text) > MAX_YAML_INT_DIGITS:
+                raise _Limit(f"an integer of {len(text)} digits (at most {MAX_YAML_INT_DIGITS} are read)")
+            try:
+                text.encode("utf-8")
+            except UnicodeEncodeError:
+                raise _Limit("a string holds a lone surrogate (not valid Unicode)") from None
+        for child in children:
+            total += size(child, depth + 1)
+            if total > MAX_YAML_NODES:
+                raise _Limit(f"more than {MAX_YAML_NODES} values once its aliases are expanded")
+        visiting.discard(key)
+        sizes[key] = total
+        return total
+
+    size(root, 1)
+
+
+def load_yaml_text(text: str, source: str) -> Any:
+    """The data in YAML `text` (safe tags only, bounded in size, depth and expansion); bad YAML raises a one-line ConfigError naming `source`."""
+    import yaml
+
+    if len(text) > MAX_YAML_BYTES:
+        raise ConfigError(f"{source}: {len(text)} characters of YAML, more than the limit of {MAX_YAML_BYTES}")
+    loader = _bounded_loader()(text)
     try:
-        return yaml.safe_load(text)
+        root = loader.get_single_node()
+        if root is None:
+            return None
+        _check_nodes(root)
+        return loader.construct_document(root)
+    except _Limit as error:
+        raise ConfigError(f"{source}: not read: {error}") from None
     except yaml.YAMLError as error:
         raise ConfigError(f"{source}: {_yaml_error(error)}") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: not read: nested too deeply") from None
+    except (ValueError, OverflowError, TypeError) as error:
+        # A scalar that the safe constructors cannot convert (a timestamp out of range, ...).
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ConfigError(f"{source}: not valid YAML: {message}") from None
+    finally:
+        loader.dispose()
 
 
 def load_yaml(path: str | Path) -> Any:
-    """The data in the YAML file at `path` (``yaml.safe_load``); a missing or bad file raises ConfigError."""
+    """The data in the YAML file at `path` (as `load_yaml_text`); a missing, oversized or bad file raises ConfigError."""
     path = Path(path)
+    try:
+        size = path.stat().st_size if path.is_file() else None
+    except (OSError, ValueError):
+        size = None
+    if size is not None and size > MAX_YAML_BYTES:
+        raise ConfigError(f"{path}: the config file is {size} bytes, more than the limit of {MAX_YAML_BYTES}")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
     except IsADirectoryError:
         raise ConfigError(f"{path}: is a directory, not a config file") from None
-    except (OSError, UnicodeDecodeError) as error:
+    except (OSError, UnicodeDecodeError, ValueError) as error:
         raise ConfigError(f"{path}: cannot read the config file ({error})") from None
     return load_yaml_text(text, str(path))
 

@@ -3,30 +3,110 @@
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 from typing import Any, Callable
+
+# The largest count (episodes, iterations, generations, workers) a command accepts: past it a
+# command would run for years, so the number is a typo.
+MAX_COUNT = 10**9
+MAX_SEED = 2**31 - 1
+# Longest file name most filesystems allow (bytes of one path component).
+_NAME_MAX = 255
+
+
+def _shown(text: str) -> str:
+    """repr of a command-line value, cut to 40 characters for the one error line."""
+    return repr(text) if len(text) <= 40 else repr(text[:37]) + "..."
 
 
 def _integer(text: str, what: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    stripped = text.strip()
+    # int() reads "1_000" and Unicode digits; a count on the command line is plain ASCII digits.
+    body = stripped[1:] if stripped[:1] in "+-" else stripped
+    if not body or not body.isascii() or not body.isdigit() or len(body) > 19:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {_shown(text)}")
+    return int(stripped)
+
+
+def bounded_int(low: int, high: int, what: str) -> Callable[[str], int]:
+    """An argparse type: an integer in [low, high], `what` naming it in the error."""
+
+    def parse(text: str) -> int:
+        value = _integer(text, what)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected {what} in [{low}, {high}], got {value}")
+        return value
+
+    parse.__name__ = what.replace(" ", "_")
+    return parse
 
 
 def positive_int(text: str) -> int:
-    """An integer >= 1."""
+    """An integer in [1, MAX_COUNT]."""
     value = _integer(text, "a positive integer")
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    if value > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"expected a positive integer <= {MAX_COUNT}, got {value}")
     return value
 
 
 def non_negative_int(text: str) -> int:
-    """An integer >= 0."""
+    """An integer in [0, MAX_COUNT]."""
     value = _integer(text, "a non-negative integer")
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+    if value > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer <= {MAX_COUNT}, got {value}")
     return value
+
+
+def seed_int(text: str) -> int:
+    """A random seed: an integer in [0, 2**31 - 1]."""
+    value = _integer(text, "a seed (an integer)")
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected a seed in [0, {MAX_SEED}], got {value}")
+    return value
+
+
+def output_file_problem(path: str) -> str | None:
+    """What makes `path` unusable as an output file (empty, a directory, under a file, a name too long, unwritable), or None."""
+    if not path or not path.strip():
+        return "the output path is empty"
+    if "\0" in path:
+        return "the output path contains a NUL character"
+    if path.endswith(os.sep) or Path(path).name in ("", ".", ".."):
+        return f"{_shown(path)} names a directory, not a file"
+    target = Path(path)
+    for part in target.parts:
+        if len(os.fsencode(part)) > _NAME_MAX:
+            return f"a name in {_shown(path)} is longer than {_NAME_MAX} bytes"
+    try:
+        if target.is_dir():
+            return f"{_shown(path)} is a directory, not a file"
+        parent = target.parent
+        while not parent.exists():
+            if parent.is_symlink():
+                return f"{_shown(str(parent))} is a broken link"
+            parent = parent.parent
+        if not parent.is_dir():
+            return f"{_shown(str(parent))} is a file, so {_shown(path)} cannot be made under it"
+        if not os.access(parent, os.W_OK | os.X_OK):
+            return f"cannot write in directory {_shown(str(parent))} (permission denied)"
+        if target.exists() and not target.is_file():
+            return f"{_shown(path)} exists and is not a regular file"
+    except (OSError, ValueError) as error:
+        return f"{_shown(path)} is not a usable path ({getattr(error, 'strerror', None) or error})"
+    return None
+
+
+def output_file(text: str) -> str:
+    """An argparse type: a path where an output file can be written (checked before any work starts)."""
+    problem = output_file_problem(text)
+    if problem is not None:
+        raise argparse.ArgumentTypeError(problem)
+    return text
 
 
 def add_executor_arguments(parser: Any) -> None:

@@ -8,18 +8,19 @@ a `games.GameError`, which `marl.cli.main` prints as one line with exit code 2.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any, Callable
 
 from games.io import read_json
 from games.nash_methods import METHODS as NASH_METHODS
-from marl.cli.args import positive_int
-from marl.cli.args import add_command, add_command_group
+from marl.cli.args import add_command, add_command_group, bounded_int, output_file, positive_int, seed_int
 from marl.cli.output import emit, table
 
 CFR_METHODS = ("cfr", "cfr+", "mccfr")
+# Iterations of a learning dynamic or of CFR past which a run would not finish in a day.
+MAX_ITERATIONS = 10**8
+_iterations = bounded_int(1, MAX_ITERATIONS, "a number of iterations")
 
 
 # --- argument types ----------------------------------------------------------------------------------
@@ -46,6 +47,23 @@ def _positive_float(text: str) -> float:
     value = _non_negative_float(text)
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
+    if not math.isfinite(value) or abs(value) > 1e12:
+        raise argparse.ArgumentTypeError(f"expected a finite number of magnitude <= 1e12, got {text[:40]!r}")
+    return value
+
+
+def _prior_sd(text: str) -> float:
+    value = _positive_float(text)
+    if not 1e-3 <= value <= 1e9:
+        raise argparse.ArgumentTypeError(f"expected a prior sd in [0.001, 1e9] (Elo points), got {text[:40]!r}")
     return value
 
 
@@ -132,7 +150,7 @@ def register(sub: Any) -> None:
     p = _eval_command(eval_sub, "nash", _nash)
     p.add_argument("--method", choices=NASH_METHODS, default="auto", help="solver (default auto)")
     p.add_argument("--all", action="store_true", help="list every equilibrium the method can find")
-    p.add_argument("--iterations", type=positive_int, default=None, help="iterations of the learning dynamics")
+    p.add_argument("--iterations", type=_iterations, default=None, help="iterations of the learning dynamics")
 
     p = _eval_command(eval_sub, "exploitability", _exploitability)
     p.add_argument("--policy", required=True, metavar="uniform|FILE", help="'uniform' or a policy file")
@@ -150,15 +168,15 @@ def register(sub: Any) -> None:
 
     p = _eval_command(eval_sub, "elo", _elo, file_flag=None)
     p.add_argument("--results", required=True, metavar="FILE", help="the results file (JSON)")
-    p.add_argument("--prior-sd", type=_positive_float, default=1000.0, help="sd of the Gaussian prior (default 1000)")
-    p.add_argument("--offset", type=float, default=0.0, help="mean rating to report (default 0; 1500 for chess)")
+    p.add_argument("--prior-sd", type=_prior_sd, default=1000.0, help="sd of the Gaussian prior (default 1000)")
+    p.add_argument("--offset", type=_finite_float, default=0.0, help="mean rating to report (default 0; 1500 for chess)")
 
     p = _eval_command(eval_sub, "solve", _solve, file_flag=None)
     p.add_argument("--game", required=True, metavar="ID", help="an OpenSpiel game id (openspiel/...)")
     p.add_argument("--method", choices=CFR_METHODS, default="cfr+", help="solver (default cfr+)")
-    p.add_argument("--iterations", type=positive_int, default=100, help="iterations (default 100)")
-    p.add_argument("--out", required=True, metavar="FILE", help="where to write the average policy")
-    p.add_argument("--seed", type=int, default=0, help="random seed (MCCFR; default 0)")
+    p.add_argument("--iterations", type=_iterations, default=100, help="iterations (default 100)")
+    p.add_argument("--out", required=True, type=output_file, metavar="FILE", help="where to write the average policy")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (MCCFR; default 0)")
 
     p = _eval_command(
         eval_sub, "markov", _markov, file_flag="--file", file_help="a Markov game JSON file (see games.markov_model)"
@@ -208,22 +226,26 @@ def _normal_form_game(args: argparse.Namespace, purpose: str) -> Any:
 
 def _single_matrix_file(path: str) -> bool:
     """True when a payoff file holds one matrix (a .json 2-D "payoffs" or a .csv with one number per cell)."""
+    from games.errors import GameError, PayoffError
+    from games.io import read_text
+
     suffix = Path(path).suffix.lower()
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        return False
     if suffix == ".json":
         try:
-            payoffs = json.loads(text).get("payoffs")
-        except (json.JSONDecodeError, AttributeError):
+            document = read_json(path, PayoffError)
+        except GameError:
             return False
+        payoffs = document.get("payoffs") if isinstance(document, dict) else None
         depth = 0
         while isinstance(payoffs, list) and payoffs:
             depth += 1
             payoffs = payoffs[0]
         return depth == 2
     if suffix == ".csv":
+        try:
+            text = read_text(path, PayoffError)
+        except GameError:
+            return False
         for line in text.splitlines():
             cells = line.split(",")
             if not line.strip() or cells[0].lstrip().startswith("#"):
@@ -479,9 +501,18 @@ def _solve(args: argparse.Namespace) -> int:
     from games.extensive import solve_to_file
 
     summary = solve_to_file(games.model(args.game), args.method, args.iterations, args.out, args.seed)
-    lines = [f"{k}: {v}" for k, v in summary.items()]
+    lines = [f"{k}: {_format_value(v)}" for k, v in summary.items()]
     emit(summary, "\n".join(lines), args.json)
     return 0
+
+
+def _format_value(value: Any) -> str:
+    """A summary value for the text output: floats to 6 significant digits, lists of them likewise."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_format_value(v) for v in value) + "]"
+    return str(value)
 
 
 def _markov(args: argparse.Namespace) -> int:

@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from marl.cli.args import add_command, add_command_group, positive_int
+from marl.cli.args import add_command, add_command_group, bounded_int, seed_int
+
+# Random episodes `marl games play` plays at most: past it a run takes days.
+MAX_EPISODES = 10**7
 from marl.cli.output import emit, table
 
 
@@ -53,8 +56,10 @@ def register(sub: Any) -> None:
         _play,
     )
     p.add_argument("game", metavar="ID")
-    p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--episodes", type=bounded_int(1, MAX_EPISODES, "a number of episodes"), default=10, help="number of episodes (default 10)"
+    )
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default 0)")
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="a game option (repeatable)")
 
 

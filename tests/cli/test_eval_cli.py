@@ -265,3 +265,82 @@ def test_help_is_light() -> None:
     )
     completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert completed.stdout.strip() == ""
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--prior-sd", "1e-300"], "expected a prior sd in [0.001, 1e9]"),
+        (["--offset", "nan"], "expected a finite number"),
+        (["--offset", "1e400"], "expected a finite number"),
+    ],
+)
+def test_elo_extremes_are_refused(cli: CLI, tmp_path: Path, extra: list[str], needle: str) -> None:
+    results = write(tmp_path, "results.json", {"wins": [[0, 3], [1, 0]]})
+    code, _, err = cli("eval", "elo", "--results", results, *extra)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_elo_offset_moves_the_mean(cli: CLI, tmp_path: Path) -> None:
+    results = write(tmp_path, "results.json", {"wins": [[0, 3], [1, 0]]})
+    document = cli.json("eval", "elo", "--results", results, "--offset", "1500")
+    assert sum(document["ratings"]) / 2 == pytest.approx(1500.0, abs=1e-9)
+
+
+def test_solve_mccfr_on_leduc_and_short_kuhn(cli: CLI, tmp_path: Path) -> None:
+    """MCCFR writes a usable policy file on Leduc and on Kuhn below 10 iterations."""
+    out = tmp_path / "leduc.json"
+    code, text, err = cli("eval", "solve", "--game", "openspiel/leduc_poker", "--method", "mccfr", "--iterations", "2", "--out", str(out))
+    assert code == 0, err
+    assert len(json.loads(out.read_text())["policy"]) == 936
+    assert "seconds: " in text and "e-" not in text.split("seconds: ")[1].split("\n")[0][8:]
+    kuhn = tmp_path / "kuhn.json"
+    document = cli.json("eval", "solve", "--game", "openspiel/kuhn_poker", "--method", "mccfr", "--iterations", "3", "--out", str(kuhn))
+    checked = cli.json("eval", "exploitability", "--game", "openspiel/kuhn_poker", "--policy", str(kuhn))
+    assert checked["nash_conv"] == pytest.approx(document["nash_conv"], abs=1e-12)
+
+
+def test_hand_written_policy_with_default_parameters(cli: CLI, tmp_path: Path) -> None:
+    """"game_params": {} names kuhn_poker(players=2): the uniform table's NashConv is 11/12."""
+    kuhn = tmp_path / "kuhn.json"
+    cli.json("eval", "solve", "--game", "openspiel/kuhn_poker", "--method", "cfr", "--iterations", "1", "--out", str(kuhn))
+    document = json.loads(kuhn.read_text())
+    document["game_params"] = {}
+    document["policy"] = {k: [0.5, 0.5] for k in document["policy"]}
+    kuhn.write_text(json.dumps(document))
+    result = cli.json("eval", "exploitability", "--game", "openspiel/kuhn_poker", "--policy", str(kuhn))
+    assert result["nash_conv"] == pytest.approx(11 / 12, abs=1e-12)
+    code, _, err = cli("eval", "exploitability", "--game", "openspiel/kuhn_poker?players=3", "--policy", str(kuhn))
+    assert code == 2 and "is for game kuhn_poker(players=2), not kuhn_poker(players=3)" in err
+
+
+@pytest.mark.parametrize(
+    ("out", "needle"),
+    [
+        (".", "names a directory, not a file"),
+        ("", "the output path is empty"),
+        ("DIR", "is a directory, not a file"),
+        ("FILE/x.json", "is a file, so"),
+        ("n" * 300 + ".json", "longer than 255 bytes"),
+    ],
+)
+def test_solve_out_is_checked_before_solving(cli: CLI, tmp_path: Path, out: str, needle: str) -> None:
+    (tmp_path / "FILE").write_text("x")
+    (tmp_path / "DIR").mkdir()
+    target = out if out in (".", "") else str(tmp_path / out)
+    code, _, err = cli("eval", "solve", "--game", "openspiel/kuhn_poker", "--iterations", "100000000", "--out", target)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--seed", "-1"], "expected a seed in [0, 2147483647], got -1"),
+        (["--seed", "2147483648"], "expected a seed in [0, 2147483647]"),
+        (["--iterations", "1e20"], "expected a number of iterations, got '1e20'"),
+        (["--iterations", "100000000000"], "expected a number of iterations in [1, 100000000]"),
+    ],
+)
+def test_solve_numbers_are_range_checked(cli: CLI, tmp_path: Path, extra: list[str], needle: str) -> None:
+    code, _, err = cli("eval", "solve", "--game", "openspiel/kuhn_poker", "--out", str(tmp_path / "p.json"), *extra)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err

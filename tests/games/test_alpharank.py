@@ -186,3 +186,16 @@ def test_normal_form_game_three_players_and_labels() -> None:
     assert len(result.pi) == 12 and result.labels[0] == ("x", "a", "u") and result.labels[-1] == ("y", "c", "v")
     np.testing.assert_allclose(result.pi, _openspiel_pi([game.payoffs[p] for p in range(3)], 2.0, 10), atol=1e-8)
     assert sum(c.mass for c in result.classes) <= 1.0 + 1e-12
+
+
+def test_a_meta_game_too_large_for_the_dense_chain_is_refused_at_once():
+    """A 300 x 300 bimatrix (90,000 profiles) is refused before its 60 GiB chain is allocated."""
+    import time
+
+    rng = np.random.default_rng(0)
+    start = time.perf_counter()
+    with pytest.raises(SolverError, match=r"alpha-rank over 90000 profiles \(payoff shape \[300, 300\]\).*at most 2500"):
+        alpharank([rng.random((300, 300)), rng.random((300, 300))])
+    assert time.perf_counter() - start < 1.0
+    result = alpharank([rng.random((20, 20)), rng.random((20, 20))], alpha=1.0)
+    assert result.pi.shape == (400,) and result.pi.sum() == pytest.approx(1.0, abs=1e-12)

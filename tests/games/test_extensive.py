@@ -218,7 +218,7 @@ def test_corrupt_policy_files(kuhn, tmp_path, mutate, message):
 
 
 def test_missing_file_and_invalid_table_are_never_written(kuhn, tmp_path):
-    with pytest.raises(PolicyError, match="does not exist"):
+    with pytest.raises(PolicyError, match="no such file"):
         extensive.exploitability_from_file(kuhn, tmp_path / "absent.json")
     bad = extensive.uniform_table(kuhn)
     bad["0"] = np.array([1.0, 1.0])
@@ -261,3 +261,48 @@ def test_solvers_and_files(kuhn, tmp_path):
     assert summary["exploitability"] < 1e-3
     assert summary["nash_conv"] == pytest.approx(2 * summary["exploitability"], abs=1e-15)
     assert extensive.exploitability_from_file(kuhn, out).exploitability == pytest.approx(summary["exploitability"], abs=1e-12)
+
+
+def test_policy_file_with_default_parameters_left_out(kuhn, tmp_path):
+    """A file naming kuhn_poker with {} is the same game as kuhn_poker(players=2); other parameters are not."""
+    path = tmp_path / "kuhn.json"
+    extensive.save_tabular_policy(path, kuhn, extensive.uniform_table(kuhn))
+    document = json.loads(path.read_text())
+    path.write_text(json.dumps({**document, "game_params": {}}), encoding="utf-8")
+    table = extensive.load_tabular_policy(path, kuhn)
+    assert len(table) == 12
+    assert extensive.exploitability_from_file(kuhn, path).nash_conv == pytest.approx(11 / 12, abs=1e-12)
+    path.write_text(json.dumps({**document, "game_params": {"players": 3}}), encoding="utf-8")
+    with pytest.raises(PolicyError, match=r"is for game kuhn_poker\(players=3\), not kuhn_poker\(players=2\)"):
+        extensive.load_tabular_policy(path, kuhn)
+    path.write_text(json.dumps({**document, "game_params": {"players": "abc"}}), encoding="utf-8")
+    with pytest.raises(PolicyError, match="cannot be loaded"):
+        extensive.load_tabular_policy(path, kuhn)
+    path.write_text(json.dumps({**document, "game": "leduc_poker", "game_params": {}}), encoding="utf-8")
+    with pytest.raises(PolicyError, match=r"is for game leduc_poker\(\), not kuhn_poker"):
+        extensive.load_tabular_policy(path, kuhn)
+
+
+@pytest.mark.parametrize("iterations", [1, 2, 9, 10])
+def test_mccfr_on_kuhn_at_few_iterations(kuhn, iterations):
+    """MCCFR's average policy is read state by state, so it works before every state has been sampled."""
+    table = extensive.solve(kuhn, "mccfr", iterations, seed=3)
+    assert len(table) == 12
+    for probs in table.values():
+        assert probs.sum() == pytest.approx(1.0, abs=1e-12)
+    again = extensive.solve(kuhn, "mccfr", iterations, seed=3)
+    assert all(np.array_equal(table[k], again[k]) for k in table)
+    assert extensive.exploitability(kuhn, table).nash_conv >= 0.0
+
+
+def test_mccfr_on_leduc(leduc, tmp_path):
+    """`marl eval solve --game openspiel/leduc_poker --method mccfr` works: 936 states, a valid file."""
+    out = tmp_path / "leduc.json"
+    summary = extensive.solve_to_file(leduc, "mccfr", 3, out, seed=0)
+    table = extensive.load_tabular_policy(out, leduc)
+    assert len(table) == 936
+    assert extensive.exploitability_from_file(leduc, out).nash_conv == pytest.approx(summary["nash_conv"], abs=1e-12)
+    uniform = extensive.uniform_table(leduc)
+    moved = [k for k in table if not np.allclose(table[k], uniform[k])]
+    assert 0 < len(moved) < 936  # sampled states carry the average, the rest are uniform
+    assert all(np.array_equal(table[k], v) for k, v in extensive.solve(leduc, "mccfr", 3, seed=0).items())

@@ -333,3 +333,58 @@ def test_ansi_render() -> None:
     env.reset()
     env.step({"player_0": 1, "player_1": 0})
     assert env.render() == "round 1/3: player_0: paper (+1), player_1: rock (-1)"
+
+
+# --- hostile payoff files ----------------------------------------------------------------------
+
+
+def _npy_with_header(shape: tuple[int, ...], descr: str = "<f8", data: bytes = b"") -> bytes:
+    import struct
+
+    header = ("{'descr': '%s', 'fortran_order': False, 'shape': %r, }" % (descr, shape)).ljust(118) + "\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header.encode("latin1") + data
+
+
+def test_npy_header_claiming_a_huge_shape_is_refused_before_loading(tmp_path):
+    path = tmp_path / "huge.npy"
+    path.write_bytes(_npy_with_header((2, 100000, 100000), data=b"\x00" * 64))
+    with pytest.raises(PayoffError, match=r"claims shape \(2, 100000, 100000\) \(20000000000 entries\); at most 50000000"):
+        load_payoffs(path)
+    small = tmp_path / "short.npy"
+    small.write_bytes(_npy_with_header((2, 3, 3), data=b"\x00" * 16))
+    with pytest.raises(PayoffError, match=r"144 bytes of data\) but the file holds 16 bytes"):
+        load_payoffs(small)
+
+
+def test_zero_dimensional_and_object_npy_are_refused(tmp_path):
+    path = tmp_path / "scalar.npy"
+    np.save(path, np.array(3.0))
+    with pytest.raises(PayoffError, match=r"a single number \(a 0-d array\)"):
+        load_payoffs(path)
+    objects = tmp_path / "objects.npy"
+    objects.write_bytes(_npy_with_header((2, 2, 2), descr="|O", data=b"\x80\x04N."))
+    with pytest.raises(PayoffError, match="pickled objects, which are not loaded"):
+        load_payoffs(objects)
+    with pytest.raises(PayoffError, match="a single number"):
+        NormalFormGame(np.array(1.0))
+
+
+def test_csv_cell_over_the_field_limit_and_json_bounds(tmp_path):
+    path = tmp_path / "wide.csv"
+    path.write_text('"' + "1" * 140_000 + '"\n', encoding="utf-8")
+    with pytest.raises(PayoffError, match=r"not a valid CSV file \(line 1: field larger than field limit"):
+        load_payoffs(path)
+    cell = tmp_path / "text.csv"
+    cell.write_text("x" * 500 + ",1\n1,1\n", encoding="utf-8")
+    with pytest.raises(PayoffError, match=r"'xxxx.*'\.\.\. must be one number|is not a number") as info:
+        load_payoffs(cell)
+    assert len(str(info.value)) < 200
+    deep = tmp_path / "deep.json"
+    deep.write_text('{"payoffs": ' + "[" * 100_000 + "}", encoding="utf-8")
+    with pytest.raises(PayoffError, match="nested more than 64 levels deep"):
+        load_payoffs(deep)
+    odd = tmp_path / "line\nbreak.json"
+    odd.write_text('{"payoffs": [[1, 2], [3]]}', encoding="utf-8")
+    with pytest.raises(PayoffError) as info:
+        load_payoffs(odd)
+    assert "\n" not in str(info.value) and str(info.value).startswith("'")

@@ -392,8 +392,35 @@ def test_other_bad_parameter_values():
         load_game("leduc_poker", {"suit_isomorphism": "maybe"})
     with pytest.raises(GameOptionError, match="must be float"):
         load_game("go", {"komi": "lots"})
-    with pytest.raises(GameOptionError, match="rejected"):
+    with pytest.raises(GameOptionError, match="'points_order' of OpenSpiel game 'goofspiel' must be one of random, descending"):
         load_game("goofspiel", {"points_order": "sideways"})
+
+
+@pytest.mark.parametrize(
+    "name, params, message",
+    [
+        ("connect_four", {"rows": 0}, "'rows' of OpenSpiel game 'connect_four' is a count and must be >= 1, got 0"),
+        ("connect_four", {"columns": "1000"}, "'columns' of OpenSpiel game 'connect_four' must be <= 100, got 1000"),
+        ("goofspiel", {"num_cards": 0}, "'num_cards' of OpenSpiel game 'goofspiel' is a count"),
+        ("goofspiel", {"num_cards": 4, "num_turns": 5}, r"'num_turns' .* must be -1 \(all cards\) or in \[1, num_cards=4\], got 5"),
+        ("liars_dice", {"numdice": 0}, "'numdice' of OpenSpiel game 'liars_dice' is a count"),
+        ("liars_dice", {"bidding_rule": "zz"}, "must be one of reset-face, reset-quantity"),
+        ("leduc_poker", {"starting_player": 2}, r"'starting_player' .* must be in \[0, 1\], got 2"),
+        ("kuhn_poker", {"players": "abc"}, "must be int, got 'abc'"),
+    ],
+)
+def test_counts_and_choices_are_checked_before_openspiel(capfd, name, params, message):
+    """Values OpenSpiel would assert on, crash on or print about are refused first, silently."""
+    with pytest.raises(GameOptionError, match=message):
+        load_game(name, params)
+    assert capfd.readouterr().err == ""
+
+
+def test_the_bounds_keep_playable_games():
+    """Small and default-sized boards stay loadable: the bounds refuse only what cannot be played."""
+    assert load_game("connect_four", {"rows": 1, "columns": 1}).num_distinct_actions() == 1
+    assert load_game("goofspiel", {"num_cards": 4, "num_turns": -1}).num_players() == 2
+    assert str(load_game("goofspiel", {"num_cards": 4, "num_turns": 2})) == "goofspiel(num_cards=4,num_turns=2)"
 
 
 def test_wrong_env_kind_and_render_mode_are_refused():

@@ -146,3 +146,30 @@ def test_incremental_glicko_tracks_the_true_difference() -> None:
     # The RD of each rating is the uncertainty about it: the difference has sd ~ sqrt(2) RD.
     assert abs(difference - 200.0) < 3 * math.sqrt(2) * elo.deviation("x") + 10
     assert elo.deviation("x") < 15
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"prior_sd": 1e-300}, r"prior_sd must be a number in \[0.001, 1e\+09\]"),
+        ({"prior_sd": float("nan")}, "prior_sd must be a number"),
+        ({"offset": float("nan")}, "offset must be a finite number"),
+        ({"offset": True}, "offset must be a finite number"),
+    ],
+)
+def test_extreme_prior_and_offset_are_refused(kwargs, message):
+    with pytest.raises(SolverError, match=message):
+        fit_elo([[0, 3], [1, 0]], **kwargs)
+
+
+@pytest.mark.parametrize(
+    "wins, message",
+    [
+        ([["0", "3"], ["1", "0"]], "holds non-numbers"),
+        ([[False, True], [True, False]], "holds non-numbers"),
+        ([[0, 1e13], [1, 0]], r"wins\[0\]\[1\] is 1e\+13; counts above 1e\+12"),
+    ],
+)
+def test_counts_must_be_numbers_of_sane_size(wins, message):
+    with pytest.raises(PayoffError, match=message):
+        fit_elo(wins)
