@@ -24,7 +24,7 @@ import io
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import torch
@@ -32,7 +32,7 @@ import torch
 from games.io import atomic_write_bytes
 from marl.errors import CheckpointError
 
-__all__ = ["load_checkpoint", "read_meta", "save_checkpoint"]
+__all__ = ["StateFields", "load_checkpoint", "read_meta", "save_checkpoint"]
 
 FORMAT = "marl-checkpoint"
 VERSION = 1
@@ -47,7 +47,7 @@ def _encode(value: Any, path: str) -> Any:
     if isinstance(value, np.ndarray):
         if value.dtype == object or value.dtype.kind in "USV":
             raise CheckpointError(f"cannot store the numpy array at {path}: dtype {value.dtype} is not numeric")
-        return {_NUMPY_TAG: torch.from_numpy(np.ascontiguousarray(value).copy())}
+        return {_NUMPY_TAG: torch.from_numpy(np.array(value, order="C", copy=True))}  # 0-d arrays stay 0-d
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, dict):
@@ -160,3 +160,54 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[
     if not isinstance(tree, dict) or not isinstance(meta, dict):
         raise CheckpointError(f"checkpoint {path} does not hold a state dict and a metadata object")
     return _decode(tree), meta
+
+
+class StateFields:
+    """Typed access to one dict of a loaded state tree (`load_checkpoint`); every error names the field."""
+
+    def __init__(self, tree: Any, where: str) -> None:
+        """Read `tree`, a dict found at `where` (a dotted path used in error messages)."""
+        if not isinstance(tree, Mapping):
+            raise CheckpointError(f"{where}: expected a dict, got {type(tree).__name__}")
+        self.tree, self.where = tree, where
+
+    def get(self, key: Any, kind: Any) -> Any:
+        """The entry `key`, checked to be a `kind` (object: anything)."""
+        if key not in self.tree:
+            raise CheckpointError(f"{self.where}.{key}: missing")
+        value = self.tree[key]
+        if kind is int and isinstance(value, bool) or not isinstance(value, kind):
+            raise CheckpointError(f"{self.where}.{key}: expected {getattr(kind, '__name__', kind)}, got {type(value).__name__}")
+        return value
+
+    def count(self, key: str) -> int:
+        """A non-negative int entry."""
+        value = self.get(key, int)
+        if value < 0:
+            raise CheckpointError(f"{self.where}.{key}: {value} is negative")
+        return value
+
+    def array(self, key: Any) -> np.ndarray:
+        """A numeric array entry."""
+        value = self.get(key, np.ndarray)
+        if value.dtype.kind not in "biuf":
+            raise CheckpointError(f"{self.where}.{key}: dtype {value.dtype} is not numeric")
+        return value
+
+    def mask(self, key: Any) -> np.ndarray | None:
+        """An int8 action mask entry, or None."""
+        value = self.get(key, object)
+        if value is None:
+            return None
+        value = self.array(key)
+        if value.dtype != np.int8 or value.ndim != 1:
+            raise CheckpointError(f"{self.where}.{key}: an action mask is a 1-d int8 array")
+        return value
+
+    def agents(self, key: str, agents: set[str]) -> Mapping[str, Any]:
+        """A dict entry keyed by agent ids of this game."""
+        value = self.get(key, Mapping)
+        unknown = [a for a in value if a not in agents]
+        if unknown:
+            raise CheckpointError(f"{self.where}.{key}: unknown agents {unknown}")
+        return value

@@ -37,6 +37,16 @@ calls, also when the policy object changes (a learner's new weights) mid-episode
 
 Seeding. Episode j of copy k resets with a seed drawn from ``SeedSequence([seed, k, j])`` and
 all actions come from one generator seeded from `seed`, so the same seed gives the same data.
+
+Saving and restoring. `state_dict` holds everything a collector carries between calls: the
+action generator's state, counters, finished-episode statistics and, per copy, its pending
+transitions (with the rewards they have received so far), current observations, recurrent
+memory, and the env calls made since the copy's last reset. `load_state_dict` restores them and
+rebuilds each in-flight episode by replaying those calls on its copy from the same reset seed
+(the games' contract, `games.check`: the same seed and actions replay the same episode), so a
+restored collector continues exactly where the saved one stood. A replay that ends on other
+observations or returns than were saved raises `ReplayMismatch`: that env's state cannot be
+rebuilt, and its episodes must be restarted instead.
 """
 
 from __future__ import annotations
@@ -48,15 +58,20 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import AECEnv, ParallelEnv
 
+from marl.checkpoint import StateFields
 from marl.core import AgentID, Policy, RecurrentPolicy, Transitions
-from marl.errors import ConfigError, MarlError
+from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.independent import AgentIdPolicy, append_agent_ids
 from marl.play import EpisodeStats, policy_table, split_observation
 
-__all__ = ["CollectorEpisodeStats", "VectorCollector"]
+__all__ = ["CollectorEpisodeStats", "ReplayMismatch", "VectorCollector"]
 
 # An env whose episodes keep ending before anyone moves would loop forever; this many in a row is an error.
 _MAX_EMPTY_EPISODES = 1000
+
+
+class ReplayMismatch(CheckpointError):
+    """An in-flight episode replayed from its reset seed did not end where the saved collector stood."""
 
 
 @dataclass
@@ -144,6 +159,8 @@ class VectorCollector:
         # Parallel: each live agent's current (obs, mask). AEC: the agent to move and its (obs, mask).
         self._current: list[dict[AgentID, tuple[Any, np.ndarray | None]]] = [{} for _ in range(K)]
         self._selected: list[tuple[AgentID, Any, np.ndarray | None] | None] = [None] * K
+        # The env calls since each copy's last reset (joint actions; AEC: actions, None for dead steps).
+        self._log: list[list[Any]] = [[] for _ in range(K)]
         self._stores = {agent: _Store() for agent in self.possible_agents}
         self._stats_returns: dict[AgentID, list[float]] = {agent: [] for agent in self.possible_agents}
         self._stats_lengths: list[int] = []
@@ -207,6 +224,139 @@ class VectorCollector:
         """Close every copy."""
         for env in self.envs:
             env.close()
+
+    # --- saving and restoring ------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything this collector carries between calls, as arrays and plain values (see module docstring)."""
+        rng = self._rng.bit_generator.state
+        copies = []
+        for k in range(self.num_envs):
+            copy: dict[str, Any] = {"resets": self._resets[k], "episode_id": self._episode_id[k],
+                                    "needs_reset": self._needs_reset[k], "step": self._step[k]}
+            if not self._needs_reset[k]:
+                selected = self._selected[k]
+                copy.update(
+                    returns=dict(self._returns[k]),
+                    pending={a: {"obs": m.obs, "mask": m.mask, "action": m.action, "reward": m.reward, "step": m.step,
+                                 "episode_id": m.episode_id} for a, m in self._pending[k].items()},
+                    memory=dict(self._memory[k]),
+                    current={a: [obs, mask] for a, (obs, mask) in self._current[k].items()},
+                    selected=None if selected is None else list(selected),
+                    log=list(self._log[k]),
+                )
+            copies.append(copy)
+        return {
+            "format": "vector-collector", "parallel": self.parallel, "num_envs": self.num_envs, "seed": self.seed,
+            "agents": list(self.possible_agents),
+            "rng": {"bit_generator": rng["bit_generator"], "state": str(rng["state"]["state"]),
+                    "inc": str(rng["state"]["inc"]), "has_uint32": int(rng["has_uint32"]), "uinteger": int(rng["uinteger"])},
+            "num_env_steps": self.num_env_steps, "next_episode_id": self._next_episode_id,
+            "stats": {"returns": {a: list(v) for a, v in self._stats_returns.items()}, "lengths": list(self._stats_lengths),
+                      "episode_ids": list(self._stats_ids), "env_indices": list(self._stats_envs)},
+            "copies": copies,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Continue from `state_dict()` of a collector built alike: restore it and replay every in-flight episode.
+
+        A malformed state raises `marl.errors.CheckpointError` naming the field; a replay that
+        does not end where the saved collector stood raises `ReplayMismatch`.
+        """
+        top = StateFields(state, "collector")
+        if top.get("format", str) != "vector-collector":
+            raise CheckpointError("collector: not a VectorCollector state")
+        for key, mine in (("parallel", self.parallel), ("num_envs", self.num_envs), ("seed", self.seed),
+                          ("agents", self.possible_agents)):
+            if top.get(key, object) != mine:
+                raise CheckpointError(f"collector.{key}: the state has {top.get(key, object)!r}, this collector {mine!r}")
+        rng = StateFields(top.get("rng", Mapping), "collector.rng")
+        generator = {"bit_generator": rng.get("bit_generator", str), "has_uint32": rng.get("has_uint32", int),
+                     "uinteger": rng.get("uinteger", int), "state": {"state": rng.get("state", str), "inc": rng.get("inc", str)}}
+        try:
+            generator["state"] = {key: int(value) for key, value in generator["state"].items()}
+            self._rng.bit_generator.state = generator
+        except (TypeError, ValueError) as error:
+            raise CheckpointError(f"collector.rng: not a generator state ({error})") from None
+        self.num_env_steps = top.count("num_env_steps")
+        self._next_episode_id = top.count("next_episode_id")
+        stats = StateFields(top.get("stats", Mapping), "collector.stats")
+        returns = StateFields(stats.get("returns", Mapping), "collector.stats.returns")
+        self._stats_returns = {a: [float(x) for x in returns.get(a, list)] for a in self.possible_agents}
+        self._stats_lengths, self._stats_ids, self._stats_envs = (
+            [int(x) for x in stats.get(key, list)] for key in ("lengths", "episode_ids", "env_indices"))
+        copies = top.get("copies", list)
+        if len(copies) != self.num_envs:
+            raise CheckpointError(f"collector.copies: {len(copies)} copies, expected {self.num_envs}")
+        for k, item in enumerate(copies):
+            self._load_copy(k, StateFields(item, f"collector.copies[{k}]"))
+        for k in (k for k in range(self.num_envs) if not self._needs_reset[k]):
+            self._replay(k, self._log[k])
+
+    def _load_copy(self, k: int, copy: StateFields) -> None:
+        self._abandon(k)
+        self._resets[k], self._episode_id[k], self._step[k] = copy.count("resets"), copy.get("episode_id", int), copy.count("step")
+        self._needs_reset[k] = copy.get("needs_reset", bool)
+        if self._needs_reset[k]:
+            return
+        if not 0 <= self._episode_id[k] < self._next_episode_id or self._resets[k] < 1:
+            raise CheckpointError(f"{copy.where}: episode counters out of range")
+        agents = set(self.possible_agents)
+        self._returns[k] = {a: float(v) for a, v in copy.agents("returns", agents).items()}
+        self._pending[k] = {}
+        for agent, move in copy.agents("pending", agents).items():
+            move = StateFields(move, f"{copy.where}.pending.{agent}")
+            pending = self._pending[k][agent] = _Pending(move.array("obs"), move.mask("mask"), move.get("action", object),
+                                                         move.count("step"), move.get("episode_id", int))
+            pending.reward = float(move.get("reward", float))
+        self._memory[k] = dict(copy.agents("memory", agents))
+        self._current[k] = {}
+        for agent, pair in copy.agents("current", agents).items():
+            pair = StateFields(dict(enumerate(pair)) if isinstance(pair, list) and len(pair) == 2 else pair,
+                           f"{copy.where}.current.{agent}")
+            self._current[k][agent] = (pair.array(0), pair.mask(1))
+        selected = copy.get("selected", object)
+        if selected is not None:
+            if not isinstance(selected, list) or len(selected) != 3 or selected[0] not in agents:
+                raise CheckpointError(f"{copy.where}.selected: not [agent, obs, mask]")
+            fields = StateFields(dict(enumerate(selected)), f"{copy.where}.selected")
+            self._selected[k] = (selected[0], fields.array(1), fields.mask(2))
+        elif not self.parallel:
+            raise CheckpointError(f"{copy.where}.selected: an AEC episode in flight has an agent to move")
+        self._log[k] = list(copy.get("log", list))
+
+    def _replay(self, k: int, log: list[Any]) -> None:
+        """Rebuild copy k's episode: reset with its seed and make the logged env calls again; check where it ends."""
+        env = self.envs[k]
+        where = f"env copy {k} (episode {self._episode_id[k]}, {len(log)} env calls replayed from its reset seed)"
+        try:
+            if self.parallel:
+                observations, infos = env.reset(seed=self._reset_seed(k, self._resets[k] - 1))
+                returns: dict[AgentID, float] = {}
+                for joint in log:
+                    observations, rewards, _, _, infos = env.step(dict(joint))
+                    for agent, reward in rewards.items():
+                        returns[agent] = returns.get(agent, 0.0) + float(reward)
+                live = list(env.agents)
+                seen = {a: _split(observations[a], infos.get(a)) for a in live if a in observations}
+                same = bool(live) and returns == self._returns[k] and all(
+                    a in self._current[k] and _same(seen[a], self._current[k][a]) for a in seen)
+            else:
+                env.reset(seed=self._reset_seed(k, self._resets[k] - 1))
+                for action in log:
+                    env.step(action)
+                agent, obs, mask = self._selected[k]  # type: ignore[misc]
+                same = bool(env.agents) and env.agent_selection == agent
+                if same:
+                    observation, _, _, _, info = env.last()
+                    same = _same(_split(observation, info), (obs, mask))
+        except Exception as error:  # an env may raise anything on calls it did not expect
+            raise ReplayMismatch(f"{where}: the env raised {type(error).__name__}: {error}") from None
+        if not same:
+            raise ReplayMismatch(f"{where}: ended on other observations or returns than were saved")
+
+    def _reset_seed(self, k: int, j: int) -> int:
+        return int(np.random.SeedSequence([self.seed, k, j]).generate_state(1)[0])
 
     # --- policies and groups -------------------------------------------------------------------
 
@@ -293,7 +443,7 @@ class VectorCollector:
             if self._quota <= 0:
                 return False
             self._quota -= 1
-        seed = int(np.random.SeedSequence([self.seed, k, self._resets[k]]).generate_state(1)[0])
+        seed = self._reset_seed(k, self._resets[k])
         self._resets[k] += 1
         self._episode_id[k] = self._next_episode_id
         self._next_episode_id += 1
@@ -304,6 +454,7 @@ class VectorCollector:
         self._memory[k] = {}
         self._current[k] = {}
         self._selected[k] = None
+        self._log[k] = []
         env = self.envs[k]
         if self.parallel:
             observations, infos = env.reset(seed=seed)
@@ -356,6 +507,7 @@ class VectorCollector:
             for agent in env.agents:
                 if agent not in acting:
                     acting[agent] = self._placeholder[agent]
+            self._log[k].append({agent: _copy(action) for agent, action in acting.items()})
             observations, rewards, terminations, truncations, infos = env.step(acting)
             self._step[k] += 1
             self.num_env_steps += 1
@@ -391,6 +543,7 @@ class VectorCollector:
         for (k, agent, obs, mask), action in zip(rows, actions):
             self._pending[k][agent] = _Pending(obs, mask, action, self._step[k], self._episode_id[k])
             self._selected[k] = None
+            self._log[k].append(_copy(action))
             self.envs[k].step(action)
             self._step[k] += 1
             self.num_env_steps += 1
@@ -415,6 +568,7 @@ class VectorCollector:
             if terminated or truncated:
                 if move is not None:
                     self._finish(k, agent, move, obs, mask, bool(terminated), bool(truncated))
+                self._log[k].append(None)
                 env.step(None)
                 continue
             if move is not None:
@@ -521,6 +675,16 @@ def _split(observation: Any, info: Mapping[str, Any] | None) -> tuple[Any, np.nd
         raise ConfigError("the collector needs array observations; this env gives a dict without action_mask")
     # Copies: some environments reuse (and later overwrite) the arrays they hand out.
     return np.array(obs), (None if mask is None else np.array(mask, dtype=np.int8))
+
+
+def _copy(action: Any) -> Any:
+    return action.copy() if isinstance(action, np.ndarray) else action
+
+
+def _same(a: tuple[Any, np.ndarray | None], b: tuple[Any, np.ndarray | None]) -> bool:
+    """Bit-identical (observation, mask) pairs."""
+    return all((x is None and y is None) or (x is not None and y is not None and np.asarray(x).dtype == np.asarray(y).dtype
+               and np.shape(x) == np.shape(y) and np.asarray(x).tobytes() == np.asarray(y).tobytes()) for x, y in zip(a, b))
 
 
 def _placeholder_action(space: Any) -> Any:

@@ -156,3 +156,33 @@ def test_a_well_formed_file_with_pickled_code_is_refused(tmp_path: Path) -> None
     with pytest.raises(CheckpointError, match="cannot be loaded") as caught:
         load_checkpoint(path)
     assert "\n" not in str(caught.value)
+
+
+def test_zero_dimensional_and_strided_arrays_keep_their_shape(tmp_path: Path) -> None:
+    tree = {"scalar": np.array(8), "column": np.arange(6, dtype=np.int16).reshape(2, 3)[:, 1], "empty": np.zeros((0, 2))}
+    save_checkpoint(tmp_path / "c.pt", tree)
+    loaded, _ = load_checkpoint(tmp_path / "c.pt")
+    for key, value in tree.items():
+        assert loaded[key].shape == value.shape and loaded[key].dtype == value.dtype
+        np.testing.assert_array_equal(loaded[key], value)
+
+
+def test_state_fields_check_types_and_name_the_field() -> None:
+    from marl.checkpoint import StateFields
+
+    fields = StateFields({"n": 3, "flag": True, "obs": np.zeros(2, np.float32), "mask": np.ones(3, np.int8),
+                          "none": None, "text": np.array(["a"]), "who": {"player_0": 1, "ghost": 2}}, "state.part")
+    assert fields.count("n") == 3 and fields.get("flag", bool) is True and fields.mask("none") is None
+    assert fields.array("obs").dtype == np.float32 and fields.mask("mask").tolist() == [1, 1, 1]
+    for call, message in [
+        (lambda: fields.get("missing", int), r"^state.part.missing: missing$"),
+        (lambda: fields.count("flag"), r"^state.part.flag: expected int, got bool$"),
+        (lambda: fields.array("text"), r"^state.part.text: dtype <U1 is not numeric$"),
+        (lambda: fields.mask("obs"), r"^state.part.obs: an action mask is a 1-d int8 array$"),
+        (lambda: fields.agents("who", {"player_0"}), r"^state.part.who: unknown agents \['ghost'\]$"),
+        (lambda: StateFields([1], "state.list"), r"^state.list: expected a dict, got list$"),
+    ]:
+        with pytest.raises(CheckpointError, match=message):
+            call()
+    with pytest.raises(CheckpointError, match=r"^state.part.n: -3 is negative$"):
+        StateFields({"n": -3}, "state.part").count("n")

@@ -273,3 +273,89 @@ def test_recurrent_memory_restarts_per_episode_and_survives_a_new_policy_object(
         for agent, t in batch.items():
             # the action is the move number within the episode: memory restarted at every episode start
             np.testing.assert_array_equal(t.actions, t.info["episode_step"] % 5)
+
+
+# --- saving and restoring ----------------------------------------------------------------------------
+
+
+def _same_transitions(a: dict[str, Transitions], b: dict[str, Transitions]) -> None:
+    assert list(a) == list(b)
+    for agent in a:
+        for name in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "legal_mask", "next_legal_mask"):
+            x, y = getattr(a[agent], name), getattr(b[agent], name)
+            assert (x is None) == (y is None), (agent, name)
+            if x is not None:
+                assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), (agent, name)
+        for key in a[agent].info:
+            np.testing.assert_array_equal(a[agent].info[key], b[agent].info[key])
+
+
+@pytest.mark.parametrize("game, options, steps", [
+    ("openspiel/kuhn_poker", {}, 7),  # AEC: pending rewards, dead steps, chance cards from the reset seed
+    ("matrix/rps", {"rounds": 5}, 7),
+    ("mpe/simple_spread", {"max_cycles": 25}, 11),  # parallel, Box observations, three agents
+    ("gym/CartPole-v1", {}, 13),  # classic control: physics rebuilt by replay from the reset seed
+    ("gym/CliffWalking-v1", {}, 13),  # toy text: 0-d integer observations
+    ("switch_riddle", {"n": 3}, 4),
+])
+def test_a_restored_collector_continues_exactly_where_the_saved_one_stood(tmp_path, game, options, steps) -> None:
+    from marl.checkpoint import load_checkpoint, save_checkpoint
+
+    def make():
+        return games.make(game, **options)
+
+    one = VectorCollector(make, 3, seed=5)
+    policy = {agent: UniformRandomPolicy(one.envs[0].action_space(agent)) for agent in one.possible_agents}
+    one.collect(policy, steps)
+    one.episode_stats()
+    save_checkpoint(tmp_path / "c.pt", {"collector": one.state_dict()})
+    state = load_checkpoint(tmp_path / "c.pt")[0]["collector"]
+    assert any(not copy["needs_reset"] and copy["log"] for copy in state["copies"])  # mid-episode
+    two = VectorCollector(make, 3, seed=5)
+    two.load_state_dict(state)
+    for _ in range(3):
+        _same_transitions(one.collect(policy, steps), two.collect(policy, steps))
+        a, b = one.episode_stats(), two.episode_stats()
+        assert (a.returns, a.lengths, a.episode_ids) == (b.returns, b.lengths, b.episode_ids)
+    assert one.num_env_steps == two.num_env_steps
+
+
+def test_recurrent_memory_is_saved_with_the_episodes() -> None:
+    make = lambda: games.make("mpe/simple_spread", max_cycles=6)  # noqa: E731
+    one = VectorCollector(make, 2, seed=1)
+    policy = _CountingMemory()
+    one.collect(policy, 3)
+    two = VectorCollector(make, 2, seed=1)
+    two.load_state_dict(one.state_dict())
+    # The memory counts moves since the episode began: it continues at 3, not at 0.
+    _same_transitions(one.collect(policy, 5), two.collect(policy, 5))
+    assert two.state_dict()["copies"][0]["memory"] == one.state_dict()["copies"][0]["memory"]
+
+
+def test_a_replay_that_ends_elsewhere_or_a_malformed_state_is_refused() -> None:
+    from marl.collector import ReplayMismatch
+    from marl.errors import CheckpointError
+
+    make = lambda: games.make("openspiel/kuhn_poker")  # noqa: E731
+    one = VectorCollector(make, 2, seed=3)
+    one.collect(UniformRandomPolicy(spaces.Discrete(2)), 1)
+    state = one.state_dict()
+    copy = state["copies"][0]
+    copy["log"] = [1 - copy["log"][0]] + copy["log"][1:]  # another first move: the replay ends elsewhere
+    with pytest.raises(ReplayMismatch, match=r"^env copy 0 \(episode 0, 1 env calls replayed from its reset seed\): "
+                                             r"ended on other observations"):
+        VectorCollector(make, 2, seed=3).load_state_dict(state)
+    for broken, message in [
+        ({**one.state_dict(), "seed": 4}, r"^collector.seed: the state has 4, this collector 3"),
+        ({**one.state_dict(), "copies": []}, r"^collector.copies: 0 copies, expected 2"),
+        ({**one.state_dict(), "rng": {"bit_generator": "PCG64"}}, r"^collector.rng.has_uint32: missing"),
+        ({**one.state_dict(), "num_env_steps": -1}, r"^collector.num_env_steps: -1 is negative"),
+        ({**one.state_dict(), "num_env_steps": True}, r"^collector.num_env_steps: expected int, got bool"),
+        ("junk", r"^collector: expected a dict, got str"),
+    ]:
+        with pytest.raises(CheckpointError, match=message):
+            VectorCollector(make, 2, seed=3).load_state_dict(broken)
+    bad = one.state_dict()
+    bad["copies"][1]["selected"][1] = np.array(["x"])
+    with pytest.raises(CheckpointError, match=r"^collector.copies\[1\].selected.1: dtype <U1 is not numeric"):
+        VectorCollector(make, 2, seed=3).load_state_dict(bad)
