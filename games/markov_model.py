@@ -26,6 +26,14 @@ JSON (`from_json`, ``marl eval markov --file``)::
 Only ``gamma`` and ``states`` are required. ``initial`` defaults to all mass on the first state
 (it may also be a state's name). ``terminal`` defaults to false; a terminal state may omit
 ``rewards`` and ``transitions``.
+
+State-dependent action sets A_i(s): each state's arrays have that state's own shape, so a state
+may offer a 2x3 stage game beside a 2x2 one, or one action each (an absorbing state). Player i's
+actions in state s are its first ``num_actions[s][i]`` actions (``state_actions``), named by the
+first entries of ``action_names[i]``. In memory the arrays are padded to the largest count of each
+player (``num_actions``, the env's action spaces); padded entries are 0, never legal, and the
+masks ``action_masks[i][s]`` say which actions are. A file whose states all have the same shape
+is the uniform game it always was.
 """
 
 from __future__ import annotations
@@ -95,6 +103,11 @@ class MarkovGame:
         if P.shape[0] == 0:
             raise MarkovGameError("transitions are empty: a Markov game needs at least one state")
         S = P.shape[0]
+        counts: np.ndarray | None = None
+        if num_actions is not None and is_sequence(num_actions) and len(num_actions) and is_sequence(num_actions[0]):
+            # Per-state counts [S][N]: the arrays are padded to each player's largest count.
+            counts = self._check_state_actions(num_actions, S)
+            num_actions = tuple(int(n) for n in counts.max(axis=0))
         if num_actions is not None:
             num_actions = self._check_num_actions(num_actions)
             # A flattened joint-action axis ([S, A_1*...*A_N, S]) is unfolded when num_actions is given.
@@ -123,9 +136,27 @@ class MarkovGame:
                 f"to match transitions of shape {P.shape}"
             )
 
+        if counts is not None and counts.shape[1] != N:
+            raise MarkovGameError(f"num_actions gives {counts.shape[1]} counts per state, but the game has {N} players")
         self.num_states: int = S
         self.num_players: int = N
-        self.num_actions: tuple[int, ...] = actions
+        self.num_actions: tuple[int, ...] = actions  # each player's largest action count (the action spaces)
+        full = counts is None or bool(np.all(counts == np.asarray(actions)))
+        self.uniform_actions: bool = full  # every state offers every action
+        self.state_actions: np.ndarray = _read_only(
+            np.tile(np.asarray(actions, dtype=np.int64), (S, 1)) if counts is None else counts
+        )
+        self.action_masks: list[np.ndarray] = [
+            _read_only(np.arange(n)[None, :] < self.state_actions[:, i : i + 1]) for i, n in enumerate(actions)
+        ]
+        joint = np.ones((S, *actions), dtype=bool)
+        for i, mask in enumerate(self.action_masks):
+            joint = joint & mask.reshape((S,) + (1,) * i + (actions[i],) + (1,) * (N - i - 1))
+        self.joint_action_mask: np.ndarray = _read_only(joint)  # [S, A_1..A_N]: the legal joint actions
+        if not full:
+            # Entries outside a state's action sets are ignored and stored as 0.
+            P = np.where(joint[..., None], P, 0.0)
+            R = np.where(joint[None], R, 0.0)
         self.players: list[str] = (
             [f"player_{i}" for i in range(N)]
             if players is None
@@ -167,6 +198,19 @@ class MarkovGame:
                 raise MarkovGameError(f"num_actions[{i}] must be a positive integer, got {n!r}")
         return tuple(int(n) for n in num_actions)
 
+    @staticmethod
+    def _check_state_actions(num_actions: Any, S: int) -> np.ndarray:
+        if len(num_actions) != S:
+            raise MarkovGameError(f"num_actions has {len(num_actions)} rows, expected {S} (one per state)")
+        width = len(num_actions[0])
+        for s, row in enumerate(num_actions):
+            if isinstance(row, str) or not is_sequence(row) or len(row) != width or width == 0:
+                raise MarkovGameError(f"num_actions[{s}] must be {width} positive action counts, got {row!r}")
+            for i, n in enumerate(row):
+                if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+                    raise MarkovGameError(f"num_actions[{s}][{i}] must be a positive integer, got {n!r}")
+        return np.asarray(num_actions, dtype=np.int64)
+
     def describe_state(self, s: int) -> str:
         """A state as it appears in messages: "'name' (index s)"."""
         return f"{self.state_names[s]!r} (index {s})"
@@ -207,9 +251,10 @@ class MarkovGame:
                 f"{self.describe_joint_action(joint)} to state {self.describe_state(t)} is "
                 f"{P[(s, *joint, t)]:.10g}, negative"
             )
+        legal = self.joint_action_mask
         terminal_states = np.flatnonzero(self.terminal)
         if terminal_states.size:
-            empty = P[terminal_states].sum(axis=-1) == 0
+            empty = (P[terminal_states].sum(axis=-1) == 0) & legal[terminal_states]
             if empty.any():
                 # A terminal state given no transitions is absorbing by definition: fill in its self-loop.
                 if not P.flags.writeable:
@@ -219,7 +264,7 @@ class MarkovGame:
                         P[(int(s), *joint, int(s))] = 1.0
             for s in terminal_states:
                 loops = P[int(s), ..., int(s)]
-                off = np.abs(loops - 1.0) > PROBABILITY_TOL
+                off = (np.abs(loops - 1.0) > PROBABILITY_TOL) & legal[int(s)]
                 if off.any():
                     joint = [int(i) for i in np.argwhere(off)[0]]
                     raise MarkovGameError(
@@ -227,7 +272,7 @@ class MarkovGame:
                         f"{self.describe_joint_action(joint)} it stays with probability {loops[tuple(joint)]:.10g}, not 1"
                     )
         sums = P.sum(axis=-1)
-        off = np.abs(sums - 1.0) > PROBABILITY_TOL
+        off = (np.abs(sums - 1.0) > PROBABILITY_TOL) & legal
         if off.any():
             s, *joint = (int(i) for i in np.argwhere(off)[0])
             raise MarkovGameError(
@@ -290,6 +335,8 @@ class MarkovGame:
 
     def __repr__(self) -> str:
         shape = "x".join(str(a) for a in self.num_actions)
+        if not self.uniform_actions:
+            shape = f"up to {shape}, state-dependent"
         return (
             f"MarkovGame({self.name or 'unnamed'!r}, {self.num_players} players, {self.num_states} states, "
             f"actions {shape}, gamma={self.gamma})"
@@ -309,9 +356,14 @@ class MarkovGame:
             raise MarkovGameError(f"state index {state!r} is out of range for {self.num_states} states")
         return int(state)
 
-    def joint_actions(self) -> list[tuple[int, ...]]:
-        """Every joint action, in the order of the arrays' action axes (row-major)."""
-        return list(itertools.product(*(range(n) for n in self.num_actions)))
+    def joint_actions(self, state: int | str | None = None) -> list[tuple[int, ...]]:
+        """Every joint action (legal in `state` when given), in the order of the arrays' action axes (row-major)."""
+        counts = self.num_actions if state is None else self.state_actions[self.state_index(state)]
+        return list(itertools.product(*(range(int(n)) for n in counts)))
+
+    def legal_actions(self, state: int | str, player: int) -> list[int]:
+        """The actions A_player(state) of `player` in `state`: its first ``state_actions[state, player]``."""
+        return list(range(int(self.state_actions[self.state_index(state), player])))
 
     # --- (de)serialisation -------------------------------------------------------------------------
 
@@ -320,9 +372,11 @@ class MarkovGame:
         states = []
         for s in range(self.num_states):
             entry: dict[str, Any] = {"name": self.state_names[s], "terminal": bool(self.terminal[s])}
-            if not self.terminal[s]:
-                entry["rewards"] = self.rewards[:, s].tolist()
-                entry["transitions"] = self.transitions[s].tolist()
+            # A terminal state with every action is written without arrays (it is filled in on loading).
+            if not self.terminal[s] or not np.array_equal(self.state_actions[s], self.num_actions):
+                own = tuple(slice(0, int(n)) for n in self.state_actions[s])
+                entry["rewards"] = self.rewards[(slice(None), s, *own)].tolist()
+                entry["transitions"] = self.transitions[(s, *own)].tolist()
             states.append(entry)
         d: dict[str, Any] = {
             "gamma": self.gamma,
@@ -371,53 +425,65 @@ class MarkovGame:
         def where(s: int) -> str:
             return f"state {names[s]!r} (index {s})"
 
-        # The action counts come from the first non-terminal state; every state must agree with it.
-        shape: tuple[int, ...] | None = None
-        shape_source = 0
         rewards_list: list[np.ndarray | None] = []
         transitions_list: list[np.ndarray | None] = []
         for s, state in enumerate(states):
-            r = t = None
-            if "rewards" in state:
-                r = _state_array(state["rewards"], "rewards", where(s))
-            elif not terminal[s]:
+            if "rewards" not in state and not terminal[s]:
                 raise MarkovGameError(f"{where(s)} is not terminal but has no 'rewards'")
-            if "transitions" in state:
-                t = _state_array(state["transitions"], "transitions", where(s))
-            elif not terminal[s]:
+            if "transitions" not in state and not terminal[s]:
                 raise MarkovGameError(f"{where(s)} is not terminal but has no 'transitions'")
-            if shape is None and not terminal[s]:
-                assert r is not None
-                if r.ndim < 2:
-                    raise MarkovGameError(
-                        f"{where(s)}: rewards have shape {r.shape}; expected one [A_1]...[A_N] table per player"
-                    )
-                shape, shape_source = r.shape, s
-            rewards_list.append(r)
-            transitions_list.append(t)
-        if shape is None:
-            raise MarkovGameError("every state is terminal: a Markov game needs a non-terminal state")
-        N, actions = shape[0], shape[1:]
-        if len(actions) != N:
-            raise MarkovGameError(
-                f"{where(shape_source)}: rewards have shape {shape}: {N} player(s) need {N} action "
-                f"dimensions, got {len(actions)} (expected [N][A_1]...[A_N])"
+            rewards_list.append(_state_array(state["rewards"], "rewards", where(s)) if "rewards" in state else None)
+            transitions_list.append(
+                _state_array(state["transitions"], "transitions", where(s)) if "transitions" in state else None
             )
+        # The number of players comes from the first non-terminal state; each state has its own action counts.
+        live = [s for s in range(S) if not terminal[s]]
+        if not live:
+            raise MarkovGameError("every state is terminal: a Markov game needs a non-terminal state")
+        first = rewards_list[live[0]]
+        assert first is not None
+        if first.ndim < 2:
+            raise MarkovGameError(
+                f"{where(live[0])}: rewards have shape {first.shape}; expected one [A_1]...[A_N] table per player"
+            )
+        N = first.shape[0]
+        if first.ndim - 1 != N:
+            raise MarkovGameError(
+                f"{where(live[0])}: rewards have shape {first.shape}: {N} player(s) need {N} action "
+                f"dimensions, got {first.ndim - 1} (expected [N][A_1]...[A_N])"
+            )
+        counts: list[tuple[int, ...] | None] = []
+        for s in range(S):
+            r, t = rewards_list[s], transitions_list[s]
+            own: tuple[int, ...] | None = None
+            if r is not None:
+                if r.ndim != N + 1 or r.shape[0] != N:
+                    raise MarkovGameError(
+                        f"{where(s)}: rewards have shape {r.shape}, expected {N} tables [A_1]...[A_{N}], one per player"
+                    )
+                own = tuple(int(n) for n in r.shape[1:])
+            if t is not None:
+                if own is None and t.ndim == N + 1:
+                    own = tuple(int(n) for n in t.shape[:-1])
+                if own is None or t.shape != (*own, S):
+                    expected = f"{(*own, S)}" if own is not None else f"[A_1]...[A_{N}][{S}]"
+                    raise MarkovGameError(
+                        f"{where(s)}: transitions have shape {t.shape}, expected {expected} "
+                        f"(one probability per next state for each joint action)"
+                    )
+            if own is not None and min(own) == 0:
+                raise MarkovGameError(f"{where(s)}: player {own.index(0)} has no actions there")
+            counts.append(own)
+        actions = tuple(max(c[i] for c in counts if c is not None) for i in range(N))
+        full = [actions if c is None else c for c in counts]  # a terminal state without arrays has every action
         P = np.zeros((S, *actions, S))
         R = np.zeros((N, S, *actions))
         for s in range(S):
-            r, t = rewards_list[s], transitions_list[s]
-            if r is not None:
-                if r.shape != shape:
-                    raise MarkovGameError(f"{where(s)}: rewards have shape {r.shape}, expected {shape}")
-                R[:, s] = r
-            if t is not None:
-                if t.shape != (*actions, S):
-                    raise MarkovGameError(
-                        f"{where(s)}: transitions have shape {t.shape}, expected {(*actions, S)} "
-                        f"(one probability per next state for each joint action)"
-                    )
-                P[s] = t
+            own_slices = tuple(slice(0, n) for n in full[s])
+            if rewards_list[s] is not None:
+                R[(slice(None), s, *own_slices)] = rewards_list[s]
+            if transitions_list[s] is not None:
+                P[(s, *own_slices)] = transitions_list[s]
         initial = d.get("initial")
         if isinstance(initial, str):
             if initial not in names:
@@ -429,6 +495,7 @@ class MarkovGame:
             gamma=d["gamma"],
             initial=initial,
             terminal=terminal,
+            num_actions=None if all(c == actions for c in full) else [list(c) for c in full],
             players=d.get("players"),
             state_names=names,
             action_names=d.get("action_names"),
@@ -479,6 +546,12 @@ class MarkovGameEnv(ParallelEnv):
     ``game.transitions[s, a]`` with a `np.random.Generator` seeded by ``reset(seed=...)``. Each step
     pays ``game.rewards[:, s, a]``. Reaching a terminal state terminates the episode; reaching
     `max_steps` steps first truncates it. ``infos[agent]["state"]`` is the state's index.
+
+    Where the action sets depend on the state, each action space is the player's largest set and
+    observations follow PettingZoo's (and the OpenSpiel env's) convention
+    ``{"observation": one-hot, "action_mask": int8, 1 = legal in the current state}``, which marl's
+    collector splits into ``obs`` and ``legal_mask``; an illegal action is a PolicyError. Games
+    whose states all offer every action keep the plain one-hot observation.
     """
 
     metadata = {"render_modes": ["human", "ansi"], "name": "markov_game_v0", "is_parallelizable": True}
@@ -491,7 +564,11 @@ class MarkovGameEnv(ParallelEnv):
         self.agents: list[str] = []
         S = game.num_states
         # Created once: the API requires the same space object on every call.
-        self._observation_spaces = {a: spaces.Box(0.0, 1.0, shape=(S,), dtype=np.float32) for a in self.possible_agents}
+        one_hot = {a: spaces.Box(0.0, 1.0, shape=(S,), dtype=np.float32) for a in self.possible_agents}
+        self._observation_spaces: dict[str, spaces.Space] = one_hot if game.uniform_actions else {
+            a: spaces.Dict({"observation": one_hot[a], "action_mask": spaces.Box(0, 1, shape=(n,), dtype=np.int8)})
+            for a, n in zip(self.possible_agents, game.num_actions)
+        }
         self._action_spaces = {a: spaces.Discrete(n) for a, n in zip(self.possible_agents, game.num_actions)}
         self.state_space = spaces.Box(0.0, 1.0, shape=(S,), dtype=np.float32)
         self._rng: np.random.Generator | None = None
@@ -499,7 +576,7 @@ class MarkovGameEnv(ParallelEnv):
         self._steps = 0
         self._last: tuple[tuple[int, ...], np.ndarray] | None = None
 
-    def observation_space(self, agent: str) -> spaces.Box:
+    def observation_space(self, agent: str) -> spaces.Space:
         """The observation space of `agent` (the same object on every call)."""
         return self._observation_spaces[agent]
 
@@ -526,14 +603,30 @@ class MarkovGameEnv(ParallelEnv):
         self._state = self._sample(self.game.initial)
         self._steps = 0
         self._last = None
+        return self._observations(self.agents), {a: {"state": self._state} for a in self.agents}
+
+    def _observations(self, agents: list[str]) -> dict[str, Any]:
         obs = self._one_hot()
-        return {a: obs.copy() for a in self.agents}, {a: {"state": self._state} for a in self.agents}
+        if self.game.uniform_actions:
+            return {a: obs.copy() for a in agents}
+        masks = self.game.action_masks
+        return {
+            a: {"observation": obs.copy(), "action_mask": masks[i][self._state].astype(np.int8)}
+            for i, a in enumerate(self.possible_agents) if a in agents
+        }
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """One simultaneous move of every player -> (obs, rewards, terminations, truncations, infos)."""
         if not self.agents:
             raise PolicyError("step() called on a finished episode; call reset() first")
         joint_t = joint_action(actions, self.agents, self.game.num_actions, "step")
+        if not self.game.uniform_actions:
+            for agent, action, n in zip(self.agents, joint_t, self.game.state_actions[self._state]):
+                if action >= n:
+                    raise PolicyError(
+                        f"action {action} of agent {agent!r} is not legal in state "
+                        f"{self.game.describe_state(self._state)}, which offers it actions [0, {int(n)})"
+                    )
         stage = self.game.rewards[(slice(None), self._state, *joint_t)]
         self._last = (joint_t, stage)
         self._state = self._sample(self.game.transitions[(self._state, *joint_t)])
@@ -541,8 +634,7 @@ class MarkovGameEnv(ParallelEnv):
         terminated = bool(self.game.terminal[self._state])
         truncated = not terminated and self._steps >= self.max_steps
         agents = self.agents
-        obs = self._one_hot()
-        observations = {a: obs.copy() for a in agents}
+        observations = self._observations(agents)
         rewards = {a: float(stage[i]) for i, a in enumerate(agents)}
         terminations = {a: terminated for a in agents}
         truncations = {a: truncated for a in agents}

@@ -13,6 +13,11 @@ absorbing ``terminal`` states that pay nothing (their value is 0).
   MDP (A13.13); value iteration (A13.115) followed by exact policy iteration (A13.116).
 - `evaluate_profile`: exact policy evaluation (A13.110), a linear solve of (I − γ P_π) V = r_π.
 - `markov_nash_conv`: NashConv = Σ_p (BR value_p − value_p) at the initial distribution (A13.260).
+
+State-dependent action sets: a strategy is still a table [S, A_p] over the player's largest action
+set, with zero probability on the actions a state does not offer (`action_masks`); each state's
+matrix game is solved on its own legal rows and columns, best responses maximise over legal
+actions only, and uniform strategies are uniform over the legal actions.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ class MarkovSolution:
     policies: list[np.ndarray]  # per player [S, A_p]; uniform at terminal states
     iterations: int
     error_bound: float  # sup-norm bound on |values - V*|
-    converged: bool
+    converged: bool  # always True: a run that does not converge raises SolverError
     lp_calls: int = 0  # matrix games that needed the LP (the rest were certified from old supports)
 
     def value(self, distribution: np.ndarray) -> float:
@@ -217,6 +222,7 @@ def check_profile(game: Any, profile: Any) -> list[np.ndarray]:
     if not isinstance(profile, Sequence) or isinstance(profile, (str, bytes)) or len(profile) != game.num_players:
         raise PolicyError(f"a profile of Markov game {_label(game)!r} is {game.num_players} arrays [S, A_p], one per player")
     live = ~np.asarray(game.terminal, dtype=bool)
+    masks = action_masks(game)
     checked = []
     for player, strategy in enumerate(profile):
         expected = (game.num_states, game.num_actions[player])
@@ -237,11 +243,31 @@ def check_profile(game: Any, profile: Any) -> list[np.ndarray]:
             raise PolicyError(
                 f"the strategy of player {player} at state {_state_name(game, state)} sums to {sums[bad[0]]:.9g}, not 1"
             )
-        # Terminal states are never acted in; give them a harmless uniform row.
-        array[~live] = 1.0 / expected[1]
+        mask = masks[player]
+        illegal = np.argwhere((array > _PROB_TOLERANCE) & ~mask & live[:, None])
+        if len(illegal):
+            state, action = (int(v) for v in illegal[0])
+            raise PolicyError(
+                f"the strategy of player {player} gives action {action} probability {array[state, action]:.9g} at state "
+                f"{_state_name(game, state)}, where it is not legal"
+            )
+        # Terminal states are never acted in; give them a harmless uniform row over the legal actions.
+        if mask.all():
+            array[~live] = 1.0 / expected[1]
+        else:
+            array[~live] = mask[~live] / mask[~live].sum(axis=1, keepdims=True)
+            array = np.where(mask, array, 0.0)
         array = np.clip(array, 0.0, None)
         checked.append(array / array.sum(axis=1, keepdims=True))
     return checked
+
+
+def action_masks(game: Any) -> list[np.ndarray]:
+    """Per player a boolean [S, A_p]: the actions legal in each state (every action where the game has no masks)."""
+    masks = getattr(game, "action_masks", None)
+    if masks is not None:
+        return [np.asarray(m, dtype=bool) for m in masks]
+    return [np.ones((game.num_states, n), dtype=bool) for n in game.num_actions]
 
 
 def _label(game: Any) -> str:
@@ -308,33 +334,27 @@ def _solve_linear(game: Any, r: np.ndarray, p: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- public solvers
 
 
-def shapley_value_iteration(game: Any, epsilon: float = 1e-8, max_iterations: int = 100_000) -> MarkovSolution:
-    """Shapley's value iteration for a two-player zero-sum Markov game (seed A13.259, A13.115).
-
-    Sweeps V(s) ← val(R_0[s] + γ Σ_s' P[s, a, b, s'] V(s')) with each state's matrix game solved
-    exactly (certified; `games.nash.zero_sum_lp` where a support changed) and stops with the
-    γδ/(1−γ) error bound below `epsilon` (δ the sup-norm change of the last sweep, so
-    ‖V − V*‖ ≤ epsilon, i.e. δ < ε(1−γ)/γ). Terminal states have value 0.
-    """
-    _require_two_player_zero_sum(game)
-    epsilon = _check_epsilon(epsilon)
-    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
-        raise SolverError(f"max_iterations must be a positive integer, got {max_iterations!r}")
+def _sweeps(game: Any, batches: list, live: np.ndarray, x: np.ndarray, y: np.ndarray, epsilon: float, max_iterations: int
+            ) -> tuple[np.ndarray, int, float, bool]:
+    """The sweeps of `shapley_value_iteration` (filling the strategies x, y) -> (values, sweeps, error bound, converged)."""
     gamma = float(game.gamma)
-    transitions = np.asarray(game.transitions, dtype=np.float64)
-    rewards = np.asarray(game.rewards[0], dtype=np.float64)
-    live = np.flatnonzero(~np.asarray(game.terminal, dtype=bool))
-    rows, cols = game.num_actions
-    batch = _MatrixGameBatch(len(live), rows, cols)
+    live_transitions = np.asarray(game.transitions, dtype=np.float64)[live]
+    live_rewards = np.asarray(game.rewards[0], dtype=np.float64)[live]
     values = np.zeros(game.num_states)
-    x = np.full((len(live), rows), 1.0 / rows)
-    y = np.full((len(live), cols), 1.0 / cols)
+    new_live = np.zeros(len(live))
     bound, converged, iteration = math.inf, False, 0
-    live_transitions = transitions[live]
-    live_rewards = rewards[live]
-    for iteration in range(1, int(max_iterations) + 1):
+    for iteration in range(1, max_iterations + 1):
         q = live_rewards + gamma * (live_transitions @ values)
-        new_live, x, y, solve_error = batch.solve(q)
+        if not np.all(np.isfinite(q)):
+            raise SolverError(
+                f"Shapley value iteration on Markov game {_label(game)!r} diverged (values overflowed) at "
+                f"sweep {iteration}{_gamma_one_hint(game)}"
+            )
+        solve_error = 0.0
+        for members, r, c, batch in batches:
+            group_values, x[members, :r], y[members, :c], error = batch.solve(q[members, :r, :c])
+            new_live[members] = group_values
+            solve_error = max(solve_error, error)
         new_values = np.zeros_like(values)
         new_values[live] = new_live
         delta = float(np.abs(new_values - values).max()) if len(live) else 0.0
@@ -343,13 +363,78 @@ def shapley_value_iteration(game: Any, epsilon: float = 1e-8, max_iterations: in
         if bound < epsilon:
             converged = True
             break
+    return values, iteration, bound, converged
+
+
+def shapley_value_iteration(game: Any, epsilon: float = 1e-8, max_iterations: int = 100_000) -> MarkovSolution:
+    """Shapley's value iteration for a two-player zero-sum Markov game (seed A13.259, A13.115).
+
+    Sweeps V(s) ← val(R_0[s] + γ Σ_s' P[s, a, b, s'] V(s')) with each state's matrix game solved
+    exactly (certified; `games.nash.zero_sum_lp` where a support changed) and stops with the
+    γδ/(1−γ) error bound below `epsilon` (δ the sup-norm change of the last sweep, so
+    ‖V − V*‖ ≤ epsilon, i.e. δ < ε(1−γ)/γ). Terminal states have value 0. A run that does not
+    reach the bound within `max_iterations` sweeps, or whose values overflow, raises SolverError
+    (with γ = 1 that happens when play can avoid the terminal states forever, `endless_states`).
+    """
+    _require_two_player_zero_sum(game)
+    epsilon = _check_epsilon(epsilon)
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
+        raise SolverError(f"max_iterations must be a positive integer, got {max_iterations!r}")
+    live = np.flatnonzero(~np.asarray(game.terminal, dtype=bool))
+    rows, cols = game.num_actions
+    # The live states grouped by their action counts: each group is one batch of equal-shape matrix games.
+    counts = np.stack([m.sum(axis=1) for m in action_masks(game)], axis=1)[live]
+    groups: dict[tuple[int, int], list[int]] = {}
+    for k, (r, c) in enumerate(counts):
+        groups.setdefault((int(r), int(c)), []).append(k)
+    batches = [
+        (np.asarray(members), r, c, _MatrixGameBatch(len(members), r, c)) for (r, c), members in groups.items()
+    ]
+    x = np.zeros((len(live), rows))
+    y = np.zeros((len(live), cols))
+    # Overflow is not warned about but detected: a sweep with non-finite values raises SolverError.
+    with np.errstate(over="ignore", invalid="ignore"):
+        values, iteration, bound, converged = _sweeps(game, batches, live, x, y, epsilon, int(max_iterations))
+    if not converged:
+        raise SolverError(
+            f"Shapley value iteration on Markov game {_label(game)!r} did not converge within {iteration} sweeps "
+            f"(error bound {bound:.3g} > epsilon {epsilon:g}){_gamma_one_hint(game)}"
+        )
     policies = [np.full((game.num_states, rows), 1.0 / rows), np.full((game.num_states, cols), 1.0 / cols)]
     policies[0][live] = x
     policies[1][live] = y
+    if not getattr(game, "uniform_actions", True):
+        terminal = np.asarray(game.terminal, dtype=bool)
+        for policy, mask in zip(policies, action_masks(game)):
+            policy[terminal] = mask[terminal] / mask[terminal].sum(axis=1, keepdims=True)  # uniform over legal actions
     return MarkovSolution(
         values=values, policies=policies, iterations=iteration, error_bound=bound, converged=converged,
-        lp_calls=batch.lp_calls,
+        lp_calls=sum(batch.lp_calls for *_, batch in batches),
     )
+
+
+def _gamma_one_hint(game: Any) -> str:
+    """For γ = 1, the reason values can be infinite, naming states the players can stay among forever."""
+    if float(game.gamma) < 1.0:
+        return ""
+    trapped = endless_states(game)
+    names = ", ".join(_state_name(game, s) for s in trapped[:5]) + (", ..." if len(trapped) > 5 else "")
+    where = f" (some joint actions keep the game among states {names} forever)" if trapped else ""
+    return f"; with gamma = 1 the game must reach a terminal state{where}"
+
+
+def endless_states(game: Any) -> list[int]:
+    """The live states from which some stationary joint play never reaches a terminal state (γ = 1 needs none)."""
+    transitions = np.asarray(game.transitions, dtype=np.float64)
+    legal = np.asarray(getattr(game, "joint_action_mask", np.ones(transitions.shape[:-1], dtype=bool)))
+    stay = ~np.asarray(game.terminal, dtype=bool)
+    # The largest set C of live states in which every state has a legal joint action staying inside C.
+    while True:
+        inside = (transitions[..., ~stay].sum(axis=-1) == 0) & legal  # [S, A..]: joint actions that never leave C
+        keep = stay & inside.reshape(game.num_states, -1).any(axis=1)
+        if np.array_equal(keep, stay):
+            return [int(s) for s in np.flatnonzero(stay)]
+        stay = keep
 
 
 def _player_mdp(game: Any, profile: Sequence[np.ndarray], player: int) -> tuple[np.ndarray, np.ndarray]:
@@ -374,23 +459,39 @@ def best_response(
     r, p = _player_mdp(game, profile, player)
     live = ~np.asarray(game.terminal, dtype=bool)
     gamma = float(game.gamma)
-    values = np.zeros(game.num_states)
-    for _ in range(int(max_iterations)):
+    mask = action_masks(game)[player]
+    illegal = None if mask.all() else ~mask  # illegal actions are never maximised over
+
+    def legal_q(values: np.ndarray) -> np.ndarray:
         q = r + gamma * (p @ values)
+        return q if illegal is None else np.where(illegal, -np.inf, q)
+
+    values = np.zeros(game.num_states)
+    converged = False
+    for _ in range(int(max_iterations)):
+        q = legal_q(values)
         new_values = np.where(live, q.max(axis=1), 0.0)
+        if not np.all(np.isfinite(new_values)):
+            break
         delta = float(np.abs(new_values - values).max())
         values = new_values
         if _error_bound(gamma, delta, 0.0) < epsilon:
+            converged = True
             break
     # Policy iteration (A13.116) from the greedy policy: a few exact evaluations make the value exact.
-    choice = (r + gamma * (p @ values)).argmax(axis=1)
+    choice = legal_q(values).argmax(axis=1)
     for _ in range(100):
         states = np.arange(game.num_states)
         try:
             exact = _solve_linear(game, r[states, choice][None, :], p[states, choice])[0]
         except SolverError:
+            if not converged:
+                raise SolverError(
+                    f"the best response of player {player} in Markov game {_label(game)!r} did not converge within "
+                    f"{int(max_iterations)} sweeps{_gamma_one_hint(game)}"
+                ) from None
             break  # γ = 1 with a policy that never ends: keep the value-iteration answer
-        q = r + gamma * (p @ exact)
+        q = legal_q(exact)
         # Keep the current action unless another is strictly better, so the loop cannot cycle on ties.
         current = q[states, choice]
         better = q.max(axis=1) > current + 1e-12 * (1.0 + np.abs(current))
@@ -425,8 +526,10 @@ def markov_nash_conv(game: Any, profile: Any, epsilon: float = 1e-10) -> Exploit
 
 
 def uniform_profile(game: Any) -> list[np.ndarray]:
-    """Every player uniform over its actions in every state."""
-    return [np.full((game.num_states, a), 1.0 / a) for a in game.num_actions]
+    """Every player uniform over its legal actions in every state."""
+    if getattr(game, "uniform_actions", True):
+        return [np.full((game.num_states, a), 1.0 / a) for a in game.num_actions]
+    return [mask / mask.sum(axis=1, keepdims=True) for mask in action_masks(game)]
 
 
 def solve_markov_cli(game: Any, epsilon: float = 1e-8) -> tuple[dict[str, Any], str]:
@@ -470,9 +573,8 @@ def solve_markov_cli(game: Any, epsilon: float = 1e-8) -> tuple[dict[str, Any], 
         "value": solution.value(initial),
         "states": states,
     }
-    status = "stopped with" if solution.converged else "did NOT converge; last"
     summary = (
-        f"{_label(game)}: Shapley value iteration, {solution.iterations} sweeps, {status} the γδ/(1−γ) error bound "
+        f"{_label(game)}: Shapley value iteration, {solution.iterations} sweeps, stopped with the γδ/(1−γ) error bound "
         f"{solution.error_bound:.3g} (epsilon {epsilon:g}); value at the initial distribution "
         f"{solution.value(initial):.6f} for {players[0]}"
     )
@@ -482,9 +584,11 @@ def solve_markov_cli(game: Any, epsilon: float = 1e-8) -> tuple[dict[str, Any], 
 
 __all__ = [
     "MarkovSolution",
+    "action_masks",
     "best_response",
     "best_response_values",
     "check_profile",
+    "endless_states",
     "evaluate_profile",
     "markov_nash_conv",
     "shapley_value_iteration",

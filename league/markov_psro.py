@@ -21,6 +21,10 @@ computed exactly from the `games.markov.MarkovGame`, except one thing, said wher
   the exploitability built from them is therefore a lower bound on the true exploitability
   (labelled so in the league's history), while the meta-game payoffs remain exact.
 
+State-dependent action sets: a table still has a column per action of the seat's largest set;
+actions a state does not offer (`games.markov_solvers.action_masks`) have probability 0 in every
+member, and every best response and greedy step maximises over the legal actions only.
+
 Why not OpenSpiel: pyspiel has no tabular Markov-game best response or policy evaluation for
 general (S, A, P, R, gamma) models; the exact tools live in `games.markov_solvers`.
 """
@@ -31,6 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from games.markov_solvers import action_masks
 from league.errors import LeagueError
 
 # The bound that `exploitability_job` reports for Markov games (see the module docstring).
@@ -49,10 +54,17 @@ def _as_table(array: np.ndarray) -> list[list[float]]:
 def initial_policy(model: Any, seat: int, how: str, rng: np.random.Generator) -> list[list[float]]:
     """A generation-0 member of `seat`: uniform, the first action, or a random pure action in every state."""
     states, actions = int(model.num_states), int(model.num_actions[seat])
-    if how == "uniform":
-        return _as_table(np.full((states, actions), 1.0 / actions))
+    if getattr(model, "uniform_actions", True):
+        if how == "uniform":
+            return _as_table(np.full((states, actions), 1.0 / actions))
+        high: Any = actions
+    else:
+        mask = action_masks(model)[seat]
+        if how == "uniform":
+            return _as_table(mask / mask.sum(axis=1, keepdims=True))
+        high = mask.sum(axis=1)  # the legal actions are each state's first ones
     table = np.zeros((states, actions))
-    choice = np.zeros(states, dtype=np.int64) if how == "first_action" else rng.integers(actions, size=states)
+    choice = np.zeros(states, dtype=np.int64) if how == "first_action" else rng.integers(high, size=states)
     table[np.arange(states), choice] = 1.0
     return _as_table(table)
 
@@ -68,6 +80,10 @@ def check_policy(model: Any, seat: int, policy: Any, what: str) -> None:
         raise LeagueError(f"{what} is not a stationary policy table of shape {shape} for seat {seat}")
     if not np.all(np.isfinite(array)) or array.min() < 0 or np.abs(array.sum(axis=1) - 1.0).max() > 1e-9:
         raise LeagueError(f"{what} has rows that are not probability distributions")
+    illegal = np.argwhere((array > 0.0) & ~action_masks(model)[seat])
+    if len(illegal):
+        state, action = (int(v) for v in illegal[0])
+        raise LeagueError(f"{what} plays action {action} in state {state}, where seat {seat} does not have it")
 
 
 def mixture(policies: Sequence[Any], weights: Any) -> dict[str, Any]:
@@ -168,7 +184,8 @@ def best_response_to_mixture(
             total = posterior.sum(axis=0)
             posterior = np.where(total > 0.0, posterior / np.where(total > 0.0, total, 1.0), weights[:, None])
             greedy = np.zeros_like(policy)
-            greedy[np.arange(len(policy)), np.einsum("ks,ksa->sa", weights[:, None] * occupancy, q_values).argmax(axis=1)] = 1.0
+            ascent = _legal(model, seat, np.einsum("ks,ksa->sa", weights[:, None] * occupancy, q_values))
+            greedy[np.arange(len(policy)), ascent.argmax(axis=1)] = 1.0
             improved = False
             for candidate in (_best_response(model, seat, np.einsum("ks,ksa->sa", posterior, stacked)), greedy):
                 candidate_value, candidate_occupancy, candidate_q = _against(model, seat, candidate, mdps, weights)
@@ -240,6 +257,13 @@ def _against(model: Any, seat: int, policy: np.ndarray, mdps: list[tuple[Any, np
     return value, np.stack(occupancies), np.stack(q_values)
 
 
+def _legal(model: Any, seat: int, q: np.ndarray) -> np.ndarray:
+    """`q` [S, A_seat] with -inf on the actions a state does not offer (unchanged where every action is legal)."""
+    if getattr(model, "uniform_actions", True):
+        return q
+    return np.where(action_masks(model)[seat], q, -np.inf)
+
+
 def _best_response(model: Any, seat: int, opponent: np.ndarray) -> np.ndarray:
     """A deterministic best response [S, A_seat] to one stationary opponent: value iteration, then policy iteration.
 
@@ -251,19 +275,19 @@ def _best_response(model: Any, seat: int, opponent: np.ndarray) -> np.ndarray:
     gamma = float(model.gamma)
     values = np.zeros(S)
     for _ in range(100_000):
-        q = rewards + gamma * (transitions @ values).reshape(S, mine)
+        q = _legal(model, seat, rewards + gamma * (transitions @ values).reshape(S, mine))
         new_values = np.where(live, q.max(axis=1), 0.0)
         delta = float(np.abs(new_values - values).max())
         values = new_values
-        if delta * gamma / (1.0 - gamma) < 1e-10:
+        if (delta * gamma / (1.0 - gamma) if gamma < 1.0 else delta) < 1e-10:
             break
     states = np.arange(S)
-    choice = (rewards + gamma * (transitions @ values).reshape(S, mine)).argmax(axis=1)
+    choice = _legal(model, seat, rewards + gamma * (transitions @ values).reshape(S, mine)).argmax(axis=1)
     for _ in range(100):
         policy = np.zeros((S, mine))
         policy[states, choice] = 1.0
         exact = _evaluate(model, (transitions, rewards), policy)
-        q = rewards + gamma * (transitions @ exact).reshape(S, mine)
+        q = _legal(model, seat, rewards + gamma * (transitions @ exact).reshape(S, mine))
         current = q[states, choice]
         better = q.max(axis=1) > current + 1e-12 * (1.0 + np.abs(current))
         if not np.any(better & live):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -406,3 +407,146 @@ def test_ansi_render(hu_wellman: MarkovGame) -> None:
     env.reset(seed=0)
     env.step({"player_0": UP, "player_1": LEFT})
     assert env.render() == "step 1: state '(1,0) (2,1)' after player_0: up (+0), player_1: left (+0)"
+
+
+# --- state-dependent action sets ---------------------------------------------------------------
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "markov_state_actions.json"
+
+
+@pytest.fixture(scope="module")
+def ragged() -> MarkovGame:
+    """A 2x2 stage game, then a 2x3 one, an absorbing 1x1 state and a terminal state (examples/)."""
+    return MarkovGame.from_json(EXAMPLE)
+
+
+def test_state_dependent_action_sets_load_padded_with_masks(ragged: MarkovGame) -> None:
+    assert ragged.num_actions == (2, 3) and not ragged.uniform_actions
+    np.testing.assert_array_equal(ragged.state_actions, [[2, 2], [2, 3], [1, 1], [2, 3]])
+    np.testing.assert_array_equal(ragged.action_masks[1][0], [True, True, False])
+    np.testing.assert_array_equal(ragged.action_masks[0][2], [True, False])
+    assert ragged.joint_actions("toll") == [(0, 0)] and ragged.legal_actions("duel", 1) == [0, 1, 2]
+    assert len(ragged.joint_actions("pennies")) == 4 and ragged.joint_action_mask.sum() == 4 + 6 + 1 + 6
+    # Padded entries hold 0: no reward and no transition outside a state's action sets.
+    assert np.all(ragged.rewards[:, 0, :, 2] == 0) and np.all(ragged.transitions[0, :, 2] == 0)
+    assert np.all(ragged.transitions[2][~ragged.joint_action_mask[2]] == 0)
+    assert ragged.transitions[2, 0, 0, 2] == 1.0 and ragged.rewards[0, 2, 0, 0] == 0.1
+    assert ragged.is_zero_sum() and "state-dependent" in repr(ragged)
+
+
+def test_state_dependent_json_round_trip(tmp_path, ragged: MarkovGame) -> None:
+    path = tmp_path / "ragged.json"
+    ragged.to_json(path)
+    saved = json.loads(path.read_text())
+    assert np.shape(saved["states"][1]["rewards"]) == (2, 2, 3) and np.shape(saved["states"][2]["transitions"]) == (1, 1, 4)
+    loaded = MarkovGame.from_json(path)
+    for field in ("transitions", "rewards", "initial", "terminal", "state_actions"):
+        np.testing.assert_array_equal(getattr(loaded, field), getattr(ragged, field))
+    assert loaded.action_names == ragged.action_names == [["r0", "r1"], ["c0", "c1", "c2"]]
+
+
+def test_uniform_games_keep_their_format(tmp_path, littman: MarkovGame, hu_wellman: MarkovGame) -> None:
+    assert littman.uniform_actions and littman.num_actions == (5, 5)
+    assert np.all(littman.state_actions == 5) and littman.joint_action_mask.all()
+    path = tmp_path / "grid.json"
+    hu_wellman.to_json(path)
+    states = json.loads(path.read_text())["states"]
+    assert "rewards" not in states[-1] and np.shape(states[0]["rewards"]) == (2, 4, 4)
+    assert MarkovGame.from_json(path).uniform_actions
+    env = littman.parallel_env()
+    observations, infos = env.reset(seed=0)
+    assert set(infos["A"]) == {"state"} and observations["A"].shape == (littman.num_states,)  # no mask needed
+    assert env.observation_space("A") == env.observation_space("A") and env.observation_space("A").shape == (763,)
+
+
+def test_padded_arrays_with_per_state_counts() -> None:
+    P = np.zeros((3, 2, 3, 3))
+    R = np.zeros((2, 3, 2, 3))
+    P[0, :, :2, 1] = 1.0  # state 0: 2x2
+    P[1, :1, :1, 2] = 1.0  # state 1: 1x1
+    P[0, :, 2] = np.nan  # outside state 0's action sets: ignored
+    R[0, 0, :, :2] = [[1, -1], [-1, 1]]
+    R[1, 0] = -R[0, 0]
+    R[0, 1, 1, 2] = 7.0  # ignored too
+    game = MarkovGame(P, R, 0.5, [1, 0, 0], [False, False, True], num_actions=[[2, 2], [1, 1], [2, 3]])
+    assert game.num_actions == (2, 3) and np.all(np.isfinite(game.transitions)) and game.rewards[0, 1].sum() == 0
+    with pytest.raises(MarkovGameError, match=r"state 's1' \(index 1\) under joint action \(0, 0\) sum to 0"):
+        P2 = P.copy()
+        P2[1, 0, 0, 2] = 0.0
+        MarkovGame(P2, R, 0.5, [1, 0, 0], [False, False, True], num_actions=[[2, 2], [1, 1], [2, 3]])
+    with pytest.raises(MarkovGameError, match=r"num_actions\[1\]\[0\] must be a positive integer, got 0"):
+        MarkovGame(P, R, 0.5, [1, 0, 0], [False, False, True], num_actions=[[2, 2], [0, 1], [2, 3]])
+    with pytest.raises(MarkovGameError, match="num_actions has 2 rows, expected 3"):
+        MarkovGame(P, R, 0.5, [1, 0, 0], [False, False, True], num_actions=[[2, 2], [1, 1]])
+
+
+@pytest.mark.parametrize(
+    ("states", "message"),
+    [
+        (
+            '[{"name": "a", "rewards": [[[0, 1]], [[0, -1]]], "transitions": [[[0, 1]]]}, {"name": "b", "terminal": true}]',
+            r"state 'a' \(index 0\): transitions have shape \(1, 1, 2\), expected \(1, 2, 2\)",
+        ),
+        (
+            '[{"name": "a", "rewards": [[[0]], [[0]]], "transitions": [[[0, 1]]]}, {"name": "b", "rewards": [[0, 1], [0, 1]], "transitions": [[1, 1]]}]',
+            r"state 'b' \(index 1\): rewards have shape \(2, 2\), expected 2 tables \[A_1\]...\[A_2\], one per player",
+        ),
+    ],
+)
+def test_state_dependent_shapes_are_checked(tmp_path, states: str, message: str) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text('{"gamma": 0.9, "states": ' + states + "}")
+    with pytest.raises(MarkovGameError, match=message):
+        MarkovGame.from_json(path)
+
+
+def test_env_masks_and_uniform_play_only_emit_legal_actions(ragged: MarkovGame) -> None:
+    from marl.play import play_episodes
+
+    parallel_api_test(ragged.parallel_env(max_steps=20), num_cycles=30)  # samples from the masks
+    parallel_seed_test(lambda: ragged.parallel_env(max_steps=20), num_cycles=30)
+    api_test(ragged.env(max_steps=10), num_cycles=20)
+    env = ragged.parallel_env(max_steps=30)
+    assert env.observation_space("col")["action_mask"].shape == (3,)
+    rng = np.random.default_rng(0)
+    steps = 0
+    for episode in range(300):
+        observations, infos = env.reset(seed=episode)
+        while env.agents:
+            state = infos["row"]["state"]
+            actions = {}
+            for i, agent in enumerate(env.agents):
+                mask = observations[agent]["action_mask"]
+                assert mask.dtype == np.int8 and observations[agent]["observation"][state] == 1.0
+                np.testing.assert_array_equal(mask, ragged.action_masks[i][state])
+                actions[agent] = int(rng.choice(np.flatnonzero(mask)))
+            observations, rewards, _, _, infos = env.step(actions)
+            assert rewards["row"] == ragged.rewards[0, state, actions["row"], actions["col"]]
+            steps += 1
+    assert steps > 1000
+    env.reset(seed=0)
+    env.step({"row": 0, "col": 0})  # pennies -> duel, where c2 is legal
+    env.step({"row": 0, "col": 2})  # duel -> toll, a 1x1 state
+    with pytest.raises(PolicyError, match=r"action 1 of agent 'row' is not legal in state 'toll' \(index 2\)"):
+        env.step({"row": 1, "col": 0})
+
+    # marl's uniform random policy reads the mask from the infos; the env raises on any illegal action.
+    stats = play_episodes(ragged.parallel_env(max_steps=30), episodes=200, seed=3)
+    assert len(stats.lengths) == 200 and sum(stats.lengths) > 1000
+
+
+def test_collector_hands_learners_the_masks(ragged: MarkovGame) -> None:
+    from marl.collector import VectorCollector
+    from marl.play import UniformRandomPolicy
+
+    env = ragged.parallel_env()
+    policies = {a: UniformRandomPolicy(env.action_space(a)) for a in env.possible_agents}
+    out = VectorCollector(lambda: ragged.parallel_env(max_steps=30), 4, seed=0).collect(policies, 500)
+    for i, agent in enumerate(env.possible_agents):
+        batch = out[agent]
+        states = batch.obs.argmax(axis=1)
+        assert len(batch) > 1000 and set(states) == {0, 1, 2}
+        np.testing.assert_array_equal(batch.legal_mask.astype(bool), ragged.action_masks[i][states])
+        assert np.all(batch.actions < ragged.state_actions[states, i])
+        # Every legal action is taken somewhere: the masks restrict, they do not freeze.
+        assert set(batch.actions.tolist()) == set(range(ragged.num_actions[i]))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,3 +189,110 @@ def test_cli_document_and_table():
     assert document["value"] == pytest.approx(expected, abs=1e-9)
     assert document["states"][0]["policies"]["player_0"] == pytest.approx({"a0": 3 / 7, "a1": 4 / 7}, abs=1e-9)
     assert "error bound" in text and "s0" in text and "s1" not in text
+
+
+# --- state-dependent action sets ---------------------------------------------------------------
+#
+# examples/markov_state_actions.json, gamma 0.9: "pennies" plays the 2x2 game [[2, -1], [-1, 1]]
+# and moves to "duel", which plays the 2x3 game [[3, -1, 1], [-2, 2, 1]]; its columns 0 and 1 end
+# the game, column 2 leads to "toll", an absorbing 1x1 state paying the row player 0.1 per step.
+#   V(toll)    = 0.1 / (1 - γ) = 1, the geometric sum;
+#   duel's column 2 is worth 1 + γ·1 = 1.9 in both rows. With x = (p, 1 - p) the columns give
+#   5p - 2, 2 - 3p and 1.9: the maximin p = 1/2 equalises the first two at 1/2, so V(duel) = 1/2,
+#   x = (1/2, 1/2) and y = (3/8, 5/8, 0) (rows 4q - 1 = 2 - 4q);
+#   pennies: val([[2, -1], [-1, 1]]) = 1/5 at x = y = (2/5, 3/5), so V(pennies) = 1/5 + γ/2 = 0.65.
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "markov_state_actions.json"
+
+
+@pytest.fixture(scope="module")
+def ragged() -> MarkovGame:
+    """The example with state-dependent action sets."""
+    return MarkovGame.from_json(EXAMPLE)
+
+
+def test_shapley_values_with_state_dependent_actions(ragged):
+    solution = ms.shapley_value_iteration(ragged, epsilon=1e-12)
+    np.testing.assert_allclose(solution.values, [0.65, 0.5, 1.0, 0.0], atol=1e-11)
+    np.testing.assert_allclose(solution.policies[0][0], [2 / 5, 3 / 5], atol=1e-9)
+    np.testing.assert_allclose(solution.policies[1][0], [2 / 5, 3 / 5, 0.0], atol=1e-9)
+    np.testing.assert_allclose(solution.policies[0][1], [1 / 2, 1 / 2], atol=1e-9)
+    np.testing.assert_allclose(solution.policies[1][1], [3 / 8, 5 / 8, 0.0], atol=1e-9)
+    np.testing.assert_array_equal(solution.policies[0][2], [1.0, 0.0])  # toll offers one action each
+    np.testing.assert_array_equal(solution.policies[1][2], [1.0, 0.0, 0.0])
+    assert solution.value(ragged.initial) == pytest.approx(0.65, abs=1e-11)
+    result = ms.markov_nash_conv(ragged, solution.policies)
+    assert result.values[0] == pytest.approx(0.65, abs=1e-11) and abs(result.nash_conv) < 1e-9
+    document, _ = ms.solve_markov_cli(ragged, epsilon=1e-10)
+    assert document["states"][2] == {"state": "toll", "value": pytest.approx(1.0, abs=1e-9),
+                                     "policies": {"row": {"r0": 1.0}, "col": {"c0": 1.0}}}
+
+
+@pytest.mark.parametrize("gamma", [0.5, 0.9, 0.95])
+def test_absorbing_one_action_state_is_the_geometric_sum(ragged, gamma):
+    data = ragged.to_dict()
+    data["gamma"] = gamma
+    game = MarkovGame.from_dict(data)
+    solution = ms.shapley_value_iteration(game, epsilon=1e-10)
+    toll = 0.1 / (1 - gamma)
+    assert solution.values[2] == pytest.approx(toll, abs=1e-9)
+    # Column 2 (worth 1 + γ toll > 1/2) stays unplayed, so duel is 1/2 and pennies 1/5 + γ/2.
+    assert solution.values[1] == pytest.approx(0.5, abs=1e-9)
+    assert solution.values[0] == pytest.approx(0.2 + gamma / 2, abs=1e-9)
+
+
+def test_best_responses_never_use_an_illegal_action(ragged):
+    uniform = ms.uniform_profile(ragged)
+    np.testing.assert_allclose(uniform[1][:3], [[0.5, 0.5, 0], [1 / 3, 1 / 3, 1 / 3], [1, 0, 0]])
+    # Row against the uniform column: duel rows (3 - 1 + 1.9)/3 = 1.3 and (-2 + 2 + 1.9)/3;
+    # pennies rows (2 - 1)/2 + 0.9·1.3 = 1.67 and 0 + 1.17.
+    values, strategy = ms.best_response(ragged, uniform, 0)
+    np.testing.assert_allclose(values, [1.67, 1.3, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(strategy[:3], [[1, 0], [1, 0], [1, 0]])
+    # Column against the uniform row: duel columns -0.5, -0.5, -(1 + 0.9·1) = -1.9 (the toll is
+    # avoided); pennies columns -0.5 - 0.45 and 0 - 0.45.
+    values, strategy = ms.best_response(ragged, uniform, 1)
+    np.testing.assert_allclose(values, [-0.45, -0.5, -1.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(strategy[:3], [[0, 1, 0], [1, 0, 0], [1, 0, 0]])
+    # A padded action with the best padded value (0 > -1 in toll) is still never chosen.
+    assert np.all(strategy[~ragged.action_masks[1]] == 0)
+
+
+def test_profiles_on_illegal_actions_are_refused(ragged):
+    bad = ms.uniform_profile(ragged)
+    bad[1] = bad[1].copy()
+    bad[1][0] = [0.5, 0.25, 0.25]
+    with pytest.raises(PolicyError, match="gives action 2 probability 0.25 at state pennies, where it is not legal"):
+        ms.evaluate_profile(ragged, bad)
+
+
+def test_gamma_one_with_a_cycle_raises_instead_of_diverging():
+    # State 0 pays 1 per step and can loop forever: with γ = 1 the value is infinite.
+    matrix = np.array([[1.0]])
+    endless = one_state_game(matrix, gamma=1.0, stay=1.0)
+    assert ms.endless_states(endless) == [0]
+    with pytest.raises(SolverError, match=r"did not converge within 500 sweeps .*with gamma = 1 the game must "
+                       r"reach a terminal state \(some joint actions keep the game among states s0 forever\)") as info:
+        ms.shapley_value_iteration(endless, max_iterations=500)
+    assert "\n" not in str(info.value)
+    with pytest.raises(SolverError, match="did not converge within 100000 sweeps"):
+        ms.solve_markov_cli(endless)
+    with pytest.raises(SolverError, match="must reach a terminal state"):
+        ms.best_response(endless, ms.uniform_profile(endless), 0, max_iterations=500)
+    # Overflow is caught at once: a reward of 1e308 passes the float range at the second sweep.
+    huge = one_state_game(np.array([[1e308]]), gamma=1.0, stay=1.0)
+    with pytest.raises(SolverError, match="diverged .values overflowed. at sweep 2; with gamma = 1"):
+        ms.shapley_value_iteration(huge)
+    # γ < 1 with too few sweeps: the same error, without the γ = 1 hint.
+    slow = one_state_game(np.array([[3.0, -1.0], [-2.0, 1.0]]), gamma=0.99, stay=0.99)
+    with pytest.raises(SolverError, match=r"did not converge within 5 sweeps \(error bound [0-9.e+]+ > epsilon 1e-08\)$"):
+        ms.shapley_value_iteration(slow, max_iterations=5)
+    # A γ = 1 loop that the row player leaves (row 0 stays for 0, row 1 ends for 1) has value 1: no error.
+    transitions = np.zeros((2, 2, 1, 2))
+    transitions[0, 0, 0, 0] = transitions[0, 1, 0, 1] = transitions[1, :, :, 1] = 1.0
+    rewards = np.zeros((2, 2, 2, 1))
+    rewards[0, 0, 1, 0], rewards[1, 0, 1, 0] = 1.0, -1.0
+    exit_game = MarkovGame(transitions, rewards, gamma=1.0, initial=[1.0, 0.0], terminal=[False, True])
+    assert ms.endless_states(exit_game) == [0]
+    solution = ms.shapley_value_iteration(exit_game)
+    assert solution.values[0] == 1.0

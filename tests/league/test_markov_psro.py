@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import games
+from games.markov import MarkovGame
+from games.nash import zero_sum_lp
 from games.markov_solvers import best_response, evaluate_profile, shapley_value_iteration
 from league import markov_psro
 from league.config import config_from_dict
+from league.backends import MarkovBackend
 from league.errors import LeagueError
 from league.loop import League
+from league.population import MarkovPolicy
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +95,55 @@ def test_soccer_psro_meta_game_value_approaches_the_shapley_value(tmp_path, socc
     # Resumable like every league: the saved state reloads to the same payoffs.
     again = League.load(tmp_path / "soccer")
     np.testing.assert_array_equal(again.payoffs.values(), league.payoffs.values())
+
+
+# --- state-dependent action sets ---------------------------------------------------------------
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "markov_state_actions.json"
+
+
+@pytest.fixture(scope="module")
+def ragged():
+    """A 2x2 stage game, then a 2x3 one, an absorbing 1x1 state: Shapley value 0.65 (tests/games/test_markov_solvers.py)."""
+    return MarkovGame.from_json(EXAMPLE)
+
+
+def test_initial_members_and_checks_respect_the_action_sets(ragged):
+    backend = MarkovBackend("example", ragged)
+    rng = np.random.default_rng(0)
+    for how in ("uniform", "first_action", "random"):
+        for seat in range(2):
+            policy = backend.initial_policy(seat, how, rng)
+            backend.check_policy(seat, policy, "member")
+            table = np.asarray(policy.table)
+            assert np.all(table[~ragged.action_masks[seat]] == 0)
+    np.testing.assert_allclose(backend.initial_policy(1, "uniform", rng).table[1], [1 / 3] * 3)
+    illegal = np.asarray(backend.initial_policy(1, "uniform", rng).table)
+    illegal[2] = [0.5, 0.5, 0.0]  # toll offers the column player one action
+    with pytest.raises(LeagueError, match="plays action 1 in state 2, where seat 1 does not have it"):
+        backend.check_policy(1, MarkovPolicy(illegal.tolist()), "member x")
+
+
+def test_psro_with_state_dependent_action_sets_reaches_the_shapley_value(ragged):
+    shapley = shapley_value_iteration(ragged, epsilon=1e-12).value(ragged.initial)
+    assert shapley == pytest.approx(0.65, abs=1e-11)
+    backend = MarkovBackend("example", ragged)
+    rng = np.random.default_rng(0)
+    populations = [[backend.initial_policy(seat, "first_action", rng).table] for seat in range(2)]
+    history = []
+    for generation in range(6):
+        table = backend.payoffs(populations)
+        value, row, column = zero_sum_lp(table[0])
+        mixtures = [markov_psro.mixture(populations[0], row), markov_psro.mixture(populations[1], column)]
+        history.append((value, backend.exploitability(mixtures)["nash_conv"]))
+        for seat in range(2):
+            job = backend.best_response_job(seat, mixtures, seed=generation, own=mixtures[seat])
+            answer = backend.best_response(job)
+            policy = backend.member_policy(answer["policy"])
+            backend.check_policy(seat, policy, "best response")  # never an illegal action
+            populations[seat].append(policy.table)
+    assert history[0][0] == pytest.approx(4.7, abs=1e-12)  # the first actions everywhere: 2 + 0.9·3
+    # Generation 4 reaches the Shapley value exactly, and its mixtures are unexploitable.
+    for value, nash_conv in history[4:]:
+        assert value == pytest.approx(shapley, abs=1e-9)
+        assert -1e-9 <= nash_conv < 1e-9
