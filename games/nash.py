@@ -7,7 +7,9 @@ A13.259. Self-play in two-player zero-sum games (A13.262) targets the minimax so
 
 We use the field's libraries for everything that has one: the zero-sum LP and the (C)CE LP are
 solved by scipy's HiGHS (`games.nash_lp`), and equilibrium enumeration, Lemke-Howson, simplicial
-subdivision, the global Newton method and the logit QRE path are Gambit's (`games.nash_gambit`).
+subdivision, the global Newton method and the logit QRE path are Gambit's (`games.nash_gambit`;
+pygambit is the optional `gambit` extra, and those methods raise a one-line SolverError naming
+it when it is absent).
 Written here are only the pieces no library offers in a usable form: pure-equilibrium
 enumeration (a few vectorised numpy lines, in this module), the learning dynamics
 (`games.nash_dynamics`: regret matching, fictitious play, projected replicator dynamics) and
@@ -28,11 +30,21 @@ from games.nash_base import (
     NashResult,
     as_game,
     check_iterations,
+    game_label,
     make_equilibrium,
     profile_nash_conv,
 )
 from games.nash_dynamics import fictitious_play, regret_matching, replicator_dynamics
-from games.nash_gambit import APPROXIMATE_TOL, enumerate_equilibria, gnm, lemke_howson, logit, simplicial
+from games.nash_gambit import (
+    APPROXIMATE_TOL,
+    GAMBIT_EXTRA,
+    enumerate_equilibria,
+    gambit_available,
+    gnm,
+    lemke_howson,
+    logit,
+    simplicial,
+)
 from games.nash_lp import correlated_equilibrium, correlated_gains, is_constant_sum, lp_equilibrium, zero_sum_lp
 from games.nash_methods import DEFAULT_ITERATIONS, EXACT_METHODS, ITERATIVE_METHODS, METHODS
 from games.normal_form import NormalFormGame
@@ -51,6 +63,7 @@ __all__ = [
     "correlated_equilibrium",
     "correlated_gains",
     "fictitious_play",
+    "gambit_available",
     "nash_conv",
     "pure_equilibria",
     "regret_matching",
@@ -128,7 +141,10 @@ def solve_nash(
     - "auto": lp for two-player zero/constant-sum games (enumerate when `all_equilibria`), enumerate for
       bimatrix games up to 100 joint actions (only the first equilibrium unless
       `all_equilibria`), Lemke-Howson for larger ones, gnm (then logit) for N players
-      (enumpoly when `all_equilibria` and the game is small).
+      (enumpoly when `all_equilibria` and the game is small). Without Gambit (the `gambit` extra)
+      auto uses the LP for two-player constant-sum games, `all_equilibria` or not (one pair,
+      marked incomplete), and raises SolverError for every other game: no exact method for
+      general-sum games works without Gambit ("pure" and the iterative methods still do).
 
     `rational` forces gambit's exact (True) or floating-point (False) arithmetic; by default
     exact arithmetic is used for small games.
@@ -178,6 +194,8 @@ def solve_nash(
 
 def _auto(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> NashResult:
     cells = int(np.prod(game.num_actions))
+    if not gambit_available():
+        return _auto_without_gambit(game, all_equilibria)
     if game.num_players == 2:
         if is_constant_sum(game) and not all_equilibria:
             result = lp_equilibrium(game)
@@ -202,3 +220,18 @@ def _auto(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> 
         if not result.equilibria:
             result = logit(game)
     return NashResult(result.method, result.complete, result.equilibria, f"auto: {result.note}")
+
+
+def _auto_without_gambit(game: NormalFormGame, all_equilibria: bool) -> NashResult:
+    """`auto` when pygambit is absent: the LP where the game is two-player constant-sum, else SolverError."""
+    if not is_constant_sum(game):
+        kind = "general-sum" if game.num_players == 2 else f"{game.num_players}-player"
+        raise SolverError(
+            f"auto: a Nash equilibrium of the {kind} game {game_label(game)} needs Gambit, an optional extra "
+            f"({GAMBIT_EXTRA}); without it use method pure, regret-matching, fictitious-play or replicator"
+        )
+    result = lp_equilibrium(game)
+    note = result.note
+    if all_equilibria:
+        note += f"; listing every equilibrium needs Gambit ({GAMBIT_EXTRA})"
+    return NashResult(result.method, False, result.equilibria, f"auto: {note}")

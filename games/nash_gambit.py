@@ -4,7 +4,9 @@ Equilibrium enumeration (enummixed; enumpoly for more than two players), Lemke-H
 simplicial subdivision (simpdiv), the global Newton method (gnm) and the logit QRE path are
 Gambit's; this module turns a `NormalFormGame` into a Gambit game, chooses exact or float
 arithmetic, turns Gambit's profiles into `Equilibrium`s and checks the approximate methods'
-answers by NashConv. pygambit is imported inside the functions.
+answers by NashConv. pygambit is an optional extra (`pip install 'marl[gambit]'`): it is
+imported inside the functions, and without it every method here raises a one-line SolverError
+that names the extra.
 """
 
 from __future__ import annotations
@@ -36,6 +38,27 @@ _RATIONAL_ANY_CELLS = 16
 # a returned point whose NashConv exceeds this fraction of the payoff range is not accepted.
 APPROXIMATE_TOL = 1e-6
 _GNM_RETRIES = 3
+GAMBIT_EXTRA = "pip install 'marl[gambit]'"
+
+
+def gambit_available() -> bool:
+    """True when pygambit can be imported (the `gambit` extra is installed)."""
+    try:
+        import pygambit  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _pygambit(method: str) -> Any:
+    """The pygambit module, or a SolverError naming the extra that provides it."""
+    try:
+        import pygambit
+    except ImportError:
+        raise SolverError(
+            f"Nash method {method!r} runs Gambit, which is not installed; it is an optional extra: {GAMBIT_EXTRA}"
+        ) from None
+    return pygambit
 
 
 def _rational_expected_values(payoffs: np.ndarray, strategies: Sequence[Sequence[Fraction]]) -> list[float]:
@@ -55,9 +78,7 @@ def _rational_expected_values(payoffs: np.ndarray, strategies: Sequence[Sequence
     return [float(v) + 0.0 for v in totals]
 
 
-def _gambit_game(game: NormalFormGame):
-    import pygambit
-
+def _gambit_game(pygambit: Any, game: NormalFormGame) -> Any:
     return pygambit.Game.from_arrays(*[game.payoffs[p] for p in range(game.num_players)], title=game.name or "marl")
 
 
@@ -114,9 +135,8 @@ def _degenerate_at(game: NormalFormGame, equilibria: Sequence[Equilibrium]) -> b
 
 def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashResult:
     """The "enumerate" method: every extreme equilibrium (gambit enummixed; enumpoly for N > 2)."""
-    import pygambit
-
-    g = _gambit_game(game)
+    pygambit = _pygambit("enumerate")
+    g = _gambit_game(pygambit, game)
     if game.num_players == 2:
         exact = _use_rational(game) if rational is None else rational
         found = _run_gambit("enummixed", game, lambda: pygambit.nash.enummixed_solve(g, rational=exact))
@@ -145,11 +165,10 @@ def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashRes
 
 def lemke_howson(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> NashResult:
     """The "lemke-howson" method (gambit lcp): one equilibrium, or every one reachable with `all_equilibria`."""
-    import pygambit
-
     if game.num_players != 2:
         raise SolverError(f"lemke-howson applies to two-player games; game {game_label(game)} has {game.num_players} players")
-    g = _gambit_game(game)
+    pygambit = _pygambit("lemke-howson")
+    g = _gambit_game(pygambit, game)
     exact = _use_rational(game) if rational is None else rational
     stop_after = None if all_equilibria else 1
     found = _run_gambit(
@@ -181,9 +200,8 @@ def _dropped_note(dropped: int) -> str:
 
 def simplicial(game: NormalFormGame) -> NashResult:
     """The "simplicial" method: one approximate equilibrium by simplicial subdivision (gambit simpdiv)."""
-    import pygambit
-
-    g = _gambit_game(game)
+    pygambit = _pygambit("simplicial")
+    g = _gambit_game(pygambit, game)
     start = g.mixed_strategy_profile(rational=True)  # uniform
     found = _run_gambit("simpdiv", game, lambda: pygambit.nash.simpdiv_solve(start))
     equilibria, dropped = _verified(game, _from_gambit(game, g, found.equilibria))
@@ -193,9 +211,8 @@ def simplicial(game: NormalFormGame) -> NashResult:
 
 def gnm(game: NormalFormGame) -> NashResult:
     """The "gnm" method: equilibria on a global Newton path (gambit gnm), retried from random perturbations."""
-    import pygambit
-
-    g = _gambit_game(game)
+    pygambit = _pygambit("gnm")
+    g = _gambit_game(pygambit, game)
     rng = np.random.default_rng(0)  # fixed: the same game always gives the same answer
     dropped = 0
     for attempt in range(1 + _GNM_RETRIES):
@@ -222,9 +239,8 @@ def gnm(game: NormalFormGame) -> NashResult:
 
 def logit(game: NormalFormGame) -> NashResult:
     """The "logit" method: the limit of the logit quantal response path (gambit logit)."""
-    import pygambit
-
-    g = _gambit_game(game)
+    pygambit = _pygambit("logit")
+    g = _gambit_game(pygambit, game)
     found = _run_gambit("logit", game, lambda: pygambit.nash.logit_solve(g, use_strategic=True))
     equilibria, dropped = _verified(game, _from_gambit(game, g, found.equilibria))
     note = "the limit of the principal branch of the logit quantal response correspondence (gambit logit)"

@@ -19,7 +19,9 @@ loaded again ends bit-for-bit where an uninterrupted run ends (wall times aside)
 
 `League` implements `league.engine.LeagueEngine`: its directory declares kind "psro", format
 version 1, in ``league.json``. Directories without the manifest (``state.json`` only) are the
-same format and load as version 1.
+same format and load as version 1. While a process writes the directory (from `create`, or a
+`load` with more generations, to the end of `run`) it holds a claim on it (`marl.ownership`):
+a second process is refused in one line.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from league.payoffs import PayoffTable, new_blocks
 from league.population import Member, Population, check_distribution
 from league.state import LeagueDirectory, LeagueState
 from marl.executors import LocalExecutor
+from marl.ownership import Claim, claim
 
 Callback = Callable[["League", dict[str, Any]], None]
 
@@ -75,6 +78,7 @@ class League:
         self._elapsed_before = 0.0
         self._mixtures: list[Any] | None = None
         self.path: Path | None = directory.path if directory is not None else None
+        self.claim: Claim | None = None  # this process's claim on the directory while it writes it
 
     # --- construction ---------------------------------------------------------------------------
 
@@ -86,9 +90,15 @@ class League:
         shared = league._shared_population()  # every check runs before the directory is touched
         if directory is not None:
             directory.create(dump_config(config))
+            league._own()
             write_manifest(directory.path, cls.kind, cls.format_version)
         league._initialize(shared)
         return league
+
+    def _own(self) -> None:
+        """Claim the directory for this process unless it holds it already (`marl.ownership`)."""
+        if self.directory is not None and (self.claim is None or not self.claim.held):
+            self.claim = claim(self.directory.path)
 
     @classmethod
     def load(cls, out: str | os.PathLike, executor: Any = None, generations: int | None = None) -> "League":
@@ -109,6 +119,7 @@ class League:
         league._restore(state)
         # Everything is checked; from here on the directory may be written.
         if generations is not None:
+            league._own()
             directory.write_config(dump_config(config))
             if league.status == "finished" and league.stop_reason == "generations" and generations > league.generation:
                 league.status, league.stop_reason = "running", None
@@ -161,19 +172,30 @@ class League:
         return self.status == "finished"
 
     def run(self, callback: Callback | None = None, max_generations: int | None = None) -> "League":
-        """Step until finished (or `max_generations` more steps); `callback(league, entry)` after each."""
-        steps = 0
-        while not self.finished and (max_generations is None or steps < max_generations):
-            entry = self.step()
-            steps += 1
-            if callback is not None:
-                callback(self, entry)
+        """Step until finished (or `max_generations` more steps); `callback(league, entry)` after each.
+
+        The directory's claim is released when the run returns or raises.
+        """
+        self._own()
+        try:
+            steps = 0
+            while not self.finished and (max_generations is None or steps < max_generations):
+                entry = self.step()
+                steps += 1
+                if self.claim is not None:
+                    self.claim.beat()
+                if callback is not None:
+                    callback(self, entry)
+        finally:
+            if self.claim is not None:
+                self.claim.release()
         return self
 
     def step(self) -> dict[str, Any]:
         """Run one generation and save the state; returns its history entry."""
         if self.finished:
             raise LeagueError(f"the league is finished ({self.stop_reason}); resume with more generations to go on")
+        self._own()
         block = self._fictitious_block()
         if block is not None:
             return block
@@ -410,32 +432,48 @@ class League:
 
     def summary(self) -> dict[str, Any]:
         """A JSON-ready summary: game, progress, last exploitability, populations, payoff table."""
-        last = self.history[-1] if self.history else {}
-        return {
-            "kind": self.kind,
-            "game": self.config.league.game,
-            "meta_solver": self.config.league.meta_solver,
-            "oracle": self.config.league.oracle,
-            "seed": self.config.league.seed,
-            "generation": self.generation,
-            "generations": self.config.league.generations,
-            "status": self.status,
-            "stop_reason": self.stop_reason,
-            "exploitability": last.get("exploitability", math.nan),
-            "nash_conv": last.get("nash_conv", math.nan),
-            "wall_time": last.get("wall_time", math.nan),
-            "population_sizes": [len(p) for p in self.populations],
-            "meta_strategy": [[float(w) for w in m] for m in self.meta_strategy],
-            "members": [[m.id for m in p] for p in self.populations],
-            "payoffs": self.payoffs.summary(),
-            "out": str(self.path) if self.path is not None else None,
-        }
+        return _summary(self.config, self.state(), self.path)
+
+    @classmethod
+    def read_status(cls, out: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str, Any]], bool]:
+        """``(summary, history, finished)`` of the league saved in `out`, checked but without building its game.
+
+        What `marl league status` prints: the config and state are read and checked as `load`
+        reads them, but no backend, oracle or executor is made, so no game library is imported.
+        """
+        directory = LeagueDirectory(out)
+        config, state = _read(directory)
+        return _summary(config, state, directory.path), state.history, state.status == "finished"
 
     def report(self, out: str | os.PathLike) -> list[Path]:
         """Write the league's plots and ``report.md`` under `out` (`league.report`); return the files."""
         from league.report import write_report
 
         return write_report(self, out)
+
+
+def _summary(config: Config, state: LeagueState, path: Path | None) -> dict[str, Any]:
+    """The summary of a league of `config` in `state` (`League.summary`)."""
+    last = state.history[-1] if state.history else {}
+    return {
+        "kind": League.kind,
+        "game": config.league.game,
+        "meta_solver": config.league.meta_solver,
+        "oracle": config.league.oracle,
+        "seed": config.league.seed,
+        "generation": state.generation,
+        "generations": config.league.generations,
+        "status": state.status,
+        "stop_reason": state.stop_reason,
+        "exploitability": last.get("exploitability", math.nan),
+        "nash_conv": last.get("nash_conv", math.nan),
+        "wall_time": last.get("wall_time", math.nan),
+        "population_sizes": [len(p) for p in state.populations],
+        "meta_strategy": [[float(w) for w in m] for m in state.meta_strategy],
+        "members": [[m.id for m in p] for p in state.populations],
+        "payoffs": state.payoffs.summary(),
+        "out": str(path) if path is not None else None,
+    }
 
 
 def _read(directory: LeagueDirectory) -> tuple[Config, LeagueState]:

@@ -9,13 +9,16 @@ what each kind measures:
 - selfplay: each learner's greedy win rate against uniform play per round, the Elo of each
   learner's successive snapshots, a table of every round's matches.
 
-Files are written atomically (`games.io`); matplotlib draws off-screen (Agg).
+Files are written atomically (`games.io`); matplotlib draws off-screen (Agg). Titles are wrapped
+to the figure's width and figures are saved with a tight bounding box, so no title or legend is
+cut off; axes that count generations or rounds have integer ticks.
 """
 
 from __future__ import annotations
 
 import io
 import os
+import textwrap
 from pathlib import Path
 from typing import Any, Callable
 
@@ -27,6 +30,10 @@ from league.errors import LeagueError
 
 # Exact equilibria come out at +-1e-17; a log axis needs a floor, which the report states.
 _EXPLOITABILITY_FLOOR = 1e-12
+# Characters of a title line at fontsize 9 on a 6.4-inch figure.
+_TITLE_WIDTH = 80
+# Members named in a meta-strategy legend before the rest are summed up as "... and K more".
+_LEGEND_MEMBERS = 24
 
 
 def write_report(league: Any, out: str | os.PathLike[str]) -> list[Path]:
@@ -46,10 +53,22 @@ def _png(figure: Any, path: Path) -> Path:
 
     buffer = io.BytesIO()
     figure.tight_layout()
-    figure.savefig(buffer, format="png", dpi=110)
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight", pad_inches=0.1)
     plt.close(figure)
     atomic_write_bytes(path, buffer.getvalue())
     return path
+
+
+def _title(axis: Any, text: str) -> None:
+    """Set `text` as the axis title, wrapped to the figure's width."""
+    axis.set_title(textwrap.fill(text, _TITLE_WIDTH), fontsize=9)
+
+
+def _integer_ticks(axis: Any) -> None:
+    """Integer ticks only on the x axis (generations, rounds)."""
+    from matplotlib.ticker import MaxNLocator
+
+    axis.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
 def _payoff_heatmap(league: Any, path: Path, title: str, label: str) -> Path | None:
@@ -66,7 +85,7 @@ def _payoff_heatmap(league: Any, path: Path, title: str, label: str) -> Path | N
     figure.colorbar(image, ax=axis, label=label)
     axis.set_xlabel("seat-1 member (join order)")
     axis.set_ylabel("seat-0 member (join order)")
-    axis.set_title(f"payoff table: {title}", fontsize=9)
+    _title(axis, f"payoff table: {title}")
     return _png(figure, path)
 
 
@@ -83,7 +102,7 @@ def _elo_bars(league: Any, path: Path, title: str, colour: Callable[[Any], str])
     axis.bar(range(len(members)), [rating[m.id] for m in members], color=[colour(m) for m in members])
     axis.set_xticks(range(len(members)), [m.id for m in members], rotation=90, fontsize=6)
     axis.set_ylabel("Elo (mean 0)")
-    axis.set_title(title, fontsize=9)
+    _title(axis, title)
     axis.grid(True, axis="y", alpha=0.3)
     return _png(figure, path), rating
 
@@ -111,8 +130,10 @@ def _psro_report(league: Any, out: Path) -> list[Path]:
         axis.set_yscale("log")
         axis.set_xlabel(label)
         axis.set_ylabel(f"exploitability (NashConv / N), floor {_EXPLOITABILITY_FLOOR:g}")
-        axis.set_title(title, fontsize=9)
+        _title(axis, title)
         axis.grid(True, which="both", alpha=0.3)
+        if label == "generation":
+            _integer_ticks(axis)
         written.append(_png(figure, out / name))
 
     heatmap = _payoff_heatmap(league, out / "payoff_heatmap.png", title, "mean return of seat 0")
@@ -129,12 +150,19 @@ def _psro_report(league: Any, out: Path) -> list[Path]:
         for row, entry in enumerate(history):
             strategy = entry["meta_strategy"][index]
             weights[row, : len(strategy)] = strategy
-        axis.stackplot(generations, weights.T, linewidth=0.3)
+        names = [m.id for m in league.populations[index]]
+        bands = axis.stackplot(generations, weights.T, linewidth=0.3, labels=names)
         axis.set_xlim(generations[0], generations[-1] if len(generations) > 1 else generations[0] + 1)
         axis.set_ylim(0, 1)
         axis.set_ylabel(f"population {index}\nweight")
+        _integer_ticks(axis)
+        shown_bands, shown_names = bands[:_LEGEND_MEMBERS], names[:_LEGEND_MEMBERS]
+        if len(names) > _LEGEND_MEMBERS:  # the rest stay unnamed; the legend says how many
+            shown_names[-1] = f"{shown_names[-1]} ... and {len(names) - _LEGEND_MEMBERS} more"
+        axis.legend(shown_bands, shown_names, title="member", fontsize=6, title_fontsize=7, loc="upper left",
+                    bbox_to_anchor=(1.01, 1.0), ncol=1 + (len(shown_names) - 1) // 12, frameon=False)
     axes[-1, 0].set_xlabel("generation (bands: members in join order)")
-    axes[0, 0].set_title(f"meta-strategy: {title}", fontsize=9)
+    _title(axes[0, 0], f"meta-strategy: {title}")
     written.append(_png(figure, out / "meta_strategy.png"))
 
     step = max(1, len(history) // 25)
@@ -223,7 +251,8 @@ def _selfplay_report(league: Any, out: Path) -> list[Path]:
     axis.set_ylim(0, 1.02)
     axis.grid(True, alpha=0.3)
     axis.legend(fontsize=8)
-    axis.set_title(title, fontsize=9)
+    _integer_ticks(axis)
+    _title(axis, title)
     written.append(_png(figure, out / "win_rate_vs_uniform.png"))
 
     learners = list(league.learners)
@@ -243,7 +272,8 @@ def _selfplay_report(league: Any, out: Path) -> list[Path]:
         axis.set_ylabel("Elo of the snapshot")
         axis.grid(True, alpha=0.3)
         axis.legend(fontsize=8)
-        axis.set_title(f"successive snapshots - {title}", fontsize=9)
+        _integer_ticks(axis)
+        _title(axis, f"successive snapshots - {title}")
         written.append(_png(figure, out / "snapshot_elo.png"))
 
     heatmap = _payoff_heatmap(league, out / "payoff_heatmap.png", title, "mean return of seat 0 (sampled)")

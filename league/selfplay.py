@@ -112,6 +112,7 @@ from league.population import (
 from league.selfplay_config import SEARCH_LEARNERS, SelfPlayConfig, config_from_dict, dump_config, learner_choice
 from league.selfplay_play import BOTH, MatchLearner, SelfPlayGame, WinningRandomPolicy
 from league.win_rates import WinRates
+from marl.ownership import Claim, claim
 
 __all__ = ["CONFIG_FILE", "FORMAT_VERSION", "STATE_FILE", "SelfPlayLeague", "config_from_dict"]
 
@@ -181,6 +182,12 @@ class SelfPlayLeague:
         self.elapsed_before = 0.0
         self._session_start = time.perf_counter()
         self._policy_cache: dict[str, Any] = {}
+        self.claim: Claim | None = None  # this process's claim on `out` while it writes it (`marl.ownership`)
+
+    def _own(self) -> None:
+        """Claim the directory for this process unless it holds it already (`marl.ownership`)."""
+        if self.out is not None and (self.claim is None or not self.claim.held):
+            self.claim = claim(self.out)
 
     def _initial_member_id(self, side: str | None) -> str:
         population = 0 if side is None else self.game.population_of(side)
@@ -436,6 +443,7 @@ class SelfPlayLeague:
         """One round: every learner trains against its matched opponent; due snapshots join; state saved."""
         if self.finished:
             raise LeagueError("the self-play league has run all its rounds")
+        self._own()
         self.round += 1
         entry: dict[str, Any] = {"round": self.round, "learners": {}}
         for spec in self.config.learners:
@@ -480,11 +488,18 @@ class SelfPlayLeague:
         return record
 
     def run(self, callback: Callable[["SelfPlayLeague", dict[str, Any]], None] | None = None) -> "SelfPlayLeague":
-        """Run the remaining rounds; `callback(league, entry)` after each."""
-        while not self.finished:
-            entry = self.step()
-            if callback is not None:
-                callback(self, entry)
+        """Run the remaining rounds; `callback(league, entry)` after each; the directory's claim is released at the end."""
+        self._own()
+        try:
+            while not self.finished:
+                entry = self.step()
+                if self.claim is not None:
+                    self.claim.beat()
+                if callback is not None:
+                    callback(self, entry)
+        finally:
+            if self.claim is not None:
+                self.claim.release()
         return self
 
     @property
@@ -540,9 +555,13 @@ class SelfPlayLeague:
         if any((out / name).exists() for name in (STATE_FILE, MANIFEST_FILE, "state.json")):
             raise LeagueConfigError(f"{out} already holds a league; resume it with `marl league resume {out}`")
         league = cls(config, out)
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / CONFIG_FILE, dump_config(config))
-        league._initialize()
+        league._own()  # a start racing this one is refused before either writes
+        try:
+            atomic_write_text(out / CONFIG_FILE, dump_config(config))
+            league._initialize()
+        except BaseException:
+            league.claim.release()
+            raise
         return league
 
     @classmethod
@@ -572,6 +591,7 @@ class SelfPlayLeague:
                 raise LeagueConfigError(f"generations: {generations} would shrink the league, which has run "
                                         f"{league.round} rounds already")
             league.config = dataclasses.replace(league.config, rounds=generations)
+            league._own()
         return league
 
     def _restore(self, tensors: Mapping[str, Any], meta: Mapping[str, Any]) -> None:
@@ -602,30 +622,67 @@ class SelfPlayLeague:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: kind, game, rounds, learners' last results, population sizes, Elo, the directory."""
-        last = self.history[-1] if self.history else {}
-        names = list(dict.fromkeys(name for name, _ in self.algorithms.values()))
-        return {
-            "kind": self.kind,
-            "game": self.config.game,
-            "learner": self.config.learner if names == [self.config.learner] else ", ".join(names),
-            "algorithms": {lid: name for lid, (name, _) in self.algorithms.items()},
-            "roles": {s.id: s.role for s in self.config.learners},
-            "round": self.round,
-            "rounds": self.config.rounds,
-            "status": "finished" if self.finished else "running",
-            "learner_steps": dict(self.learner_steps),
-            "last": last.get("learners", {}),
-            "population_sizes": [len(p) for p in self.populations],
-            "elo": last.get("elo"),
-            "wall_time": self.wall_time,
-            "out": None if self.out is None else str(self.out),
-        }
+        return _summary(self.config, self.round, self.learner_steps, self.history, [len(p) for p in self.populations],
+                        self.wall_time, self.out)
+
+    @classmethod
+    def read_status(cls, out: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[str, Any]], bool]:
+        """``(summary, history, finished)`` of the league in `out` from ``league.pt``'s JSON header (`marl league status`).
+
+        No learner or game is built and the tensors are not read (`load` checks those).
+        """
+        from marl.checkpoint import read_meta
+        from marl.errors import CheckpointError
+        from marl.schema import load_yaml_text
+
+        out = Path(out)
+        _check_format(out)
+        where = out / STATE_FILE
+        try:
+            meta = read_meta(where)
+            if meta.get("kind") != _KIND or not isinstance(meta.get("config_yaml"), str):
+                raise CheckpointError(f"{where}: not a self-play league state")
+        except CheckpointError as error:
+            raise LeagueStateError(str(error)) from None
+        config = config_from_dict(load_yaml_text(meta["config_yaml"], f"{where} (config)"))
+        try:
+            round_, elapsed = int(meta["round"]), float(meta["elapsed"])
+            steps = {str(k): int(v) for k, v in dict(meta["learner_steps"]).items()}
+            history = [dict(entry) for entry in meta["history"]]
+            sizes = [len(list(population["members"])) for population in meta["populations"]]
+        except (KeyError, TypeError, ValueError) as error:
+            raise LeagueStateError(f"{where}: not a self-play league state ({error})") from None
+        return _summary(config, round_, steps, history, sizes, elapsed, out), history, round_ >= config.rounds
 
     def report(self, out: str | os.PathLike[str]) -> list[Path]:
         """Write the league's plots and ``report.md`` under `out` (`league.report.write_report`); return the files."""
         from league.report import write_report
 
         return write_report(self, out)
+
+
+def _summary(config: SelfPlayConfig, round_: int, learner_steps: Mapping[str, int], history: list[dict[str, Any]],
+             population_sizes: list[int], wall_time: float, out: Path | None) -> dict[str, Any]:
+    """The summary of a league of `config` after `round_` rounds (`SelfPlayLeague.summary`)."""
+    last = history[-1] if history else {}
+    algorithms = {s.id: learner_choice(config, s)[0] for s in config.learners}
+    names = list(dict.fromkeys(algorithms.values()))
+    return {
+        "kind": SelfPlayLeague.kind,
+        "game": config.game,
+        "learner": config.learner if names == [config.learner] else ", ".join(names),
+        "algorithms": algorithms,
+        "roles": {s.id: s.role for s in config.learners},
+        "round": round_,
+        "rounds": config.rounds,
+        "status": "finished" if round_ >= config.rounds else "running",
+        "learner_steps": dict(learner_steps),
+        "last": last.get("learners", {}),
+        "population_sizes": population_sizes,
+        "elo": last.get("elo"),
+        "wall_time": wall_time,
+        "out": None if out is None else str(out),
+    }
 
 
 def _check_format(out: Path) -> None:

@@ -36,10 +36,11 @@ from typing import Any
 import numpy as np
 
 from games.io import atomic_write_bytes, atomic_write_text
-from league.manifest import MANIFEST_FILE
 from league.errors import LeagueStateError
+from league.manifest import MANIFEST_FILE
 from league.payoffs import PayoffTable
 from league.population import Member, Population, policy_to_json, require_fields
+from marl.ownership import LOCK_FILE, OWNER_FILE
 
 STATE_FORMAT = "marl.league_state/1"
 MEMBER_FORMAT = "marl.league_member/1"
@@ -126,7 +127,7 @@ class LeagueDirectory:
                     f"{self.path} already holds a league; continue it with `marl league resume {self.path}`"
                 )
             # A start that died before its first state left only config.yaml (and the manifest): that may be reclaimed.
-            if any(entry.name not in (CONFIG_FILE, MANIFEST_FILE) for entry in self.path.iterdir()):
+            if any(entry.name not in (CONFIG_FILE, MANIFEST_FILE, OWNER_FILE, LOCK_FILE) for entry in self.path.iterdir()):
                 raise LeagueStateError(f"{self.path} is not empty; a new league needs a new or empty directory")
         self.path.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.config_file, config_yaml)

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import torch
 
 from games.io import atomic_write_bytes
 from marl.errors import CheckpointError
@@ -42,6 +41,8 @@ _MAX_HEADER_BYTES = 16 * 1024 * 1024  # a header longer than this is not one of 
 
 def _encode(value: Any, path: str) -> Any:
     """The state tree with numpy arrays as tagged tensors and numpy scalars as Python numbers."""
+    import torch  # here, not at module level: `read_meta` (league status) needs no torch
+
     if isinstance(value, torch.Tensor):
         return value.detach().cpu()
     if isinstance(value, np.ndarray):
@@ -85,6 +86,8 @@ def save_checkpoint(path: str | os.PathLike[str], tensors: dict[str, Any], meta:
     The file is written beside `path` under a temporary name, synced, and moved into place
     with `os.replace`: a reader sees the old checkpoint or the new one, never half of one.
     """
+    import torch
+
     target = Path(path)
     if not isinstance(tensors, dict):
         raise CheckpointError(f"checkpoint tensors must be a dict, got {type(tensors).__name__}")
@@ -145,6 +148,8 @@ def read_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(tensors, meta)`` saved by `save_checkpoint`; any missing, truncated or corrupt file raises `CheckpointError`."""
+    import torch
+
     header, payload = _read(path)
     expected = header.get("payload_bytes")
     if len(payload) != expected:

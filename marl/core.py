@@ -165,6 +165,19 @@ class Collector(Protocol):
 
 
 @runtime_checkable
+class SavesEpisodes(Protocol):
+    """A collector that can checkpoint its episodes in flight (`marl.collector.VectorCollector`), so a resume continues them."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue the episodes in flight: pending transitions, RNG, counters, env calls."""
+        ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue the episodes `state_dict` saved (raises `marl.collector.ReplayMismatch` if an env does not replay them)."""
+        ...
+
+
+@runtime_checkable
 class Executor(Protocol):
     """Runs independent jobs: locally, or as Ray tasks (`marl.executors.ray`)."""
 

@@ -25,20 +25,26 @@ The run directory (``train.out``) holds:
   tensorboard package; without it this is skipped silently; `marl.metrics.MetricsLog`);
 - ``checkpoint.pt``  the last checkpoint (`marl.checkpoint`: atomic, loaded with
   ``weights_only=True``): every learner's ``state_dict()`` (weights, optimiser, buffers and
-  their RNGs, counters), torch's and numpy's global RNG states, the step counter, the schedule
-  of evaluations / checkpoints / rows, the partial metrics window and the config;
-- ``summary.json``   written at the end: status, steps, wall time, last evaluation.
+  their RNGs, counters), the collector's ``state_dict()`` (its episodes in flight), torch's and
+  numpy's global RNG states, the step counter, the schedule of evaluations / checkpoints / rows,
+  the partial metrics window and the config;
+- ``summary.json``   written at the end: status, steps, wall time, last evaluation;
+- ``owner.json``     while a process runs the directory, its owner record (`marl.ownership`):
+  a second process is refused, and a run killed without cleaning up is told apart from one
+  that stopped (`marl.ownership.run_status`).
 
-Checkpoints are episode boundaries. At every checkpoint the trainer closes its collector and
-starts a fresh one (new episodes, seeded from ``(seed, segment number)``), whether or not the
-run is ever resumed; the episodes in progress at that moment are abandoned (the learners see
-them end without a flag, which `marl.buffers` treats as a cut stream: episode ids of segment k
-start at ``k << 32``, so a new episode is never taken for the continuation of an abandoned
-one). The cost is one cut episode per env copy per checkpoint. Because the collector
-restarts there anyway, a run resumed from a checkpoint continues exactly as the uninterrupted
-run did: with deterministic learners (tabular) the final tables are bit-identical, and
-``metrics.jsonl`` is cut back to the rows written before the checkpoint, so it holds each row
-once.
+Checkpoints do not interrupt episodes. A checkpoint saves the collector with the learners
+(`marl.collector.VectorCollector.state_dict`: pending transitions, RNG, counters, and the env
+calls of each episode in flight, which a resume replays from the episode's reset seed), so the
+run goes on with the same collector and a run resumed from any checkpoint, SIGKILL included,
+continues bit for bit as the uninterrupted run did (learners, metrics rows). ``metrics.jsonl``
+is cut back to the rows written before the checkpoint, so it holds each row once. A collector
+that cannot save its episodes (the Ray collector) is closed at every checkpoint instead, and a
+fresh one starts new episodes seeded from ``(seed, segment number)``; the abandoned episodes end
+without a flag for the learners, which `marl.buffers` treats as a cut stream (episode ids of
+segment k start at ``k << 32``), so resume stays exact there too. If a saved episode cannot be
+replayed (an env that is not deterministic given its seed and actions), the resume says so in
+one line on stderr and starts new episodes at the next segment.
 
 Divergence. A non-finite ``losses/*`` value from ``update()`` stops the run with a
 `marl.errors.MarlError` naming the metric and the step; no checkpoint is written after it, so
@@ -67,11 +73,12 @@ import numpy as np
 from games.io import atomic_write_text, json_safe
 from marl.buffers import EPISODE_ID
 from marl.config import TrainConfig, dump_train_config, train_config_from_dict, train_config_to_dict
-from marl.core import (AgentID, Collector, DescribesProtocol, JointLearner, Policy, SelfCollecting, Transitions,
-                       UsesExecutor)
+from marl.core import (AgentID, Collector, DescribesProtocol, JointLearner, Policy, SavesEpisodes, SelfCollecting,
+                       Transitions, UsesExecutor)
 from marl.envs import flat_obs_space, game_handle, seed_int
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.metrics import EVAL_STREAM, MetricsLog, MetricsWindow, evaluate_greedy, learner_key
+from marl.ownership import Claim, claim
 from marl.play import UniformRandomPolicy
 from marl.schema import apply_overrides, load_yaml_text, parse_overrides
 
@@ -235,6 +242,7 @@ class Trainer:
         self._window = MetricsWindow()
         self._collector: Any = None
         self._session_start = time.perf_counter()
+        self.claim: Claim | None = None  # this process's claim on `out` (`marl.ownership`) while it runs it
 
     # --- construction ----------------------------------------------------------------------------
 
@@ -254,21 +262,40 @@ class Trainer:
         directory = Path(directory)
         if directory.exists() and not directory.is_dir():
             raise ConfigError(f"train.out: {directory} exists and is not a directory")
-        for name in (CHECKPOINT_FILE, METRICS_FILE, SUMMARY_FILE):
-            if (directory / name).exists():
-                raise ConfigError(
-                    f"train.out: {directory} already holds a training run; continue it with "
-                    f"`marl train --resume {directory}` or choose another output directory"
-                )
-        atomic_write_text(directory / CONFIG_FILE, dump_train_config(config))
+        ownership = claim(directory)  # before the checks: a run in progress is refused as such
+        try:
+            for name in (CHECKPOINT_FILE, METRICS_FILE, SUMMARY_FILE):
+                if (directory / name).exists():
+                    raise ConfigError(
+                        f"train.out: {directory} already holds a training run; continue it with "
+                        f"`marl train --resume {directory}` or choose another output directory"
+                    )
+            atomic_write_text(directory / CONFIG_FILE, dump_train_config(config))
+        except BaseException:
+            ownership.release()
+            raise
+        trainer.claim = ownership
         return trainer
 
     @classmethod
     def resume_from(cls, directory: str | os.PathLike[str], overrides: list[str] | None = None) -> "Trainer":
         """The run in `directory`, restored from its checkpoint (or restarted from its config if none was written)."""
+        directory = Path(directory)
+        if not (directory / CHECKPOINT_FILE).exists() and not (directory / CONFIG_FILE).exists():
+            raise ConfigError(f"{directory}: not a training run directory (no {CHECKPOINT_FILE} or {CONFIG_FILE})")
+        ownership = claim(directory)  # a run another live process is training is refused here
+        try:
+            trainer = cls._resume_claimed(directory, overrides)
+        except BaseException:
+            ownership.release()
+            raise
+        trainer.claim = ownership
+        return trainer
+
+    @classmethod
+    def _resume_claimed(cls, directory: Path, overrides: list[str] | None) -> "Trainer":
         from marl.checkpoint import load_checkpoint
 
-        directory = Path(directory)
         checkpoint = directory / CHECKPOINT_FILE
         if checkpoint.exists():
             tensors, meta = load_checkpoint(checkpoint)
@@ -318,6 +345,7 @@ class Trainer:
         except (KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"{self.out / CHECKPOINT_FILE}: not a training checkpoint ({error})") from None
         self.checkpoint_step = self.env_steps
+        self._restore_collector(tensors.get("collector"))
         config = self.config
         # Every threshold is reset to the first multiple of its interval past the step it was
         # last acted on, and nothing was due between that step and the checkpoint: so the first
@@ -330,6 +358,29 @@ class Trainer:
         if metrics.exists() and metrics.stat().st_size > self.metrics_bytes:
             with open(metrics, "r+b") as file:
                 file.truncate(self.metrics_bytes)
+
+    def _restore_collector(self, state: Any) -> None:
+        """Rebuild the saved collector (segment ``meta["segment"] - 1``); warn and start afresh if it cannot be replayed."""
+        if state is None:
+            return  # checkpointed at an episode boundary: a fresh collector starts the next segment
+        from marl.collector import ReplayMismatch
+
+        self.segment -= 1
+        collector = self._new_collector()
+        try:
+            if not isinstance(collector, SavesEpisodes):
+                raise ReplayMismatch(f"the {self.config.executor.kind} collector cannot load the saved episodes")
+            collector.load_state_dict(state)
+        except ReplayMismatch as error:
+            collector.close()
+            self.segment += 1
+            print(f"warning: resuming {self.config.game} restarts the episodes that were in flight ({error})",
+                  file=sys.stderr)
+            return
+        except BaseException:
+            collector.close()
+            raise
+        self._collector = collector
 
     @staticmethod
     def _after(step: int, every: int) -> int | None:
@@ -354,8 +405,23 @@ class Trainer:
             return RayVectorCollector(self.game.make_env, self.config.num_envs, seed, self.config.executor)
         return VectorCollector(self.game.make_env, self.config.num_envs, seed)
 
-    def run(self, *, progress: bool = True, on_eval: Callable[[int, dict[str, float]], None] | None = None) -> dict[str, Any]:
-        """Train to ``num_env_steps`` (progress bar on stderr when `progress` and stderr is a terminal); the summary."""
+    def run(self, *, progress: bool = True, on_eval: Callable[[int, dict[str, float]], None] | None = None,
+            on_progress: Callable[["Trainer"], None] | None = None) -> dict[str, Any]:
+        """Train to ``num_env_steps`` (progress bar on stderr when `progress` and stderr is a terminal); the summary.
+
+        `on_eval(env_steps, result)` runs after each evaluation, `on_progress(trainer)` after each
+        iteration (the CLI's progress lines; it must only read). The directory is claimed
+        (`marl.ownership`) while the run lasts and released when it ends, however it ends.
+        """
+        if self.claim is None or not self.claim.held:
+            self.claim = claim(self.out)
+        try:
+            return self._run(progress, on_eval, on_progress, self.claim)
+        finally:
+            self.claim.release()
+
+    def _run(self, progress: bool, on_eval: Callable[[int, dict[str, float]], None] | None,
+             on_progress: Callable[["Trainer"], None] | None, ownership: Claim) -> dict[str, Any]:
         from tqdm import tqdm
 
         config = self.config
@@ -379,6 +445,9 @@ class Trainer:
                 if self.next_checkpoint is not None and self.env_steps >= self.next_checkpoint:
                     self._checkpoint(log)
                     self.next_checkpoint = self._after(self.env_steps, config.checkpoint_every)
+                ownership.beat()
+                if on_progress is not None:
+                    on_progress(self)
             final_eval = config.eval_episodes > 0 and self.last_eval_step != self.env_steps
             if final_eval:
                 self.evaluate()
@@ -498,6 +567,8 @@ class Trainer:
         from marl.checkpoint import save_checkpoint
 
         self.metrics_bytes = log.tell()
+        # A collector that can save its episodes keeps running; any other is replaced after the checkpoint.
+        saves = isinstance(self._collector, SavesEpisodes)
         keys, pos, has_gauss, cached = np.random.get_state()[1:]
         tensors = {
             "learners": self.learners.state_dict(),
@@ -509,6 +580,7 @@ class Trainer:
                 "numpy_cached_gaussian": float(cached),
             },
             "window": self._window.state(),
+            "collector": self._collector.state_dict() if saves else None,
         }
         meta = {
             "kind": _CHECKPOINT_KIND,
@@ -523,11 +595,11 @@ class Trainer:
         }
         save_checkpoint(self.out / CHECKPOINT_FILE, tensors, meta)
         self.checkpoint_step = self.env_steps
-        # A checkpoint is an episode boundary (module docstring): the next steps use a fresh collector.
-        self.segment += 1
-        if self._collector is not None:
-            self._collector.close()
-            self._collector = None
+        if not saves:  # an episode boundary (module docstring): the next steps use a fresh collector
+            self.segment += 1
+            if self._collector is not None:
+                self._collector.close()
+                self._collector = None
 
     def _summary(self, status: str, message: str | None) -> dict[str, Any]:
         wall = self.wall_time

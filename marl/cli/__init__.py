@@ -3,7 +3,8 @@
 Subcommands live in one module each (`games_cmd`, `eval_cmd`, ...), each with a
 `register(subparsers)` that adds its parser and sets `handler` to a function
 `(args) -> int`. Heavy libraries are imported inside handlers so `marl --help` is fast.
-Any `games.GameError` (bad input) becomes one line on stderr and exit code 2.
+Any `games.GameError` (bad input) becomes one line on stderr and exit code 2. Bare `marl`
+(no command) prints the full help on stdout and exits 2, like any other usage error.
 """
 
 from __future__ import annotations
@@ -65,15 +66,19 @@ def _limit_torch_threads() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `marl` console script."""
     parser = build_parser()
+    if not (sys.argv[1:] if argv is None else argv):
+        parser.print_help()
+        return 2
     args = parser.parse_args(argv)
-    if args.command in ("train", "league"):
-        _limit_torch_threads()
+    if args.command == "train" or (args.command == "league" and args.league_command in ("run", "resume")):
+        _limit_torch_threads()  # status and report read files and need no torch
     from games.errors import GameError
 
     try:
         return int(args.handler(args) or 0)
     except GameError as error:
-        sys.stderr.write(f"marl: error: {error}\n")
+        one_line = " ".join(str(error).splitlines())  # an error is one line, whatever its text held
+        sys.stderr.write(f"marl: error: {one_line}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("marl: interrupted\n")

@@ -11,10 +11,15 @@ The kind of league (`league.engine.KINDS`: psro, selfplay) is what the config de
 every kind implements `league.engine.LeagueEngine`, so the commands are the same for all. ``--set
 key.path=value`` overrides one config key before validation, as in `marl train`; ``--generations``,
 ``--seed``, ``--out`` and the executor flags are shorthands for the kind's keys. A run prints a
-line per step (and shows a progress bar on stderr); the state is saved atomically after every
-step, so a killed run loses at most the step in progress and `resume` continues it. Bad input
-(a config key, a directory that is not a league, a corrupt state file) is one line on stderr and
-exit code 2.
+line per step (and shows a progress bar on stderr when that is a terminal; when the output is not
+a terminal, a progress line every ``--log-every`` seconds: steps done, rate, the latest
+exploitability or win rate, time left; ``--quiet`` drops both); the state is saved atomically
+after every step, so a killed run loses at most the step in progress and `resume` continues it.
+While a process runs a league its directory names the owner (`marl.ownership`): a second
+process is refused, and `status` tells a running league from a killed (interrupted) or stopped
+one. `status` reads the state without building the game, so it imports no learning or game
+library. Bad input (a config key, a directory that is not a league, a corrupt state file) is
+one line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -24,15 +29,16 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from marl.cli.args import add_executor_arguments, executor_overrides, non_negative_int, positive_int
-from marl.cli.args import add_command, add_command_group
-from marl.cli.output import emit, table
+from marl.cli.args import (add_command, add_command_group, add_executor_arguments, executor_overrides, non_negative_int,
+                           positive_int, seed_int)
+from marl.cli.output import ProgressLines, add_progress_arguments, emit, table
 
 
 def _add_run_options(parser: Any, generations: str) -> None:
     """The options `run` and `resume` share: the step budget, printing, the executor."""
     parser.add_argument("--generations", type=non_negative_int, metavar="N", help=generations)
     parser.add_argument("--every", type=positive_int, default=1, metavar="K", help="print every K-th step (default 1)")
+    add_progress_arguments(parser, "steps done, rate, latest exploitability or win rate, time left")
     add_executor_arguments(parser)
 
 
@@ -54,7 +60,7 @@ def register(sub: Any) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config key, e.g. --set league.generations=5 (repeatable)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: the config's out)")
-    p.add_argument("--seed", type=non_negative_int, metavar="S", help="random seed (overrides the config)")
+    p.add_argument("--seed", type=seed_int, metavar="S", help="random seed (overrides the config)")
     _add_run_options(p, "number of generations, or rounds of a self-play league (overrides the config)")
 
     for name, help, description, handler in (
@@ -164,11 +170,19 @@ class _Text:
     rows: Callable[[list[dict[str, Any]]], tuple[str, list[str], list[tuple]]]
     brief: Callable[[dict[str, Any]], dict[str, Any]]
     postfix: Callable[[dict[str, Any]], str]  # the progress bar's text after a step
+    detail: Callable[[dict[str, Any]], str]  # what a progress line says of the latest step
+
+
+def _selfplay_detail(entry: dict[str, Any]) -> str:
+    rates = [f"{learner} win rate vs uniform {record['win_rate_vs_uniform']:.2f}"
+             for learner, record in entry["learners"].items() if "win_rate_vs_uniform" in record]
+    return ", ".join(rates)
 
 
 _TEXT = {
-    "psro": _Text(_psro_line, _psro_summary, _psro_rows, _psro_brief, lambda e: f"exploitability={e['exploitability']:.3e}"),
-    "selfplay": _Text(_selfplay_line, _selfplay_summary, _selfplay_rows, dict, lambda e: ""),
+    "psro": _Text(_psro_line, _psro_summary, _psro_rows, _psro_brief, lambda e: f"exploitability={e['exploitability']:.3e}",
+                  lambda e: f"exploitability {e['exploitability']:.3e}"),
+    "selfplay": _Text(_selfplay_line, _selfplay_summary, _selfplay_rows, dict, lambda e: "", _selfplay_detail),
 }
 
 
@@ -202,15 +216,19 @@ def _drive(league: Any, args: argparse.Namespace) -> int:
         sys.stdout.write(text.line(league.history[-1], total) + "\n")
     # disable=None: the bar is drawn on a terminal only, so logs and pipes get the lines alone.
     bar = tqdm(total=total, initial=min(done, total), file=sys.stderr, unit=step, desc="league",
-               dynamic_ncols=True, leave=False, disable=None)
+               dynamic_ncols=True, leave=False, disable=True if args.quiet else None)
     if league.history:
         bar.set_postfix_str(text.postfix(league.history[-1]))
+    # Off a terminal, progress lines at a fixed wall-time interval (where the results go, unless that is JSON).
+    lines = ProgressLines(sys.stderr if args.json else sys.stdout, "league", step, f"{step}s/s", total, done,
+                          args.progress_every, enabled=not args.quiet)
 
     def progress(_: Any, entry: dict[str, Any]) -> None:
         bar.update(entry.get("generations_in_step", 1))
         bar.set_postfix_str(text.postfix(entry))
         if not args.json and (entry[step] % every == 0 or league.finished):
             bar.write(text.line(entry, total), file=sys.stdout)
+        lines.update(int(entry[step]), text.detail(entry))
 
     try:
         league.run(progress)
@@ -221,6 +239,8 @@ def _drive(league: Any, args: argparse.Namespace) -> int:
         sys.stderr.write(f"marl: league stopped at {step} {summary[step]}{where}\n")
         raise
     bar.close()
+    if league.history:
+        lines.finish(int(league.history[-1][step]), text.detail(league.history[-1]))
     summary = league.summary()
     emit({**summary, "history": [text.brief(e) for e in league.history]}, _summary_text(league, summary), args.json)
     return 0
@@ -282,22 +302,58 @@ def _resume(args: argparse.Namespace) -> int:
         section.update({key.split(".", 1)[1]: value for key, value in flags.items()})
         executor = make_executor(from_dict(ExecutorConfig, section, info.executor))
     league = engine.load(args.directory, executor=executor, generations=args.generations)
+    previous = league.claim.previous if getattr(league, "claim", None) is not None else None
+    if previous is not None:
+        sys.stderr.write(f"marl: {previous.describe()}, which ran {args.directory}, is gone; resuming in its place\n")
     if not args.json:
         step, done, total = _progress(league)
-        sys.stdout.write(f"{args.directory}: the league is already finished\n" if league.finished
+        sys.stdout.write(_finished_hint(args.directory, league.summary(), step, done) if league.finished
                          else f"resuming {args.directory} after {step} {done}/{total}\n")
     return _drive(league, args)
 
 
-def _status(args: argparse.Namespace) -> int:
-    from league.engine import open_league
+def _finished_hint(directory: str, summary: dict[str, Any], step: str, done: int) -> str:
+    """What `resume` says of a finished league: how to run more steps, where more steps would run."""
+    if summary.get("stop_reason") == "target_exploitability":
+        return (f"{directory}: the league is already finished: it reached its target exploitability at {step} {done}; "
+                "more generations would not run (raise league.target_exploitability in a new league to go on)\n")
+    return (f"{directory}: the league is already finished at {step} {done}; to run more, pass the new total: "
+            f"`marl league resume {directory} --generations {max(2 * done, done + 1)}`\n")
 
-    league = open_league(args.directory)
-    summary = league.summary()
-    text = _TEXT[league.kind]
-    title, headers, rows = text.rows(league.history)
-    document = {**summary, "history_length": len(league.history), "history": [text.brief(e) for e in league.history]}
-    emit(document, _summary_text(league, summary) + f"\n\n{title}:\n" + table(headers, rows), args.json)
+
+def _status_line(state: str, owner: Any, step: str, summary: dict[str, Any], directory: str) -> str:
+    """The status line of a league that is not finished: running, interrupted (its process is gone) or stopped."""
+    done, total = summary[step], summary[f"{step}s"]
+    resume = f"resume with `marl league resume {directory}`"
+    if state == "running":
+        return f"status: running ({owner.describe()}) at {step} {done}/{total}"
+    if state == "interrupted":
+        return f"status: interrupted at {step} {done}/{total} ({owner.describe()} is gone) — {resume}"
+    return f"status: stopped at {step} {done}/{total} — {resume}"
+
+
+def _status(args: argparse.Namespace) -> int:
+    # Reads the state without building the league's game or learners (`read_status`), so that
+    # looking at a league imports neither torch nor a game library.
+    from league.engine import engine_class, kind_info
+    from league.manifest import read_manifest
+    from marl.ownership import run_status
+
+    kind = read_manifest(args.directory)["kind"]
+    summary, history, finished = engine_class(kind).read_status(args.directory)
+    state, owner = run_status(args.directory, finished)
+    record = None if owner is None else {"pid": owner.pid, "host": owner.host, "started": owner.started,
+                                         "heartbeat": owner.heartbeat}
+    summary = {**summary, "status": state, "owner": record}
+    text = _TEXT[kind]
+    lines = text.summary(summary)
+    if state != "finished":
+        line = _status_line(state, owner, kind_info(kind).step, summary, args.directory)
+        lines = [line if old.startswith("status: ") else old for old in lines]
+    lines.append(f"league directory: {summary['out']}")
+    title, headers, rows = text.rows(history)
+    document = {**summary, "history_length": len(history), "history": [text.brief(e) for e in history]}
+    emit(document, "\n".join(lines) + f"\n\n{title}:\n" + table(headers, rows), args.json)
     return 0
 
 

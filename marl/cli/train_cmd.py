@@ -5,7 +5,11 @@
     marl train --resume runs/ppo_cartpole
 
 A run prints a line per evaluation and shows a progress bar (env steps/s, latest evaluation) on
-stderr; metrics go to DIR/metrics.jsonl (and TensorBoard when installed), checkpoints to
+stderr when that is a terminal; when its output is not a terminal (a log, nohup) it prints a
+progress line instead every ``--log-every`` seconds (default 10) and at the end: env steps done
+of the total, steps/s, the latest evaluation return, the time left. ``--quiet`` drops both. While
+it runs, the run directory names its owner (`marl.ownership`): a second process is refused, and
+resuming a killed run takes its directory over. Metrics go to DIR/metrics.jsonl (and TensorBoard when installed), checkpoints to
 DIR/checkpoint.pt, the final summary to DIR/summary.json (see `marl.train`). Bad input (a
 config key, a learner name, a corrupt checkpoint) is one line on stderr and exit code 2.
 """
@@ -17,7 +21,7 @@ import sys
 from typing import Any
 
 from marl.cli.args import add_executor_arguments, executor_overrides
-from marl.cli.output import emit, table
+from marl.cli.output import ProgressLines, add_progress_arguments, emit, table
 
 
 def register(sub: Any) -> None:
@@ -44,6 +48,8 @@ def register(sub: Any) -> None:
                    help="override one config key, e.g. --set num_env_steps=5000 (repeatable)")
     p.add_argument("--out", metavar="DIR", help="run directory (default: train.out of the config)")
     p.add_argument("--json", action="store_true", help="print the final summary as one JSON document")
+    add_progress_arguments(p, "env steps, steps/s, latest evaluation return, time left; not train.log_every, "
+                              "which sets the rows of metrics.jsonl")
     add_executor_arguments(p)
     p.set_defaults(handler=_train)
 
@@ -54,6 +60,11 @@ def _eval_line(env_steps: int, result: dict[str, float]) -> str:
         if key.endswith("/win_rate"):
             parts.append(f"{key.split('/')[1]} win rate {value:.3f}")
     return ", ".join(parts)
+
+
+def _progress_detail(last_eval: dict[str, float]) -> str:
+    value = last_eval.get("eval/mean_return")
+    return "" if value is None else f"eval return {value:.4g}"
 
 
 def _summary_text(summary: dict[str, Any]) -> str:
@@ -98,6 +109,9 @@ def _train(args: argparse.Namespace) -> int:
     overrides = list(args.overrides) + [f"train.{k}={v}" for k, v in executor_overrides(args).items()]
     if args.resume is not None:
         trainer = Trainer.resume_from(args.resume, overrides)
+        previous = trainer.claim.previous if trainer.claim is not None else None
+        if previous is not None:
+            sys.stderr.write(f"marl: {previous.describe()}, which ran {args.resume}, is gone; resuming in its place\n")
     else:
         config = load_train_config(args.config, overrides)
         trainer = Trainer.create(config, args.out)
@@ -106,8 +120,16 @@ def _train(args: argparse.Namespace) -> int:
         if not args.json:
             tqdm.write(_eval_line(env_steps, result), file=sys.stdout)
 
+    # Progress lines go where the results go, unless that is the one JSON document.
+    lines = ProgressLines(sys.stderr if args.json else sys.stdout, "train", "env step", "steps/s",
+                          trainer.config.num_env_steps, trainer.env_steps, args.progress_every, enabled=not args.quiet)
+
+    def on_progress(run: Trainer) -> None:
+        lines.update(run.env_steps, _progress_detail(run.last_eval))
+
     try:
-        summary = trainer.run(progress=True, on_eval=on_eval)
+        summary = trainer.run(progress=not args.quiet, on_eval=on_eval, on_progress=on_progress)
+        lines.finish(trainer.env_steps, _progress_detail(trainer.last_eval))
     except KeyboardInterrupt:
         step = trainer.checkpoint_step
         where = f" from env step {step}" if step is not None else ""

@@ -10,6 +10,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from games.nash import gambit_available
+
+needs_gambit = pytest.mark.skipif(not gambit_available(), reason="pygambit (the gambit extra) is not installed")
 
 if TYPE_CHECKING:
     from tests.cli.conftest import CLI
@@ -24,6 +27,7 @@ def write(tmp_path: Path, name: str, content: str | dict) -> str:
 # --- nash -----------------------------------------------------------------------------------------
 
 
+@needs_gambit
 def test_nash_json_shape_battle_of_sexes(cli: CLI) -> None:
     document = cli.json("eval", "nash", "--game", "matrix/battle_of_sexes", "--all")
     assert set(document) == {"method", "complete", "equilibria", "note"}
@@ -42,6 +46,7 @@ def test_nash_lp_on_rps_and_text_table(cli: CLI) -> None:
     assert "player" in out and "strategy" in out and "defect 1" in out and "cooperate" not in out.split("\n", 3)[-1]
 
 
+@needs_gambit
 def test_nash_from_payoff_files_and_iterative_methods(cli: CLI, tmp_path: Path) -> None:
     matrix = write(tmp_path, "mp.json", {"payoffs": [[1, -1], [-1, 1]]})
     document = cli.json("eval", "nash", "--payoffs", matrix)

@@ -212,3 +212,123 @@ def test_run_refuses_an_existing_league(cli: CLI, tmp_path):
 def test_usage_errors_exit_2(cli: CLI):
     code, _, stderr = cli("league", "run", "x.yaml", "--generations", "ten")
     assert code == 2 and "expected a non-negative integer" in stderr
+
+
+# --- progress lines, the owner of a league directory, plots -----------------------------------------
+
+
+def _partial_kuhn(out: Path, generations: int = 5, done: int = 2) -> None:
+    """A Kuhn PSRO league of `generations` stopped after `done` of them."""
+    from league.config import config_from_dict
+    from league.loop import League
+
+    data = yaml.safe_load(KUHN.read_text())
+    data["league"]["generations"] = generations
+    League.create(config_from_dict(data), out).run(max_generations=done)
+
+
+def _record(directory: Path, pid: int) -> None:
+    import socket
+    import time
+
+    from marl.ownership import OWNER_FILE
+
+    now = time.time()
+    (directory / OWNER_FILE).write_text(json.dumps({"pid": pid, "host": socket.gethostname(), "started": now,
+                                                    "heartbeat": now}))
+
+
+def test_status_tells_a_killed_league_from_a_running_and_a_stopped_one(cli: CLI, tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    out = tmp_path / "kuhn"
+    _partial_kuhn(out)
+    host = socket.gethostname()
+    code, stdout, _ = cli("league", "status", str(out))
+    assert code == 0 and f"status: stopped at generation 2/5 — resume with `marl league resume {out}`" in stdout
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    _record(out, gone.pid)  # what a SIGKILLed run leaves behind
+    code, stdout, _ = cli("league", "status", str(out))
+    assert (f"status: interrupted at generation 2/5 (process {gone.pid} on {host} is gone) — "
+            f"resume with `marl league resume {out}`") in stdout.splitlines()
+    document = cli.json("league", "status", str(out))
+    assert document["status"] == "interrupted" and document["owner"]["pid"] == gone.pid
+
+    sleeper = subprocess.Popen(["sleep", "30"])
+    try:
+        _record(out, sleeper.pid)
+        code, stdout, _ = cli("league", "status", str(out))
+        assert f"status: running (process {sleeper.pid} on {host}) at generation 2/5" in stdout.splitlines()
+        code, stdout, stderr = cli("league", "resume", str(out))
+        assert code == 2 and stderr.count("\n") == 1
+        assert f"is in use: process {sleeper.pid} on {host} is running it" in stderr
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+    _record(out, gone.pid)
+    code, stdout, stderr = cli("league", "resume", str(out), "--quiet")
+    assert code == 0 and "status: finished (ran all generations) at generation 5/5" in stdout
+    assert not (out / "owner.json").exists() and not (out / ".owner.lock").exists()
+    assert "status: finished (ran all generations) at generation 5/5" in cli("league", "status", str(out))[1]
+    code, stdout, _ = cli("league", "resume", str(out))
+    assert (f"{out}: the league is already finished at generation 5; to run more, pass the new total: "
+            f"`marl league resume {out} --generations 10`") in stdout
+
+
+def test_league_progress_lines_off_a_terminal(cli: CLI, tmp_path):
+    code, stdout, _ = cli("league", "run", str(KUHN), "--out", str(tmp_path / "k"), "--generations", "3",
+                          "--log-every", "0")
+    assert code == 0
+    lines = [line for line in stdout.splitlines() if line.startswith("league: generation ")]
+    assert [line.split()[2] for line in lines] == ["1/3", "2/3", "3/3"]
+    assert all(" generations/s, exploitability " in line for line in lines)
+    assert "ETA" in lines[0] and "done in" in lines[-1]
+    code, stdout, _ = cli("league", "run", str(KUHN), "--out", str(tmp_path / "q"), "--generations", "3", "--quiet")
+    assert code == 0 and "league: generation" not in stdout and "generation 3/3" in stdout
+
+
+def test_status_of_a_psro_league_imports_no_game_or_learning_library(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "kuhn"
+    _partial_kuhn(out)
+    script = ("import sys\nfrom marl.cli import build_parser\n"
+              f"args = build_parser().parse_args(['league', 'status', {str(out)!r}])\nargs.handler(args)\n"
+              "print(sorted(m for m in ('torch', 'pyspiel', 'ray', 'scipy', 'matplotlib') if m in sys.modules))\n")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert "status: stopped at generation 2/5" in result.stdout
+    assert result.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_report_plots_have_a_legend_integer_ticks_and_whole_titles(cli: CLI, tmp_path, monkeypatch):
+    from matplotlib.ticker import MaxNLocator
+
+    from league import report
+
+    figures = {}
+    draw = report._png
+
+    def keep(figure, path):
+        figures[path.name] = [(axis.get_legend(), axis.xaxis.get_major_locator(), axis.get_title())
+                              for axis in figure.axes if axis.get_label() != "<colorbar>"]
+        return draw(figure, path)
+
+    monkeypatch.setattr(report, "_png", keep)
+    out = tmp_path / "kuhn"
+    assert cli("league", "run", str(KUHN), "--out", str(out), "--generations", "3", "--quiet")[0] == 0
+    assert cli("league", "report", str(out))[0] == 0
+    panels = figures["meta_strategy.png"]
+    assert len(panels) == 2
+    for legend, locator, _ in panels:
+        assert [t.get_text() for t in legend.get_texts()] == ["p0-0000", "p0-0001", "p0-0002", "p0-0003"] or \
+            [t.get_text() for t in legend.get_texts()] == ["p1-0000", "p1-0001", "p1-0002", "p1-0003"]
+        assert isinstance(locator, MaxNLocator)
+    for name in ("elo.png", "exploitability_generation.png", "meta_strategy.png"):
+        assert all(len(line) <= 80 for _, _, title in figures[name] for line in title.splitlines())
+    assert "\n" in figures["elo.png"][0][2]  # the long Elo title is wrapped, not cut off

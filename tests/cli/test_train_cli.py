@@ -185,3 +185,92 @@ def test_a_dial_run_reports_its_normalised_reward_and_protocol(tmp_path: Path, c
     assert "test-time protocol, n = 3" in stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["protocol"].startswith("DIAL test-time protocol") and 0.0 <= summary["eval"]["eval/normalized_return"] <= 1.0
+
+
+# --- progress off a terminal and the run's owner ----------------------------------------------------
+
+
+def test_progress_lines_off_a_terminal_say_steps_rate_return_and_time_left() -> None:
+    import io
+
+    from marl.cli.output import ProgressLines
+
+    now = [100.0]
+    stream = io.StringIO()
+    lines = ProgressLines(stream, "train", "env step", "steps/s", 1000, 200, every=10.0, clock=lambda: now[0])
+    now[0] = 105.0
+    lines.update(400)  # 5 s after the start: not due
+    now[0] = 110.0
+    lines.update(600, "eval return -13")  # 400 steps in 10 s
+    now[0] = 115.0
+    lines.update(700)  # 5 s after the last line: not due
+    now[0] = 120.0
+    lines.finish(1000, "eval return -13")
+    assert stream.getvalue().splitlines() == [
+        "train: env step 600/1000 (60.0%), 40 steps/s, eval return -13, ETA 10 s",
+        "train: env step 1000/1000 (100.0%), 40 steps/s, eval return -13, done in 20 s",
+    ]
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    quiet = Terminal()
+    on_tty = ProgressLines(quiet, "train", "env step", "steps/s", 10, 0, every=0.0)
+    on_tty.update(5)
+    on_tty.finish(10)
+    assert quiet.getvalue() == ""  # the progress bar draws there instead
+
+
+def test_train_logs_progress_lines_off_a_terminal_and_quiet_drops_them(tmp_path: Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    config = write(tmp_path, CLIFF)
+    code, out, err = run(capsys, "train", config, "--out", str(tmp_path / "run"), "--log-every", "0")
+    assert code == 0, err
+    lines = [line for line in out.splitlines() if line.startswith("train: env step ")]
+    # num_envs 4 x steps_per_update 1: one line per 4-step iteration (the evaluation at 400 ran in the last one).
+    steps = [int(line.split()[3].split("/")[0]) for line in lines]
+    assert steps == list(range(4, 401, 4))
+    assert all("/400 (" in line and " steps/s" in line for line in lines)
+    assert "done in" in lines[-1] and "eval return -" in lines[-1] and "eval return" not in lines[0]
+    assert all("ETA" in line for line in lines[:-1])
+    code, out, _ = run(capsys, "train", config, "--out", str(tmp_path / "quiet"), "--quiet")
+    assert code == 0 and "train: env step" not in out and "env step 400: eval mean return" in out
+    assert fails(capsys, "train", config, "--log-every", "-1").endswith("expected a number of seconds >= 0, got -1")
+
+
+def test_resume_refuses_a_run_a_live_process_owns_and_takes_over_a_dead_ones(tmp_path: Path,
+                                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from marl.ownership import OWNER_FILE, read_owner
+
+    config = write(tmp_path, CLIFF.replace("num_env_steps: 400", "num_env_steps: 200"))
+    directory = tmp_path / "run"
+    assert run(capsys, "train", config, "--out", str(directory), "--quiet")[0] == 0
+    assert read_owner(directory) is None  # a run that ended removed its record
+
+    def record(pid: int) -> None:
+        now = time.time()
+        (directory / OWNER_FILE).write_text(json.dumps({"pid": pid, "host": socket.gethostname(), "started": now,
+                                                        "heartbeat": now}))
+
+    sleeper = subprocess.Popen(["sleep", "30"])
+    try:
+        record(sleeper.pid)
+        message = fails(capsys, "train", "--resume", str(directory), "--set", "num_env_steps=400")
+        assert message == (f"marl: error: {directory} is in use: process {sleeper.pid} on {socket.gethostname()} "
+                           "is running it; two processes cannot run one directory at once")
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    record(gone.pid)  # as a SIGKILLed run leaves it
+    code, out, err = run(capsys, "train", "--resume", str(directory), "--set", "num_env_steps=400", "--quiet")
+    assert code == 0, err
+    assert f"process {gone.pid} on {socket.gethostname()}, which ran {directory}, is gone; resuming in its place" in err
+    assert "status: finished at env step 400/400" in out and read_owner(directory) is None

@@ -24,6 +24,9 @@ from games.nash import (
 )
 from games.nash_dynamics import project_floored_simplex
 from games.normal_form import NormalFormGame, matrix_game
+from games.nash import gambit_available
+
+needs_gambit = pytest.mark.skipif(not gambit_available(), reason="pygambit (the gambit extra) is not installed")
 
 
 def _as_sets(result) -> set[tuple[float, ...]]:
@@ -40,6 +43,7 @@ def _brute_nash_conv(payoffs: np.ndarray, strategies: list[np.ndarray]) -> float
 # --- closed forms ---------------------------------------------------------------------------------
 
 
+@needs_gambit
 def test_rps_value_zero_and_uniform_equilibrium() -> None:
     value, row, column = zero_sum_lp(matrix_game("rps").payoffs[0])
     assert value == pytest.approx(0.0, abs=1e-12)
@@ -51,7 +55,9 @@ def test_rps_value_zero_and_uniform_equilibrium() -> None:
     assert result.equilibria[0].payoffs == pytest.approx([0.0, 0.0], abs=1e-12)
 
 
-@pytest.mark.parametrize("method", ["lp", "enumerate", "lemke-howson", "simplicial", "logit", "gnm"])
+@pytest.mark.parametrize(
+    "method", ["lp", *(pytest.param(m, marks=needs_gambit) for m in ("enumerate", "lemke-howson", "simplicial", "logit", "gnm"))]
+)
 def test_biased_rps_equilibrium(method: str) -> None:
     result = solve_nash(matrix_game("biased_rps"), method)
     assert len(result.equilibria) == 1
@@ -69,6 +75,7 @@ def test_zero_sum_lp_non_square_value_and_optimal_strategies() -> None:
     assert row.min() >= 0 and column.min() >= 0 and row.sum() == pytest.approx(1.0)
 
 
+@needs_gambit
 def test_battle_of_sexes_has_exactly_three_equilibria() -> None:
     result = solve_nash(matrix_game("battle_of_sexes"), "enumerate")
     assert result.complete and result.method == "enumerate"
@@ -77,6 +84,7 @@ def test_battle_of_sexes_has_exactly_three_equilibria() -> None:
     assert payoffs == [(1.2, 1.2), (2.0, 3.0), (3.0, 2.0)]
 
 
+@needs_gambit
 def test_prisoners_dilemma_single_defect_defect() -> None:
     for method in ("enumerate", "pure", "lemke-howson"):
         result = solve_nash(matrix_game("prisoners_dilemma"), method, all_equilibria=True)
@@ -138,6 +146,7 @@ def test_zero_sum_lp_rejects_bad_matrices() -> None:
             zero_sum_lp(bad)
 
 
+@needs_gambit
 def test_auto_picks_lp_for_zero_sum_and_enumeration_for_bimatrix() -> None:
     assert solve_nash(matrix_game("matching_pennies")).method == "lp"
     first = solve_nash(matrix_game("battle_of_sexes"))
@@ -148,6 +157,7 @@ def test_auto_picks_lp_for_zero_sum_and_enumeration_for_bimatrix() -> None:
     assert solve_nash(matrix_game("rps"), all_equilibria=True).method == "enumerate"
 
 
+@needs_gambit
 def test_every_method_returns_equilibria_of_chicken() -> None:
     game = matrix_game("chicken")
     for method in METHODS:
@@ -162,6 +172,7 @@ def test_every_method_returns_equilibria_of_chicken() -> None:
         assert result.to_dict()["method"] == (method if method != "auto" else "enumerate")
 
 
+@needs_gambit
 def test_to_dict_shape() -> None:
     document = solve_nash(matrix_game("battle_of_sexes"), "enumerate").to_dict()
     assert set(document) == {"method", "complete", "equilibria", "note"}
@@ -171,6 +182,7 @@ def test_to_dict_shape() -> None:
 # --- degenerate games --------------------------------------------------------------------------------
 
 
+@needs_gambit
 def test_degenerate_game_lists_extreme_points_of_the_component() -> None:
     # The row player is indifferent everywhere; the column player matches the row's likelier
     # action. The equilibria form one connected set with extreme points (1,L), (1/2,L), (1/2,R), (0,R).
@@ -182,6 +194,7 @@ def test_degenerate_game_lists_extreme_points_of_the_component() -> None:
         assert "degenerate" in result.note and "extreme points" in result.note
 
 
+@needs_gambit
 def test_continuum_of_equilibria_all_profiles() -> None:
     # A constant game: every profile is an equilibrium; the extreme points are the 4 pure profiles.
     game = NormalFormGame(np.ones((2, 2, 2)))
@@ -193,6 +206,7 @@ def test_continuum_of_equilibria_all_profiles() -> None:
         assert solve_nash(game, method, iterations=10).equilibria, method
 
 
+@needs_gambit
 def test_nondegenerate_note_says_all() -> None:
     assert solve_nash(matrix_game("battle_of_sexes"), "enumerate").note.startswith("all 3 equilibria")
 
@@ -205,6 +219,7 @@ def _three_player_game() -> NormalFormGame:
     return NormalFormGame(rng.integers(-3, 4, size=(3, 2, 2, 2)).astype(float))
 
 
+@needs_gambit
 def test_three_player_enumeration_and_gnm_give_equilibria() -> None:
     game = _three_player_game()
     every = solve_nash(game, "enumerate")
@@ -236,6 +251,7 @@ def _zero_sum_matrix(draw) -> np.ndarray:
 @given(_zero_sum_matrix())
 @example(np.arange(64, dtype=float).reshape(8, 8) % 7 - 3)  # the largest size, degenerate
 @example(np.random.default_rng(1).normal(size=(8, 8)))  # the largest size, floating-point
+@needs_gambit
 def test_lp_value_equals_value_of_every_enumerated_equilibrium(matrix: np.ndarray) -> None:
     value, row, column = zero_sum_lp(matrix)
     # The LP strategies guarantee the value from both sides.
@@ -262,6 +278,7 @@ def _bimatrix(draw) -> np.ndarray:
 
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(_bimatrix())
+@needs_gambit
 def test_every_returned_equilibrium_has_zero_nash_conv(payoffs: np.ndarray) -> None:
     game = NormalFormGame(payoffs)
     scale = max(1.0, float(payoffs.max() - payoffs.min()))
@@ -303,6 +320,7 @@ def _check_ce_constraints(game: NormalFormGame, mu: np.ndarray, coarse: bool) ->
     return worst
 
 
+@needs_gambit
 def test_correlated_equilibrium_of_chicken_beats_nash_welfare() -> None:
     game = matrix_game("chicken")
     best_nash = max(sum(e.payoffs) for e in solve_nash(game, "enumerate").equilibria)

@@ -25,6 +25,9 @@ from league.meta_solvers import META_SOLVERS, meta_solver, solve_meta_game
 from league.oracles import ORACLES, make_oracle
 from league.payoffs import PayoffTable, exact_model, new_blocks, sequence_form
 from league.population import MarkovPolicy, StrategyPolicy, TabularPolicy
+from games.nash import gambit_available
+
+needs_gambit = pytest.mark.skipif(not gambit_available(), reason="pygambit (the gambit extra) is not installed")
 
 PRESETS = Path(__file__).resolve().parents[2] / "configs" / "league"
 
@@ -288,6 +291,7 @@ def test_alpharank_meta_solver_on_prisoners_dilemma_picks_defect():
     assert row[1] > 0.99 and column[1] > 0.99
 
 
+@needs_gambit
 def test_general_sum_nash_meta_game_in_a_league():
     config = config_from_dict(
         {"league": {"game": "matrix/battle_of_sexes", "populations": "per_seat", "initial_policy": "uniform",

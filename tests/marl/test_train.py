@@ -342,18 +342,21 @@ class Recording(TabularQLearning):
         Recording.seen.extend(zip(transitions.info["env_index"].tolist(), transitions.info["episode_id"].tolist()))
 
 
-def test_episode_ids_stay_unique_across_checkpoints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, register_tabular) -> None:
+def test_episodes_run_through_checkpoints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, register_tabular) -> None:
+    from collections import Counter
+
     from marl.learners.tabular import TabularConfig
 
     register_tabular("recording", Recording, TabularConfig)
     monkeypatch.setattr(Recording, "seen", [])
-    # Random walks on CliffWalking last far longer than 100 steps: every checkpoint cuts an episode.
+    # Random walks on CliffWalking last far longer than the 50 lockstep steps between two checkpoints.
     train(cliff(learner="recording", num_envs=2, num_env_steps=600, checkpoint_every=100, learner_config={"epsilon": 1.0}),
           tmp_path / "run", progress=False)
     for env in (0, 1):
         ids = [episode for k, episode in Recording.seen if k == env]
-        assert ids == sorted(ids)  # a later segment never reuses an earlier episode's id
-        assert len({episode >> 32 for episode in ids}) == 6  # six segments of 100 steps
+        assert ids == sorted(ids)
+        assert {episode >> 32 for episode in ids} == {0}  # one collector for the whole run
+        assert max(Counter(ids).values()) > 50  # an episode went on through a checkpoint
 
 
 def test_a_checkpoint_from_elsewhere_is_refused(tmp_path: Path) -> None:
