@@ -408,7 +408,7 @@ def test_yaml_bounds(text: str, message: str) -> None:
 
 
 def test_yaml_within_bounds_and_aliases_still_load() -> None:
-    """Ordinary YAML, shared anchors included, loads as before; --set values go through the same bounds."""
+    """Ordinary YAML, shared anchors included, still loads; --set values go through the same bounds."""
     from marl.errors import ConfigError
     from marl.schema import load_yaml_text, parse_overrides
 
