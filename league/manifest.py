@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from games.io import atomic_write_text
+from games.io import atomic_write_text, read_json
 from league.errors import LeagueStateError
 
 MANIFEST_FILE = "league.json"
@@ -40,10 +40,7 @@ def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
                 return {"kind": name, "format_version": 1}
         files = ", ".join([MANIFEST_FILE, *LEGACY_STATES.values()])
         raise LeagueStateError(f"{out} is not a league directory (none of {files})")
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as error:
-        raise LeagueStateError(f"{path}: unreadable league manifest ({error})") from None
+    manifest = read_json(path, lambda problem: LeagueStateError(f"unreadable league manifest: {problem}"))
     if not isinstance(manifest, dict) or manifest.get("kind") not in LEGACY_STATES or not isinstance(manifest.get("format_version"), int):
         raise LeagueStateError(f"{path}: not a league manifest (expected kind in {sorted(LEGACY_STATES)} and an integer format_version)")
     return manifest

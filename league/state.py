@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from games.io import atomic_write_bytes, atomic_write_text
+from games.io import atomic_write_bytes, atomic_write_text, parse_json
 from league.errors import LeagueStateError
 from league.manifest import MANIFEST_FILE
 from league.payoffs import PayoffTable
@@ -226,15 +226,10 @@ class LeagueDirectory:
             raise LeagueStateError(f"{self.path} is not a league directory (no {STATE_FILE})")
         where = str(self.state_file)
         try:
-            raw = self.state_file.read_bytes()
-            document = json.loads(raw.decode("utf-8"))
+            text = self.state_file.read_bytes().decode("utf-8")
         except (OSError, UnicodeDecodeError) as error:
             raise LeagueStateError(f"cannot read league state {where}: {error}") from None
-        except json.JSONDecodeError as error:
-            raise LeagueStateError(
-                f"league state {where} is truncated or corrupt (invalid JSON at line {error.lineno}, "
-                f"column {error.colno}: {error.msg})"
-            ) from None
+        document = parse_json(text, lambda problem: LeagueStateError(f"league state {where} is truncated or corrupt ({problem})"), "its JSON")
         if not isinstance(document, dict) or document.get("format") != STATE_FORMAT:
             found = document.get("format") if isinstance(document, dict) else type(document).__name__
             raise LeagueStateError(f"{where} is not a {STATE_FORMAT} file (format: {found!r})")
@@ -338,10 +333,12 @@ class LeagueDirectory:
 
     def _read_member(self, name: str, sha256: Any, member_id: Any, population: int) -> Any:
         data = self._read_checked(Path(MEMBERS_DIR) / name, sha256, "member")
+        where = self.path / MEMBERS_DIR / name
         try:
-            document = json.loads(data.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise LeagueStateError(f"member file {self.path / MEMBERS_DIR / name} is corrupt ({error})") from None
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as error:
+            raise LeagueStateError(f"member file {where} is corrupt ({error})") from None
+        document = parse_json(text, lambda problem: LeagueStateError(f"member file {where} is corrupt ({problem})"), "its JSON")
         if (
             not isinstance(document, dict)
             or document.get("format") != MEMBER_FORMAT
@@ -385,10 +382,13 @@ class LeagueDirectory:
         previous = -1
         for number, line in enumerate(lines):
             digest.update(line)
+            def corrupt(_: str, line_number: int = number + 1) -> LeagueStateError:
+                return LeagueStateError(f"history file {path} is corrupt at line {line_number}")
+
             try:
-                entry = json.loads(line.decode("utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError):
-                raise LeagueStateError(f"history file {path} is corrupt at line {number + 1}") from None
+                entry = parse_json(line.decode("utf-8"), corrupt, "")
+            except UnicodeDecodeError:
+                raise corrupt("") from None
             # One line per step: generations 0, 1, 2, ... (or larger steps for fictitious-play blocks).
             generation = entry.get("generation") if isinstance(entry, dict) else None
             if not isinstance(generation, int) or isinstance(generation, bool) or generation <= previous or (

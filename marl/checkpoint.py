@@ -28,7 +28,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from games.io import atomic_write_bytes
+from games.io import atomic_write_bytes, parse_json
 from marl.errors import CheckpointError
 
 __all__ = ["StateFields", "load_checkpoint", "read_meta", "save_checkpoint"]
@@ -124,10 +124,13 @@ def _read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], bytes]:
         raise CheckpointError(f"checkpoint {source} is a directory, not a checkpoint file") from None
     except OSError as error:
         raise CheckpointError(f"cannot read checkpoint {source}: {error.strerror or error}") from None
+    def unreadable(_: str) -> CheckpointError:
+        return CheckpointError(f"{source} is not a marl checkpoint (no readable header)")
+
     try:
-        header = json.loads(line.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise CheckpointError(f"{source} is not a marl checkpoint (no readable header)") from None
+        header = parse_json(line.decode("utf-8"), unreadable, str(source))
+    except UnicodeDecodeError:
+        raise unreadable("") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise CheckpointError(f"{source} is not a marl checkpoint (header format is not {FORMAT!r})")
     if header.get("version") != VERSION:

@@ -36,7 +36,7 @@ import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
-from games.io import atomic_write_text
+from games.io import atomic_write_text, parse_json
 from marl.errors import MarlError
 
 __all__ = ["HEARTBEAT_SECONDS", "LOCK_FILE", "OWNER_FILE", "STALE_SECONDS", "Claim", "DirectoryInUseError", "Owner",
@@ -81,7 +81,7 @@ def read_owner(directory: str | os.PathLike[str]) -> Owner | None:
     try:
         if path.stat().st_size > 4096:
             return None
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = parse_json(path.read_text(encoding="utf-8"), ValueError, str(path))
     except (OSError, UnicodeDecodeError, ValueError):
         return None
     if not isinstance(data, dict):

@@ -65,3 +65,6 @@ def test_manifests_and_directories_without_one(tmp_path):
     (tmp_path / MANIFEST_FILE).write_text("{not json")
     with pytest.raises(LeagueStateError, match="unreadable league manifest"):
         read_manifest(tmp_path)
+    (tmp_path / MANIFEST_FILE).write_text("[" * 100_000)  # a reader without a depth bound recurses out
+    with pytest.raises(LeagueStateError, match="unreadable league manifest: .*nested more than"):
+        read_manifest(tmp_path)
