@@ -369,18 +369,42 @@ class PayoffTable:
             raise LeagueStateError(f"{where}: payoff arrays {missing} are missing")
         count = np.asarray(arrays["count"])
         exact = np.asarray(arrays["exact"])
-        if count.dtype.kind != "i" or exact.dtype != np.bool_ or count.shape != exact.shape or count.ndim < 2:
-            raise LeagueStateError(f"{where}: the payoff count/exact arrays are malformed")
+        if count.dtype.kind not in "iu" or count.ndim < 2:
+            raise LeagueStateError(f"{where}: payoff array 'count': expected integers of 2 or more dimensions, "
+                                   f"got {count.dtype} of shape {count.shape}")
+        if exact.dtype != np.bool_ or exact.shape != count.shape:
+            raise LeagueStateError(f"{where}: payoff array 'exact': expected bool of shape {count.shape}, "
+                                   f"got {exact.dtype} of shape {exact.shape}")
         table = PayoffTable(count.ndim, count.shape)
         for name in ("mean", "half_width", "m2"):
             array = np.asarray(arrays[name])
             if array.shape != (count.ndim, *count.shape) or array.dtype.kind != "f":
-                raise LeagueStateError(f"{where}: payoff array {name!r} has shape {array.shape}, expected "
-                                       f"{(count.ndim, *count.shape)}")
+                raise LeagueStateError(f"{where}: payoff array {name!r}: expected floats of shape "
+                                       f"{(count.ndim, *count.shape)}, got {array.dtype} of shape {array.shape}")
             setattr(table, name, array.astype(np.float64))
         table.count = count.astype(np.int64)
         table.exact = exact.astype(bool)
+        table._check_values(where)
         return table
+
+    def _check_values(self, where: str) -> None:
+        """LeagueStateError naming the array unless the loaded values are ones this class could have written."""
+        if (self.count < 0).any():
+            raise LeagueStateError(f"{where}: payoff array 'count' has a negative entry ({int(self.count.min())})")
+        if (self.exact & (self.count > 0)).any():
+            raise LeagueStateError(f"{where}: payoff arrays 'exact' and 'count': an exact entry has sampled counts")
+        filled = self.filled()
+        # Unevaluated entries hold NaN means and half-widths; evaluated ones a finite mean and a
+        # half-width >= 0 (infinite after a single sample); m2 is a finite sum of squares everywhere.
+        if not np.isfinite(self.mean[:, filled]).all():
+            raise LeagueStateError(f"{where}: payoff array 'mean' has a non-finite entry at an evaluated matchup")
+        half_width = self.half_width[:, filled]
+        if np.isnan(half_width).any() or (half_width < 0).any():
+            raise LeagueStateError(f"{where}: payoff array 'half_width' has a NaN or negative entry at an evaluated matchup")
+        if (self.half_width[:, self.exact] != 0).any():
+            raise LeagueStateError(f"{where}: payoff array 'half_width' is not 0 at an exact matchup")
+        if not np.isfinite(self.m2).all() or (self.m2 < 0).any():
+            raise LeagueStateError(f"{where}: payoff array 'm2' has a non-finite or negative entry")
 
     def equals(self, other: "PayoffTable") -> bool:
         """Bit-for-bit equality of every array (NaN equal to NaN)."""

@@ -95,7 +95,7 @@ def policy_to_json(policy: Policy) -> Any:
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def policy_from_json(data: Any, where: str = "a policy") -> Policy:
@@ -120,12 +120,21 @@ def policy_from_json(data: Any, where: str = "a policy") -> Policy:
 # --- members ------------------------------------------------------------------------------------------
 
 
-def require_fields(data: Mapping[str, Any], expected: Mapping[str, Any], where: str, what: str = "field") -> None:
-    """Raise LeagueStateError unless each key of `expected` holds a value of its type (bools are not numbers)."""
+def type_names(kind: Any) -> str:
+    """The JSON names of a type or tuple of types, as error messages give them ("int or float")."""
+    names = {int: "int", float: "float", str: "str", list: "list", dict: "object", bool: "bool", type(None): "null"}
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    return " or ".join(names.get(k, k.__name__) for k in kinds)
+
+
+def require_fields(data: Mapping[str, Any], expected: Mapping[str, Any], where: str) -> None:
+    """Raise LeagueStateError naming the field unless each key of `expected` holds a value of its type (bools are not numbers)."""
     for key, kind in expected.items():
-        value = data.get(key)
+        if key not in data:
+            raise LeagueStateError(f"{where}: {key}: missing (expected {type_names(kind)})")
+        value = data[key]
         if not isinstance(value, kind) or isinstance(value, bool):
-            raise LeagueStateError(f"{where}: {what} {key!r} is missing or has the wrong type ({value!r:.80})")
+            raise LeagueStateError(f"{where}: {key}: expected {type_names(kind)}, got {value!r:.80}")
 
 
 # The metadata fields of a member and their JSON types.
@@ -168,9 +177,14 @@ class Member:
         """
         if not isinstance(data, dict):
             raise LeagueStateError(f"{where}: a member must be a JSON object, got {type(data).__name__}")
-        require_fields(data, _MEMBER_FIELDS, where, "member field")
+        require_fields(data, _MEMBER_FIELDS, where)
         if data["copies"] < 1:
-            raise LeagueStateError(f"{where}: member {data['id']!r} has copies {data['copies']}, expected >= 1")
+            raise LeagueStateError(f"{where}: copies: expected an int >= 1, got {data['copies']}")
+        for key in ("population", "generation"):
+            if data[key] < 0:
+                raise LeagueStateError(f"{where}: {key}: expected an int >= 0, got {data[key]}")
+        if not math.isfinite(data["created_at"]):
+            raise LeagueStateError(f"{where}: created_at: expected a finite number, got {data['created_at']!r}")
         if not isinstance(policy, POLICY_TYPES):
             policy = policy_from_json(policy, f"{where}: member {data['id']!r}")
         return Member(

@@ -9,7 +9,9 @@ what each kind measures:
 - selfplay: each learner's greedy win rate against uniform play per round, the Elo of each
   learner's successive snapshots, a table of every round's matches.
 
-Files are written atomically (`games.io`); matplotlib draws off-screen (Agg). Titles are wrapped
+The report is written into a temporary directory beside `out` and renamed to `out` only once every
+file is in it (a previous report is renamed away first and then deleted), so `out` holds a whole
+report or none, never part of one. Matplotlib draws off-screen (Agg). Titles are wrapped
 to the figure's width and figures are saved with a tight bounding box, so no title or legend is
 cut off; axes that count generations or rounds have integer ticks.
 """
@@ -18,6 +20,8 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
+import tempfile
 import textwrap
 from pathlib import Path
 from typing import Any, Callable
@@ -44,7 +48,48 @@ def write_report(league: Any, out: str | os.PathLike[str]) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
-    return writer(league, Path(out))
+    target = Path(out)
+    if target.exists() and not target.is_dir():
+        raise LeagueError(f"report directory {target} exists and is not a directory")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    except OSError as error:
+        raise LeagueError(f"cannot write the report into {target}: {error}") from None
+    try:
+        os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes it 0700; a report directory is as readable as any
+        written = writer(league, staging)
+        _move_into_place(staging, target)
+    except BaseException as error:
+        shutil.rmtree(staging, ignore_errors=True)
+        if isinstance(error, OSError):
+            raise LeagueError(f"cannot write the report into {target}: {error}") from None
+        raise
+    return [target / path.relative_to(staging) for path in written]
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _move_into_place(staging: Path, target: Path) -> None:
+    """Rename the finished `staging` directory to `target`; a previous report is renamed away first, then deleted."""
+    old = None
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+        os.rename(target, old / target.name)
+    try:
+        os.rename(staging, target)
+    except BaseException:
+        if old is not None:  # put the previous report back
+            os.rename(old / target.name, target)
+            shutil.rmtree(old, ignore_errors=True)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _png(figure: Any, path: Path) -> Path:

@@ -411,5 +411,5 @@ def test_member_metadata_ignores_parent_and_decodes_the_policy():
     assert member.policy == StrategyPolicy([0.0, 1.0]) and member.copies == 2
     assert "parent" not in member.metadata()
     assert Member.from_metadata(member.metadata(), member.policy, "state.json") == member
-    with pytest.raises(LeagueStateError, match="member field 'copies' is missing or has the wrong type"):
+    with pytest.raises(LeagueStateError, match="state.json: copies: expected int, got True"):
         Member.from_metadata({**meta, "copies": True}, [0.0, 1.0], "state.json")
