@@ -41,6 +41,12 @@ _GNM_RETRIES = 3
 GAMBIT_EXTRA = "pip install 'marl[gambit]'"
 
 
+# Vertex enumeration (enummixed) grows exponentially with the smaller player's action count, and
+# enumpoly with the number of supports: past these sizes "enumerate" is refused before it starts.
+MAX_ENUMERATE_ACTIONS = 30
+MAX_ENUMPOLY_CELLS = 64
+
+
 def gambit_available() -> bool:
     """True when pygambit can be imported (the `gambit` extra is installed)."""
     try:
@@ -135,6 +141,15 @@ def _degenerate_at(game: NormalFormGame, equilibria: Sequence[Equilibrium]) -> b
 
 def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashResult:
     """The "enumerate" method: every extreme equilibrium (gambit enummixed; enumpoly for N > 2)."""
+    smallest = min(game.num_actions)
+    cells = int(np.prod(game.num_actions))
+    if (game.num_players == 2 and smallest > MAX_ENUMERATE_ACTIONS) or (game.num_players > 2 and cells > MAX_ENUMPOLY_CELLS):
+        raise SolverError(
+            f"enumeration is exponential in the game's size; game {game_label(game)} has {list(game.num_actions)} "
+            f"actions (enumerated up to {MAX_ENUMERATE_ACTIONS} actions for the smaller player of a bimatrix game, "
+            f"{MAX_ENUMPOLY_CELLS} joint actions for more players); use method "
+            + ("lemke-howson or pure" if game.num_players == 2 else "gnm, logit or pure")
+        )
     pygambit = _pygambit("enumerate")
     g = _gambit_game(pygambit, game)
     if game.num_players == 2:

@@ -97,6 +97,10 @@ def lp_equilibrium(game: NormalFormGame) -> NashResult:
     return NashResult("lp", False, [Equilibrium([row, column], [value, total - value + 0.0])], note)
 
 
+# The (C)CE LP's constraint matrix is built dense: past this many entries (1.5 GiB; a 60 x 60
+# bimatrix's CE LP has 3600 x 7080) it is refused before it is allocated.
+MAX_CORRELATED_LP_ENTRIES = 200_000_000
+
 # --- correlated equilibria ---------------------------------------------------------------------------------
 
 
@@ -115,6 +119,14 @@ def correlated_equilibrium(game: Any, coarse: bool = False) -> tuple[np.ndarray,
     game = as_game(game)
     shape = game.num_actions
     size = int(np.prod(shape))
+    constraints = sum(n if coarse else n * (n - 1) for n in shape)
+    if constraints * size > MAX_CORRELATED_LP_ENTRIES:
+        kind = "coarse correlated" if coarse else "correlated"
+        raise SolverError(
+            f"the {kind}-equilibrium LP of game {game_label(game)} has {size} variables and {constraints} "
+            f"constraints ({constraints * size * 8 / 2**30:.1f} GiB dense); at most {MAX_CORRELATED_LP_ENTRIES} "
+            "entries are solved" + ("" if coarse else " (the coarse correlated LP, --coarse, has far fewer constraints)")
+        )
     rows: list[np.ndarray] = []
     for p in range(game.num_players):
         u = np.moveaxis(game.payoffs[p], p, 0)  # [A_p, rest...]: the recommended action first

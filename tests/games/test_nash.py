@@ -387,3 +387,23 @@ def test_floored_simplex_projection() -> None:
     # [0.825, 0.125, max(-0.175, 0.05)] = [0.825, 0.125, 0.05].
     np.testing.assert_allclose(y, [0.825, 0.125, 0.05], atol=1e-12)
     assert y.sum() == pytest.approx(1.0)
+
+
+def test_large_games_are_refused_before_the_work_starts():
+    """Enumeration and the dense CE LP of a 300 x 300 bimatrix are refused in one line, at once."""
+    import time
+
+    from games.nash_lp import correlated_equilibrium as ce_lp
+
+    rng = np.random.default_rng(0)
+    game = NormalFormGame(rng.random((2, 300, 300)))
+    start = time.perf_counter()
+    with pytest.raises(SolverError, match=r"enumeration is exponential.*\[300, 300\].*use method lemke-howson") as info:
+        solve_nash(game, method="enumerate")
+    assert "\n" not in str(info.value)
+    with pytest.raises(SolverError, match=r"correlated-equilibrium LP .* 90000 variables and 179400 constraints.*--coarse"):
+        ce_lp(game)
+    three = NormalFormGame(rng.random((3, 5, 5, 5)))
+    with pytest.raises(SolverError, match=r"\[5, 5, 5\].*use method gnm"):
+        solve_nash(three, method="enumerate")
+    assert time.perf_counter() - start < 2.0
