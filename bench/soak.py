@@ -10,6 +10,7 @@ Writes ``bench/results/soak.json``: every sample (seconds, RSS in MiB, the leagu
 from its history file), the growth after the warm-up, and the league's last history entry.
 
     python bench/soak.py [--config configs/league/leduc_psro_rl.yaml] [--minutes 30] [--every 30] [--warmup 5]
+                         [--set league.target_exploitability=null]
 """
 
 from __future__ import annotations
@@ -58,6 +59,8 @@ def main() -> None:
     parser.add_argument("--every", type=float, default=30.0)
     parser.add_argument("--warmup", type=float, default=5.0)
     parser.add_argument("--generations", type=int, default=100_000, help="a budget the run does not reach")
+    parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                        help="passed to marl league run (e.g. league.target_exploitability=null)")
     args = parser.parse_args()
 
     marl = Path(sys.executable).with_name("marl")
@@ -65,6 +68,8 @@ def main() -> None:
         out = Path(scratch) / "league"
         command = [str(marl), "league", "run", str(ROOT / args.config), "--out", str(out),
                    "--generations", str(args.generations), "--quiet"]
+        for assignment in args.sets:
+            command += ["--set", assignment]
         child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=scratch)
         start = time.monotonic()
         samples = []
