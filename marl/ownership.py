@@ -254,6 +254,15 @@ class Claim:
         """Give the claim up; the last claim of this process removes the record and the lock."""
         self._finalizer()
 
+    def __enter__(self) -> "Claim":
+        """``with claim(directory):`` holds the claim through the block and releases it if the block raises."""
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, traceback: object) -> None:
+        """Release on an exception (a start that failed leaves the directory unclaimed); keep the claim otherwise."""
+        if kind is not None:
+            self.release()
+
 
 def claim(directory: str | os.PathLike[str]) -> Claim:
     """Claim `directory` (created if missing) for this process; `DirectoryInUseError` if another live process runs it."""

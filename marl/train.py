@@ -262,8 +262,7 @@ class Trainer:
         directory = Path(directory)
         if directory.exists() and not directory.is_dir():
             raise ConfigError(f"train.out: {directory} exists and is not a directory")
-        ownership = claim(directory)  # before the checks: a run in progress is refused as such
-        try:
+        with claim(directory) as trainer.claim:  # before the checks: a run in progress is refused as such
             for name in (CHECKPOINT_FILE, METRICS_FILE, SUMMARY_FILE):
                 if (directory / name).exists():
                     raise ConfigError(
@@ -271,10 +270,6 @@ class Trainer:
                         f"`marl train --resume {directory}` or choose another output directory"
                     )
             atomic_write_text(directory / CONFIG_FILE, dump_train_config(config))
-        except BaseException:
-            ownership.release()
-            raise
-        trainer.claim = ownership
         return trainer
 
     @classmethod
@@ -283,12 +278,8 @@ class Trainer:
         directory = Path(directory)
         if not (directory / CHECKPOINT_FILE).exists() and not (directory / CONFIG_FILE).exists():
             raise ConfigError(f"{directory}: not a training run directory (no {CHECKPOINT_FILE} or {CONFIG_FILE})")
-        ownership = claim(directory)  # a run another live process is training is refused here
-        try:
+        with claim(directory) as ownership:  # a run another live process is training is refused here
             trainer = cls._resume_claimed(directory, overrides)
-        except BaseException:
-            ownership.release()
-            raise
         trainer.claim = ownership
         return trainer
 

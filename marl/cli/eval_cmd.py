@@ -14,7 +14,8 @@ from typing import Any, Callable
 
 from games.io import read_json
 from games.nash_methods import METHODS as NASH_METHODS
-from marl.cli.args import add_command, add_command_group, bounded_int, output_file, positive_int, seed_int
+from marl.cli.args import (add_command, add_command_group, bounded_int, non_negative_float, output_file, positive_int,
+                           seed_int)
 from marl.cli.output import emit, table
 
 CFR_METHODS = ("cfr", "cfr+", "mccfr")
@@ -33,18 +34,8 @@ def _population_size(text: str) -> int:
     return value
 
 
-def _non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return value
-
-
 def _positive_float(text: str) -> float:
-    value = _non_negative_float(text)
+    value = non_negative_float(text)
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return value
@@ -156,7 +147,7 @@ def register(sub: Any) -> None:
     p.add_argument("--policy", required=True, metavar="uniform|FILE", help="'uniform' or a policy file")
 
     p = _eval_command(eval_sub, "alpharank", _alpharank)
-    p.add_argument("--alpha", type=_non_negative_float, default=100.0, help="selection intensity (default 100)")
+    p.add_argument("--alpha", type=non_negative_float, default=100.0, help="selection intensity (default 100)")
     p.add_argument("--population-size", type=_population_size, default=50, help="population size m (default 50)")
     p.add_argument(
         "--local", action="store_true", help="local selection model (single population: payoff against the resident only)"

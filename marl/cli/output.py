@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from typing import Any, Callable, Sequence
 
 from games.io import json_safe
+from marl.cli.args import non_negative_float
 
 # Seconds of wall time between two progress lines (`ProgressLines`) unless --log-every says otherwise.
 DEFAULT_PROGRESS_SECONDS = 10.0
@@ -39,21 +39,10 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     return "\n".join(lines)
 
 
-def non_negative_seconds(text: str) -> float:
-    """A finite number of seconds >= 0 (an argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text}")
-    return value
-
-
 def add_progress_arguments(parser: Any, what: str) -> None:
     """``--quiet`` and ``--log-every SECONDS``: the progress bar and the progress lines off a terminal."""
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no progress lines")
-    parser.add_argument("--log-every", dest="progress_every", type=non_negative_seconds, default=DEFAULT_PROGRESS_SECONDS,
+    parser.add_argument("--log-every", dest="progress_every", type=non_negative_float, default=DEFAULT_PROGRESS_SECONDS,
                         metavar="SECONDS",
                         help=f"when the output is not a terminal, print a progress line ({what}) every SECONDS of "
                              f"wall time and at the end (default {DEFAULT_PROGRESS_SECONDS:g}; 0: after every step)")

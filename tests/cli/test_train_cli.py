@@ -236,7 +236,7 @@ def test_train_logs_progress_lines_off_a_terminal_and_quiet_drops_them(tmp_path:
     assert all("ETA" in line for line in lines[:-1])
     code, out, _ = run(capsys, "train", config, "--out", str(tmp_path / "quiet"), "--quiet")
     assert code == 0 and "train: env step" not in out and "env step 400: eval mean return" in out
-    assert fails(capsys, "train", config, "--log-every", "-1").endswith("expected a number of seconds >= 0, got -1")
+    assert fails(capsys, "train", config, "--log-every", "-1").endswith("expected a finite number >= 0, got '-1'")
 
 
 def test_resume_refuses_a_run_a_live_process_owns_and_takes_over_a_dead_ones(tmp_path: Path,
