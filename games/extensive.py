@@ -20,7 +20,7 @@ import os
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 import pyspiel
@@ -55,6 +55,26 @@ class PlayerInfoStates:
 
 _INFO_STATE_CACHE: "OrderedDict[str, tuple[PlayerInfoStates, ...]]" = OrderedDict()
 
+
+
+def decision_states(game: pyspiel.Game) -> Iterator[tuple[Any, int, str]]:
+    """Every decision node of `game` as ``(state, player to move, information-state key)``, depth first.
+
+    Chance nodes are expanded through every outcome; children are visited in legal-action order.
+    """
+    from games.openspiel_env import info_state_key
+
+    stack = [game.new_initial_state()]
+    while stack:
+        state = stack.pop()
+        if state.is_terminal():
+            continue
+        if state.is_chance_node():
+            stack.extend(state.child(action) for action, _ in state.chance_outcomes())
+            continue
+        player = state.current_player()
+        yield state, player, info_state_key(state, player)
+        stack.extend(state.child(action) for action in reversed(state.legal_actions()))
 
 def _game_label(name: str, params: Mapping[str, Any]) -> str:
     inner = ",".join(f"{k}={params[k]}" for k in sorted(params))
@@ -107,23 +127,14 @@ def _player_info_states(game: pyspiel.Game) -> tuple[PlayerInfoStates, ...]:
         _INFO_STATE_CACHE.move_to_end(cache_key)
         return cached
 
-    from games.openspiel_env import info_state_key, legal_mask, observation_vector
+    from games.openspiel_env import legal_mask, observation_vector
 
     if game.get_type().dynamics != pyspiel.GameType.Dynamics.SEQUENTIAL:
         raise SolverError(f"game {describe_game(game)} has simultaneous moves; its information states "
                           "cannot be enumerated turn by turn")
     num_players = game.num_players()
     found: list[dict[str, tuple[np.ndarray, np.ndarray]]] = [dict() for _ in range(num_players)]
-    stack = [game.new_initial_state()]
-    while stack:
-        state = stack.pop()
-        if state.is_terminal():
-            continue
-        if state.is_chance_node():
-            stack.extend(state.child(action) for action, _ in state.chance_outcomes())
-            continue
-        player = state.current_player()
-        key = info_state_key(state, player)
+    for state, player, key in decision_states(game):
         obs = np.asarray(observation_vector(state, player), dtype=np.float32)
         seen = found[player].get(key)
         if seen is None:
@@ -135,7 +146,6 @@ def _player_info_states(game: pyspiel.Game) -> tuple[PlayerInfoStates, ...]:
                 f"game {describe_game(game)}: two histories share the information state {key!r} "
                 "but give different observation vectors, so a policy over them has no table"
             )
-        stack.extend(state.child(action) for action in reversed(state.legal_actions()))
 
     players = []
     num_actions = game.num_distinct_actions()
@@ -490,20 +500,9 @@ def _state_policy_table(game: pyspiel.Game, policy: pyspiel.Policy) -> PolicyTab
     MCCFR's average policy implements ``GetStatePolicy(state)`` but not the lookup by information
     state string; states it never sampled (a few iterations) get an empty answer, played uniformly.
     """
-    from games.openspiel_env import info_state_key
-
     num_actions = game.num_distinct_actions()
     table: PolicyTable = {}
-    stack = [game.new_initial_state()]
-    while stack:
-        state = stack.pop()
-        if state.is_terminal():
-            continue
-        if state.is_chance_node():
-            stack.extend(state.child(action) for action, _ in state.chance_outcomes())
-            continue
-        player = state.current_player()
-        key = info_state_key(state, player)
+    for state, player, key in decision_states(game):
         if key not in table:
             legal = state.legal_actions(player)
             answer = policy.get_state_policy(state, player)
@@ -512,7 +511,6 @@ def _state_policy_table(game: pyspiel.Game, policy: pyspiel.Policy) -> PolicyTab
             if not pairs or not total > 0:
                 pairs = [(a, 1.0 / len(legal)) for a in legal]
             table[key] = _dense(pairs, num_actions)
-        stack.extend(state.child(action) for action in state.legal_actions())
     return table
 
 
