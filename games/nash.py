@@ -19,6 +19,8 @@ NashConv. `solve_nash` dispatches on the method; the result types and profile ar
 
 from __future__ import annotations
 
+import math
+
 from typing import Any
 
 import numpy as np
@@ -128,6 +130,7 @@ def solve_nash(
     all_equilibria: bool = False,
     iterations: int | None = None,
     rational: bool | None = None,
+    time_limit: float | None = None,
 ) -> NashResult:
     """Nash equilibria of a normal-form game by `method` (one of METHODS).
 
@@ -147,27 +150,32 @@ def solve_nash(
       general-sum games works without Gambit ("pure" and the iterative methods still do).
 
     `rational` forces gambit's exact (True) or floating-point (False) arithmetic; by default
-    exact arithmetic is used for small games.
+    exact arithmetic is used for small games. `time_limit` (seconds) bounds each Gambit call:
+    it then runs in a child process that is killed at the limit (SolverError); by default the
+    call runs here, unbounded.
     """
     game = as_game(game)
     if method not in METHODS:
         raise SolverError(f"unknown Nash method {method!r}; the methods are {', '.join(METHODS)}")
     if iterations is not None:
         check_iterations(iterations)
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and not isinstance(time_limit, bool)
+                                       and math.isfinite(time_limit) and time_limit > 0):
+        raise SolverError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
     if method == "auto":
-        return _auto(game, all_equilibria, rational)
+        return _auto(game, all_equilibria, rational, time_limit)
     if method == "lp":
         return lp_equilibrium(game)
     if method == "enumerate":
-        return enumerate_equilibria(game, rational)
+        return enumerate_equilibria(game, rational, time_limit)
     if method == "lemke-howson":
-        return lemke_howson(game, all_equilibria, rational)
+        return lemke_howson(game, all_equilibria, rational, time_limit)
     if method == "simplicial":
-        return simplicial(game)
+        return simplicial(game, time_limit)
     if method == "gnm":
-        return gnm(game)
+        return gnm(game, time_limit)
     if method == "logit":
-        return logit(game)
+        return logit(game, time_limit)
     if method == "pure":
         return _pure_result(game)
     steps = int(iterations) if iterations is not None else DEFAULT_ITERATIONS[method]
@@ -192,7 +200,7 @@ def solve_nash(
     return NashResult(method, False, [chosen], note)
 
 
-def _auto(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> NashResult:
+def _auto(game: NormalFormGame, all_equilibria: bool, rational: bool | None, time_limit: float | None) -> NashResult:
     cells = int(np.prod(game.num_actions))
     if not gambit_available():
         return _auto_without_gambit(game, all_equilibria)
@@ -200,7 +208,7 @@ def _auto(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> 
         if is_constant_sum(game) and not all_equilibria:
             result = lp_equilibrium(game)
         elif cells <= _AUTO_ENUMERATE_CELLS:
-            result = enumerate_equilibria(game, rational)
+            result = enumerate_equilibria(game, rational, time_limit)
             if not all_equilibria and len(result.equilibria) > 1:
                 result = NashResult(
                     "enumerate",
@@ -209,16 +217,16 @@ def _auto(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> 
                     f"the first of {len(result.equilibria)} equilibria found by enumeration (ask for all to list them)",
                 )
         else:
-            result = lemke_howson(game, all_equilibria, rational)
+            result = lemke_howson(game, all_equilibria, rational, time_limit)
     elif all_equilibria and cells <= 64:
-        result = enumerate_equilibria(game, rational)
+        result = enumerate_equilibria(game, rational, time_limit)
     else:
         try:
-            result = gnm(game)
+            result = gnm(game, time_limit)
         except SolverError:
-            result = logit(game)
+            result = logit(game, time_limit)
         if not result.equilibria:
-            result = logit(game)
+            result = logit(game, time_limit)
     return NashResult(result.method, result.complete, result.equilibria, f"auto: {result.note}")
 
 

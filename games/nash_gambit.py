@@ -114,12 +114,60 @@ def _from_gambit(game: NormalFormGame, gambit_game: Any, profiles: Sequence[Any]
     return out
 
 
-def _run_gambit(method: str, game: NormalFormGame, call: Any) -> Any:
-    """Run a pygambit solver, turning its exceptions into SolverError."""
+def _run_gambit(method: str, game: NormalFormGame, call: Any, time_limit: float | None = None) -> list[Equilibrium]:
+    """Run `call` (a pygambit solver returning a list of `Equilibrium`), its exceptions as SolverError.
+
+    With a `time_limit` (seconds) the call runs in a forked child process that is killed when
+    the limit passes: Gambit's path-following and subdivision loops run in C++ without returning
+    to Python, so neither a signal handler nor a thread can stop them, and their running time is
+    not bounded by the game's size (simpdiv can take minutes on a 10 x 10 game). The child sends
+    back plain `Equilibrium` records over a pipe (pickle between this process and its own fork,
+    nothing read from disk).
+    """
+
+    def run() -> tuple[str, Any]:
+        try:
+            return "ok", call()
+        except (RuntimeError, ValueError, ArithmeticError) as error:
+            return "error", f"gambit's {method} failed on game {game_label(game)}: {error}"
+
+    if time_limit is None:
+        kind, value = run()
+    else:
+        kind, value = _in_child(run, time_limit, method, game)
+    if kind == "error":
+        raise SolverError(value)
+    return value
+
+
+def _in_child(run: Any, time_limit: float, method: str, game: NormalFormGame) -> tuple[str, Any]:
+    """`run()` in a forked child, killed after `time_limit` seconds (SolverError then, or if it dies)."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    receiver, sender = context.Pipe(duplex=False)
+
+    def child() -> None:
+        sender.send(run())
+
+    process = context.Process(target=child, daemon=True)
+    process.start()
+    sender.close()
     try:
-        return call()
-    except (RuntimeError, ValueError, ArithmeticError) as error:
-        raise SolverError(f"gambit's {method} failed on game {game_label(game)}: {error}") from None
+        if not receiver.poll(time_limit):
+            raise SolverError(
+                f"gambit's {method} did not finish within {time_limit:g} s on game {game_label(game)} "
+                f"({list(game.num_actions)} actions); raise the time limit or try another method"
+            )
+        try:
+            return receiver.recv()
+        except EOFError:
+            raise SolverError(f"gambit's {method} died on game {game_label(game)} (exit code {process.exitcode})") from None
+    finally:
+        if process.is_alive():
+            process.kill()
+        process.join()
+        receiver.close()
 
 
 def _degenerate_at(game: NormalFormGame, equilibria: Sequence[Equilibrium]) -> bool:
@@ -139,7 +187,7 @@ def _degenerate_at(game: NormalFormGame, equilibria: Sequence[Equilibrium]) -> b
     return False
 
 
-def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashResult:
+def enumerate_equilibria(game: NormalFormGame, rational: bool | None, time_limit: float | None = None) -> NashResult:
     """The "enumerate" method: every extreme equilibrium (gambit enummixed; enumpoly for N > 2)."""
     smallest = min(game.num_actions)
     cells = int(np.prod(game.num_actions))
@@ -154,8 +202,10 @@ def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashRes
     g = _gambit_game(pygambit, game)
     if game.num_players == 2:
         exact = _use_rational(game) if rational is None else rational
-        found = _run_gambit("enummixed", game, lambda: pygambit.nash.enummixed_solve(g, rational=exact))
-        equilibria = _from_gambit(game, g, found.equilibria)
+        equilibria = _run_gambit(
+            "enummixed", game, lambda: _from_gambit(game, g, pygambit.nash.enummixed_solve(g, rational=exact).equilibria),
+            time_limit,
+        )
         arithmetic = "exact rational" if exact else "floating-point"
         if _degenerate_at(game, equilibria):
             note = (
@@ -166,10 +216,12 @@ def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashRes
         else:
             note = f"all {len(equilibria)} equilibria (gambit enummixed, {arithmetic} arithmetic)"
         return NashResult("enumerate", True, equilibria, note)
-    found = _run_gambit(
-        "enumpoly", game, lambda: pygambit.nash.enumpoly_solve(g, use_strategic=True, maxregret=1e-8)
+    equilibria = _run_gambit(
+        "enumpoly",
+        game,
+        lambda: _from_gambit(game, g, pygambit.nash.enumpoly_solve(g, use_strategic=True, maxregret=1e-8).equilibria),
+        time_limit,
     )
-    equilibria = _from_gambit(game, g, found.equilibria)
     note = (
         f"{len(equilibria)} equilibria from gambit enumpoly (every support profile, isolated equilibria "
         "on each); in degenerate games a component that is not isolated may be represented by some of "
@@ -178,7 +230,9 @@ def enumerate_equilibria(game: NormalFormGame, rational: bool | None) -> NashRes
     return NashResult("enumerate", True, equilibria, note)
 
 
-def lemke_howson(game: NormalFormGame, all_equilibria: bool, rational: bool | None) -> NashResult:
+def lemke_howson(
+    game: NormalFormGame, all_equilibria: bool, rational: bool | None, time_limit: float | None = None
+) -> NashResult:
     """The "lemke-howson" method (gambit lcp): one equilibrium, or every one reachable with `all_equilibria`."""
     if game.num_players != 2:
         raise SolverError(f"lemke-howson applies to two-player games; game {game_label(game)} has {game.num_players} players")
@@ -186,10 +240,14 @@ def lemke_howson(game: NormalFormGame, all_equilibria: bool, rational: bool | No
     g = _gambit_game(pygambit, game)
     exact = _use_rational(game) if rational is None else rational
     stop_after = None if all_equilibria else 1
-    found = _run_gambit(
-        "lcp", game, lambda: pygambit.nash.lcp_solve(g, rational=exact, use_strategic=True, stop_after=stop_after)
+    equilibria = _run_gambit(
+        "lcp",
+        game,
+        lambda: _from_gambit(
+            game, g, pygambit.nash.lcp_solve(g, rational=exact, use_strategic=True, stop_after=stop_after).equilibria
+        ),
+        time_limit,
     )
-    equilibria = _from_gambit(game, g, found.equilibria)
     if all_equilibria:
         note = f"{len(equilibria)} equilibria reachable by Lemke-Howson paths from every starting label (gambit lcp)"
     else:
@@ -213,18 +271,19 @@ def _dropped_note(dropped: int) -> str:
     return f"; {dropped} point(s) that failed the NashConv check were dropped" if dropped else ""
 
 
-def simplicial(game: NormalFormGame) -> NashResult:
+def simplicial(game: NormalFormGame, time_limit: float | None = None) -> NashResult:
     """The "simplicial" method: one approximate equilibrium by simplicial subdivision (gambit simpdiv)."""
     pygambit = _pygambit("simplicial")
     g = _gambit_game(pygambit, game)
     start = g.mixed_strategy_profile(rational=True)  # uniform
-    found = _run_gambit("simpdiv", game, lambda: pygambit.nash.simpdiv_solve(start))
-    equilibria, dropped = _verified(game, _from_gambit(game, g, found.equilibria))
+    found = _run_gambit("simpdiv", game, lambda: _from_gambit(game, g, pygambit.nash.simpdiv_solve(start).equilibria),
+                        time_limit)
+    equilibria, dropped = _verified(game, found)
     note = "one approximate equilibrium by simplicial subdivision from the uniform profile (gambit simpdiv)"
     return NashResult("simplicial", False, equilibria, note + _dropped_note(dropped))
 
 
-def gnm(game: NormalFormGame) -> NashResult:
+def gnm(game: NormalFormGame, time_limit: float | None = None) -> NashResult:
     """The "gnm" method: equilibria on a global Newton path (gambit gnm), retried from random perturbations."""
     pygambit = _pygambit("gnm")
     g = _gambit_game(pygambit, game)
@@ -239,8 +298,10 @@ def gnm(game: NormalFormGame) -> NashResult:
             perturbation = g.mixed_strategy_profile(rational=False)
             for strategy in g.strategies:
                 perturbation[strategy] = float(rng.random())
-        found = _run_gambit("gnm", game, lambda: pygambit.nash.gnm_solve(perturbation))
-        equilibria, bad = _verified(game, _from_gambit(game, g, found.equilibria))
+        found = _run_gambit(
+            "gnm", game, lambda: _from_gambit(game, g, pygambit.nash.gnm_solve(perturbation).equilibria), time_limit
+        )
+        equilibria, bad = _verified(game, found)
         dropped += bad
         if equilibria:
             which = "the default perturbation" if attempt == 0 else f"random perturbation {attempt} (seed 0)"
@@ -252,11 +313,14 @@ def gnm(game: NormalFormGame) -> NashResult:
     )
 
 
-def logit(game: NormalFormGame) -> NashResult:
+def logit(game: NormalFormGame, time_limit: float | None = None) -> NashResult:
     """The "logit" method: the limit of the logit quantal response path (gambit logit)."""
     pygambit = _pygambit("logit")
     g = _gambit_game(pygambit, game)
-    found = _run_gambit("logit", game, lambda: pygambit.nash.logit_solve(g, use_strategic=True))
-    equilibria, dropped = _verified(game, _from_gambit(game, g, found.equilibria))
+    found = _run_gambit(
+        "logit", game, lambda: _from_gambit(game, g, pygambit.nash.logit_solve(g, use_strategic=True).equilibria),
+        time_limit,
+    )
+    equilibria, dropped = _verified(game, found)
     note = "the limit of the principal branch of the logit quantal response correspondence (gambit logit)"
     return NashResult("logit", False, equilibria, note + _dropped_note(dropped))

@@ -34,6 +34,11 @@ def _population_size(text: str) -> int:
     return value
 
 
+# Gambit's path-following and subdivision methods have no bound on their running time; the CLI
+# stops one after this many seconds (`--time-limit`).
+DEFAULT_TIME_LIMIT = 60.0
+
+
 def _positive_float(text: str) -> float:
     value = non_negative_float(text)
     if value <= 0:
@@ -142,6 +147,8 @@ def register(sub: Any) -> None:
     p.add_argument("--method", choices=NASH_METHODS, default="auto", help="solver (default auto)")
     p.add_argument("--all", action="store_true", help="list every equilibrium the method can find")
     p.add_argument("--iterations", type=_iterations, default=None, help="iterations of the learning dynamics")
+    p.add_argument("--time-limit", type=_positive_float, default=DEFAULT_TIME_LIMIT, metavar="SECONDS",
+                   help=f"stop a Gambit method that runs longer than this (default {DEFAULT_TIME_LIMIT:g})")
 
     p = _eval_command(eval_sub, "exploitability", _exploitability)
     p.add_argument("--policy", required=True, metavar="uniform|FILE", help="'uniform' or a policy file")
@@ -261,7 +268,8 @@ def _nash(args: argparse.Namespace) -> int:
     from games.nash import solve_nash
 
     game = _normal_form_game(args, "nash")
-    result = solve_nash(game, method=args.method, all_equilibria=args.all, iterations=args.iterations)
+    result = solve_nash(game, method=args.method, all_equilibria=args.all, iterations=args.iterations,
+                        time_limit=args.time_limit)
     document = result.to_dict()
     rows = []
     for k, equilibrium in enumerate(result.equilibria, start=1):

@@ -407,3 +407,34 @@ def test_large_games_are_refused_before_the_work_starts():
     with pytest.raises(SolverError, match=r"\[5, 5, 5\].*use method gnm"):
         solve_nash(three, method="enumerate")
     assert time.perf_counter() - start < 2.0
+
+
+@needs_gambit
+def test_a_gambit_call_past_its_time_limit_is_stopped_with_one_typed_line():
+    import time
+
+    # simpdiv from the uniform profile runs for minutes on this 10 x 10 game (its grid refines slowly).
+    game = NormalFormGame(np.random.default_rng(1).random((2, 10, 10)), name="slow")
+    start = time.perf_counter()
+    with pytest.raises(SolverError, match=r"gambit's simpdiv did not finish within 0\.5 s on game 'slow'"):
+        solve_nash(game, method="simplicial", time_limit=0.5)
+    assert time.perf_counter() - start < 30
+
+
+@needs_gambit
+@pytest.mark.parametrize("method", ["enumerate", "lemke-howson", "logit", "gnm", "auto"])
+def test_a_time_limited_gambit_call_gives_the_in_process_answer(method):
+    game = matrix_game("battle_of_sexes")
+    here = solve_nash(game, method=method, all_equilibria=method == "enumerate")
+    child = solve_nash(game, method=method, all_equilibria=method == "enumerate", time_limit=30)
+    assert child.note == here.note
+    assert len(child.equilibria) == len(here.equilibria) >= 1
+    for a, b in zip(child.equilibria, here.equilibria):
+        for x, y in zip(a.strategies, b.strategies):
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("limit", [0, -1, float("nan"), True, "5"])
+def test_a_time_limit_that_is_not_a_positive_number_is_refused(limit):
+    with pytest.raises(SolverError, match="time_limit must be a positive number"):
+        solve_nash(matrix_game("rps"), method="pure", time_limit=limit)
