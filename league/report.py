@@ -11,7 +11,8 @@ what each kind measures:
 
 The report is written into a temporary directory beside `out` and renamed to `out` only once every
 file is in it (a previous report is renamed away first and then deleted), so `out` holds a whole
-report or none, never part of one. Matplotlib draws off-screen (Agg). Titles are wrapped
+report or none, never part of one; the staging directories of a writer that was killed are removed
+by the next report into the same place (`remove_stale_staging`). Matplotlib draws off-screen (Agg). Titles are wrapped
 to the figure's width and figures are saved with a tight bounding box, so no title or legend is
 cut off; axes that count generations or rounds have integer ticks.
 """
@@ -20,7 +21,9 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import shutil
+import socket
 import tempfile
 import textwrap
 from pathlib import Path
@@ -31,6 +34,7 @@ import numpy as np
 from games.io import atomic_write_bytes, atomic_write_text
 from league.elo import member_elo
 from league.errors import LeagueError
+from marl.ownership import pid_alive
 
 # Exact equilibria come out at +-1e-17; a log axis needs a floor, which the report states.
 _EXPLOITABILITY_FLOOR = 1e-12
@@ -53,7 +57,8 @@ def write_report(league: Any, out: str | os.PathLike[str]) -> list[Path]:
         raise LeagueError(f"report directory {target} exists and is not a directory")
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+        remove_stale_staging(target)
+        staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(target), suffix=".tmp", dir=target.parent))
     except OSError as error:
         raise LeagueError(f"cannot write the report into {target}: {error}") from None
     try:
@@ -68,6 +73,39 @@ def write_report(league: Any, out: str | os.PathLike[str]) -> list[Path]:
     return [target / path.relative_to(staging) for path in written]
 
 
+def _staging_prefix(target: Path) -> str:
+    """The name prefix of this process's staging directories for `target`: ``.NAME.HOST.PID.``."""
+    return f".{target.name}.{socket.gethostname()}.{os.getpid()}."
+
+
+def remove_stale_staging(target: Path) -> list[Path]:
+    """Delete the staging directories a killed report writer left beside `target`; return them.
+
+    A staging directory names its writer (``.NAME.HOST.PID.<random>.tmp`` or ``.old``); one is
+    stale when its host is this one and that process no longer runs. Another host's staging
+    directories are left alone, since whether their writer runs cannot be told from here.
+    """
+    pattern = re.compile(rf"\.{re.escape(target.name)}\.(?P<host>.+)\.(?P<pid>\d+)\.[^.]+\.(tmp|old)")
+    host = socket.gethostname()
+    removed = []
+    try:
+        entries = list(target.parent.iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match is None or match["host"] != host or not entry.is_dir():
+            continue
+        try:
+            if pid_alive(int(match["pid"]), entry.stat().st_mtime):  # the writer started before its last write
+                continue
+        except (OSError, OverflowError):
+            continue
+        shutil.rmtree(entry, ignore_errors=True)
+        removed.append(entry)
+    return removed
+
+
 def _umask() -> int:
     """The process's umask (read by setting it and putting it back)."""
     mask = os.umask(0o022)
@@ -79,7 +117,7 @@ def _move_into_place(staging: Path, target: Path) -> None:
     """Rename the finished `staging` directory to `target`; a previous report is renamed away first, then deleted."""
     old = None
     if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+        old = Path(tempfile.mkdtemp(prefix=_staging_prefix(target), suffix=".old", dir=target.parent))
         os.rename(target, old / target.name)
     try:
         os.rename(staging, target)

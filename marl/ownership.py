@@ -105,7 +105,7 @@ def _process_start(pid: int) -> float | None:
         return None
 
 
-def _pid_alive(pid: int, since: float) -> bool:
+def pid_alive(pid: int, since: float) -> bool:
     """Whether process `pid` of this host exists and is not a newer process that reused the number."""
     try:
         os.kill(pid, 0)
@@ -121,7 +121,7 @@ def _pid_alive(pid: int, since: float) -> bool:
 def owner_alive(owner: Owner, now: float | None = None) -> bool:
     """Whether `owner` still runs: on this host its pid is checked, on another its heartbeat's age."""
     if owner.host == _host():
-        return _pid_alive(owner.pid, owner.started)
+        return pid_alive(owner.pid, owner.started)
     now = time.time() if now is None else now
     return now - owner.heartbeat < STALE_SECONDS
 

@@ -396,3 +396,28 @@ def test_a_report_target_that_is_a_file_is_refused(league_dir, tmp_path):
     with pytest.raises(LeagueError, match="exists and is not a directory"):
         league.report(target)
     assert target.read_text() == "not a directory"
+
+
+def test_a_killed_report_writers_staging_directories_are_removed_by_the_next_report(league_dir, tmp_path):
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    exited = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead, host = int(exited.stdout), socket.gethostname()
+    tmp_path = tmp_path / "reports"
+    tmp_path.mkdir()
+    target = tmp_path / "report"
+    stale = [tmp_path / f".report.{host}.{dead}.k3j9.tmp", tmp_path / f".report.{host}.{dead}.x1y2.old"]
+    live = tmp_path / f".report.{host}.{os.getpid()}.abcd.tmp"  # this process runs: its writer may be busy
+    elsewhere = tmp_path / f".report.another-host.{dead}.efgh.tmp"  # cannot be told from here
+    unrelated = tmp_path / f".summary.{host}.{dead}.ijkl.tmp"
+    for directory in [*stale, live, elsewhere, unrelated]:
+        directory.mkdir()
+        (directory / "elo.png").write_bytes(b"partial")
+    League.load(league_dir).report(target)
+    assert (target / "report.md").is_file()
+    assert not any(d.exists() for d in stale)
+    assert live.is_dir() and elsewhere.is_dir() and unrelated.is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([target.name, live.name, elsewhere.name, unrelated.name])
