@@ -230,3 +230,74 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+# --- numpy files -------------------------------------------------------------------------------------
+
+
+def read_npy_header(stream: Any, error: Callable[[str], Exception]) -> tuple[tuple[int, ...], Any, int]:
+    """The shape, dtype and data offset of the .npy array at `stream`'s position, from its header alone.
+
+    `error(problem)` makes the exception for a stream that is no .npy array. Nothing past the
+    header is read, so the caller can weigh the claimed size before any memory is allocated.
+    """
+    import numpy as np
+    from numpy.lib import format as npy_format
+
+    start = stream.tell()
+    if stream.read(6) != b"\x93NUMPY":
+        raise error("not a valid .npy file (no NumPy header)")
+    stream.seek(start)
+    try:
+        version = npy_format.read_magic(stream)
+        if version == (1, 0):
+            shape, _, dtype = npy_format.read_array_header_1_0(stream)
+        elif version in ((2, 0), (3, 0)):
+            shape, _, dtype = npy_format.read_array_header_2_0(stream)
+        else:
+            raise ValueError(f"unsupported .npy version {version}")
+    except (ValueError, SyntaxError, TypeError, OverflowError, EOFError) as e:
+        raise error(f"not a valid .npy file ({str(e).splitlines()[0] if str(e) else 'bad header'})") from None
+    return tuple(int(n) for n in shape), np.dtype(dtype), stream.tell() - start
+
+
+def load_npz_bytes(data: bytes, error: Callable[[str], Exception], max_bytes: int = MAX_FILE_BYTES) -> dict[str, Any]:
+    """The arrays of an .npz archive held in `data`, every member's size checked before it is read.
+
+    Each member must be a numeric .npy array (no pickled objects) whose header's shape and dtype
+    account for exactly the member's uncompressed size, and the members together may hold at
+    most `max_bytes`: a compressed member cannot expand past what the archive declares (zipfile
+    stops reading there), so a small hostile archive cannot allocate more.
+    """
+    import io
+    import zipfile
+
+    import numpy as np
+
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(data))
+        members = archive.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        raise error(f"not a valid .npz archive ({e})") from None
+    total = sum(info.file_size for info in members)
+    if total > max_bytes:
+        raise error(f"its arrays would take {total} bytes; at most {max_bytes} are read")
+    arrays: dict[str, Any] = {}
+    with archive:
+        for info in members:
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            try:
+                with archive.open(info) as stream:
+                    header = stream.read(min(info.file_size, 1 << 16))
+                    shape, dtype, offset = read_npy_header(io.BytesIO(header), lambda p: error(f"array {name!r}: {p}"))
+                    if dtype.hasobject or dtype.kind not in "biufc":
+                        raise error(f"array {name!r}: dtype {dtype} is not numeric (pickled objects are not loaded)")
+                    claimed = math.prod(shape) * dtype.itemsize
+                    if offset + claimed != info.file_size:
+                        raise error(f"array {name!r}: its header claims shape {shape} ({claimed} bytes) but the "
+                                    f"archive holds {info.file_size - offset} bytes for it")
+                with archive.open(info) as stream:
+                    arrays[name] = np.lib.format.read_array(stream, allow_pickle=False)
+            except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError) as e:
+                raise error(f"array {name!r} cannot be read ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+    return arrays

@@ -32,7 +32,7 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
 from games.errors import GameError, PayoffError, PolicyError, UnknownGameError
-from games.io import MAX_FILE_BYTES, display_path, read_json, read_text
+from games.io import MAX_FILE_BYTES, display_path, read_json, read_npy_header, read_text
 from games.validation import check_env_options, check_names, is_sequence, joint_action, nested_to_array
 
 # Probability vectors from solvers carry round-off; these tolerances accept it and nothing more.
@@ -409,26 +409,11 @@ _MAX_PAYOFF_DIMENSIONS = 33
 
 def _npy_header(path: Path) -> tuple[tuple[int, ...], np.dtype, int]:
     """The shape, dtype and data offset of a .npy file, read from its header alone."""
-    from numpy.lib import format as npy_format
-
     with path.open("rb") as f:
-        magic = f.read(6)
-        if not magic:
+        if not f.read(1):
             raise PayoffError(f"{path}: the file is empty")
-        if magic != b"\x93NUMPY":
-            raise PayoffError(f"{path}: not a valid .npy file (no NumPy header)")
         f.seek(0)
-        try:
-            version = npy_format.read_magic(f)
-            if version == (1, 0):
-                shape, _, dtype = npy_format.read_array_header_1_0(f)
-            elif version in ((2, 0), (3, 0)):
-                shape, _, dtype = npy_format.read_array_header_2_0(f)
-            else:
-                raise ValueError(f"unsupported .npy version {version}")
-        except (ValueError, SyntaxError, TypeError, OverflowError, EOFError) as e:
-            raise PayoffError(f"{path}: not a valid .npy file ({str(e).splitlines()[0] if str(e) else 'bad header'})") from None
-        return tuple(int(n) for n in shape), np.dtype(dtype), f.tell()
+        return read_npy_header(f, lambda problem: PayoffError(f"{path}: {problem}"))
 
 
 def _load_npy(path: Path) -> NormalFormGame:

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from games.io import atomic_write_bytes, atomic_write_text, parse_json
+from games.io import atomic_write_bytes, atomic_write_text, load_npz_bytes, parse_json
 from league.errors import LeagueError, LeagueStateError
 from league.manifest import MANIFEST_FILE
 from league.payoffs import PayoffTable
@@ -492,11 +492,7 @@ class LeagueDirectory:
     def _read_payoffs(self, name: str, sha256: Any) -> PayoffTable:
         data = self._read_checked(Path(PAYOFFS_DIR) / name, sha256, "payoff")
         where = str(self.path / PAYOFFS_DIR / name)
-        try:
-            with np.load(io.BytesIO(data), allow_pickle=False) as archive:
-                arrays = {key: archive[key] for key in archive.files}
-        except (ValueError, OSError, EOFError) as error:
-            raise LeagueStateError(f"payoff file {where} is corrupt ({error})") from None
+        arrays = load_npz_bytes(data, lambda problem: LeagueStateError(f"payoff file {where} is corrupt: {problem}"))
         return PayoffTable.from_arrays(arrays, where)
 
     def _read_history(self, length: int) -> tuple[list[dict[str, Any]], Any]:
