@@ -45,6 +45,24 @@ not lose by the mutation; Omidshafiei et al.'s infinite-alpha result: pi concent
 components). We report those components as `classes`, each with its mass under pi and its own
 stationary distribution (the chain restricted to the class), so a game with several attractors
 (the two pure equilibria of the battle of the sexes) shows them all.
+
+Large multi-population games (method "sparse"; "auto" past SPARSE_ABOVE profiles) never form the
+P x P matrix: each profile's eta mutations are stored per population ([rest, n_k, n_k], ~8 bytes
+a mutation; a 300 x 300 bimatrix, 54M mutations, peaks near 1.7 GB). The solver works on the jump
+chain J = P / d (d_s, the exit rate, in log space), whose stationary x_s = pi_s d_s is well scaled:
+the exponentially long holding times at large alpha sit in d, not in J. The metastable sets left
+in J are the sink classes (leaving one takes losing moves, J ~ e^{-m alpha |Delta|}), so the blocks
+are the sink classes C_1..C_k and the rest T, and the iteration is Koury-McAllister-Stewart
+aggregation-disaggregation: (a) the (k+1)-state coarse chain between blocks, from the moves between
+blocks kept in log space and the current within-block shapes, solved by log-space GTH, which gives
+each block its log scale; (b) one lazy power step of x J per block, with the inflow from the other
+blocks in log space relative to its scale (sums of non-negative terms only, no cancellation).
+A fixed point is exactly stationary (the coarse balance is the blocks' flow balance); iteration stops
+when the componentwise relative change (profiles with in-block weight > 1e-280) and the change of
+the log scales stay below `tol` (1e-13) for three steps, else SolverError. Against the dense GTH
+(tests) it agrees to ~1e-11 relative on every probability above 1e-250. Not exact: a profile of T
+whose weight underflows (below 1e-308 relative to T's largest) gets 0, not its tiny pi; and a chain
+that mixes slowly inside one block (e.g. a sink class that is a long cycle) may exhaust the steps.
 """
 
 from __future__ import annotations
@@ -63,6 +81,14 @@ _LINEAR_GTH_LOG_FLOOR = -300.0
 # GTH is dense and O(P^3) in the number of profiles P: past this many (a 50 x 50 bimatrix has
 # 2500) the chain is refused before its P x P matrix is allocated.
 MAX_PROFILES = 2500
+# Multi-population games with more profiles than this use the sparse chain (method "auto").
+SPARSE_ABOVE = 400
+# The sparse chain stores about 14 bytes per mutation; past this estimate it is refused.
+MAX_SPARSE_BYTES = 4 * 2**30
+# The coarse chain of the sparse solver has one state per sink class, plus one.
+MAX_BLOCKS = 1000
+# Sink classes up to this size get their own distribution from a dense GTH solve.
+DENSE_CLASS = 500
 
 
 @dataclass
@@ -326,17 +352,261 @@ def _gth_log(log_p: np.ndarray) -> np.ndarray:
     return log_x - _logsumexp(log_x)
 
 
-def _sink_components(edges: np.ndarray) -> list[list[int]]:
-    """Sink strongly connected components of a directed graph (closed communicating classes)."""
+def _sink_components(edges: Any, pairs: tuple[np.ndarray, np.ndarray] | None = None) -> list[list[int]]:
+    """Sink strongly connected components of a directed graph (closed communicating classes).
+
+    `edges` is a dense boolean matrix or a sparse one; `pairs` (its edges as source and target
+    arrays) saves recomputing them for a large sparse graph.
+    """
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
-    count, labels = connected_components(csr_matrix(edges), directed=True, connection="strong")
+    graph = csr_matrix(edges)
+    count, labels = connected_components(graph, directed=True, connection="strong")
+    source, target = pairs if pairs is not None else graph.nonzero()
     leaves = np.zeros(count, dtype=bool)
-    source, target = np.nonzero(edges)
-    leaves[labels[source][labels[source] != labels[target]]] = True
-    components = [np.flatnonzero(labels == c).tolist() for c in range(count) if not leaves[c]]
+    crossing = labels[source] != labels[target]
+    leaves[labels[source][crossing]] = True
+    members = np.flatnonzero(~leaves[labels])
+    order = np.argsort(labels[members], kind="stable")
+    members = members[order]
+    splits = np.flatnonzero(np.diff(labels[members])) + 1
+    components = [part.tolist() for part in np.split(members, splits)] if members.size else []
     return sorted(components, key=lambda c: c[0])
+
+
+# --- the sparse chain (multi-population, large meta-games) -------------------------------------------
+
+
+@dataclass
+class _SparseChain:
+    """The multi-population jump chain J = P / d, stored per population, split into blocks.
+
+    `ids[k]` [R_k, n_k] numbers the profiles with population k's strategy on the last axis (the
+    other populations' strategies flattened into R_k rows); `within[k]` [R_k, n_k, n_k] holds
+    J[ids[k][r, a], ids[k][r, b]] for moves that stay in a block (0 elsewhere and on the
+    diagonal). The moves between blocks are kept in log space, as the arrays `cross_*`.
+    """
+
+    ids: list[np.ndarray]
+    within: list[np.ndarray]
+    log_d: np.ndarray
+    block: np.ndarray
+    sinks: list[np.ndarray]
+    cross_source: np.ndarray
+    cross_target: np.ndarray
+    cross_log: np.ndarray
+
+    def sweep(self, v: np.ndarray) -> np.ndarray:
+        """v J restricted to the moves inside blocks."""
+        out = np.zeros_like(v)
+        for idk, jump in zip(self.ids, self.within):
+            out[idk] += np.einsum("ra,rab->rb", v[idk], jump)
+        return out
+
+
+def sparse_bytes(shape: tuple[int, ...]) -> int:
+    """Estimated peak bytes of the sparse chain of a game with these strategy counts."""
+    count = int(np.prod(shape))
+    entries = count * sum(n - 1 for n in shape)
+    # 8 bytes per entry for J, ~12 per response edge (half the entries) for the graph and its
+    # components, chunked temporaries, and a few dozen bytes per profile.
+    return int(entries * 14 + count * 200 + 64 * 2**20)
+
+
+def _grouped_logsumexp(values: np.ndarray, order: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """logsumexp of `values` over groups: `order` sorts them by group, `starts` opens each group."""
+    if values.size == 0:
+        return np.zeros(0)
+    ordered = values[order]
+    top = np.maximum.reduceat(ordered, starts)
+    shift = np.where(np.isfinite(top), top, 0.0)
+    counts = np.diff(np.append(starts, ordered.size))
+    with np.errstate(divide="ignore"):
+        return shift + np.log(np.add.reduceat(np.exp(ordered - np.repeat(shift, counts)), starts))
+
+
+def _groups(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sorting order, group starts and group keys of `keys` (for `_grouped_logsumexp`)."""
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if keys.size else np.zeros(0, dtype=np.int64)
+    return order, starts, ordered[starts] if keys.size else ordered
+
+
+def _sparse_chain(tables: list[np.ndarray], alpha: float, m: int, chunk: int = 1 << 22) -> _SparseChain:
+    """Build the jump chain of a multi-population game without its P x P matrix (see `_SparseChain`)."""
+    from scipy.sparse import coo_matrix
+
+    shape = tables[0].shape
+    count = int(np.prod(shape))
+    eta = sum(n - 1 for n in shape)
+    ids_all = np.arange(count, dtype=np.int64).reshape(shape)
+    scale = max(1.0, max(float(np.abs(t).max()) for t in tables))
+    ids, logs, sources, targets = [], [], [], []
+    for k, n in enumerate(shape):
+        table = np.moveaxis(tables[k], k, -1).reshape(-1, n)
+        idk = np.moveaxis(ids_all, k, -1).reshape(-1, n)
+        log_c = np.empty((table.shape[0], n, n))
+        step = max(1, chunk // (n * n))
+        for start in range(0, table.shape[0], step):
+            rows = slice(start, start + step)
+            delta = table[rows, None, :] - table[rows, :, None]  # [r, a, b]: gain of the move a -> b
+            log_c[rows] = log_fixation_constant(alpha * delta, m) - np.log(eta)
+            edge = delta >= -1e-12 * scale  # ties up to round-off count as neutral
+            edge[:, np.arange(n), np.arange(n)] = False
+            r, a, b = np.nonzero(edge)
+            sources.append(idk[start + r, a].astype(np.int32))
+            targets.append(idk[start + r, b].astype(np.int32))
+        log_c[:, np.arange(n), np.arange(n)] = -np.inf
+        ids.append(idk)
+        logs.append(log_c)
+    source, target = np.concatenate(sources), np.concatenate(targets)
+    del sources, targets
+    graph = coo_matrix((np.ones(source.size, dtype=np.int8), (source, target)), shape=(count, count)).tocsr()
+    sinks = [np.asarray(c, dtype=np.int64) for c in _sink_components(graph, (source, target))]
+    del graph, source, target
+    block = np.full(count, len(sinks), dtype=np.int64)  # the transient profiles: one block
+    for i, component in enumerate(sinks):
+        block[component] = i
+    # Exit rates d_s (log space) and the jump chain J = P / d.
+    top = np.full(count, -np.inf)
+    for idk, log_c in zip(ids, logs):
+        top[idk] = np.maximum(top[idk], log_c.max(axis=2))
+    total = np.zeros(count)
+    for idk, log_c in zip(ids, logs):
+        total[idk] += np.exp(log_c - top[idk][:, :, None]).sum(axis=2)
+    log_d = top + np.log(total)
+    cross_s, cross_t, cross_l = [], [], []
+    for idk, log_c in zip(ids, logs):
+        log_c -= log_d[idk][:, :, None]
+        blocks = block[idk]
+        step = max(1, chunk // (idk.shape[1] ** 2))
+        for start in range(0, idk.shape[0], step):
+            rows = slice(start, start + step)
+            part = log_c[rows]
+            crossing = blocks[rows, :, None] != blocks[rows, None, :]
+            r, a, b = np.nonzero(crossing)
+            cross_s.append(idk[start + r, a])
+            cross_t.append(idk[start + r, b])
+            cross_l.append(part[r, a, b])
+            part[crossing] = -np.inf
+            np.exp(part, out=part)
+    return _SparseChain(
+        ids=ids,
+        within=logs,
+        log_d=log_d,
+        block=block,
+        sinks=sinks,
+        cross_source=np.concatenate(cross_s),
+        cross_target=np.concatenate(cross_t),
+        cross_log=np.concatenate(cross_l),
+    )
+
+
+def _sparse_solve(chain: _SparseChain, tol: float, max_iterations: int) -> np.ndarray:
+    """log of the stationary x = pi d of the jump chain, by iterative aggregation-disaggregation."""
+    blocks = int(chain.block.max()) + 1
+    if blocks > MAX_BLOCKS:
+        raise SolverError(
+            f"the sparse alpha-rank chain has {len(chain.sinks)} sink classes; its coarse chain (GTH, cubic "
+            f"in their number, once per step) is limited to {MAX_BLOCKS} blocks"
+        )
+    sizes = np.bincount(chain.block, minlength=blocks).astype(np.float64)
+    source, target, log_j = chain.cross_source, chain.cross_target, chain.cross_log
+    src_block, tgt_block = chain.block[source], chain.block[target]
+    coarse_order, coarse_starts, coarse_keys = _groups(src_block * blocks + tgt_block)
+    in_order, in_starts, in_keys = _groups(target)
+    v = 1.0 / sizes[chain.block]
+    log_xi = np.full(blocks, -np.log(blocks))
+    quiet = 0
+    for iteration in range(max_iterations):
+        with np.errstate(divide="ignore"):
+            log_v = np.log(v)
+        flow = log_v[source] + log_j
+        coarse = np.full(blocks * blocks, -np.inf)
+        coarse[coarse_keys] = _grouped_logsumexp(flow, coarse_order, coarse_starts)
+        new_xi = stationary_distribution(coarse.reshape(blocks, blocks), log=True) if blocks > 1 else np.zeros(1)
+        inflow = _grouped_logsumexp(flow + new_xi[src_block] - new_xi[tgt_block], in_order, in_starts)
+        y = chain.sweep(v)
+        y[in_keys] += np.exp(inflow)
+        y /= np.bincount(chain.block, weights=y, minlength=blocks)[chain.block]
+        y = 0.5 * (v + y)  # lazy: a block that is (nearly) a cycle would otherwise oscillate
+        live = y > 1e-280
+        change = float(np.max(np.abs(y[live] - v[live]) / y[live], initial=0.0))
+        change = max(change, float(np.max(np.abs(new_xi - log_xi))))
+        v, log_xi = y, new_xi
+        quiet = quiet + 1 if change < tol else 0
+        if quiet >= 3:
+            break
+    else:
+        raise SolverError(
+            f"the sparse alpha-rank iteration did not converge in {max_iterations} steps "
+            f"(componentwise relative change {change:.2g}, tolerance {tol:g})"
+        )
+    with np.errstate(divide="ignore"):
+        return log_xi[chain.block] + np.log(v)
+
+
+def _class_log_chain(tables: list[np.ndarray], component: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Payoff changes [c, c] of the moves inside a set of profiles, and which pairs are moves."""
+    shape = tables[0].shape
+    coords = np.array(np.unravel_index(component, shape)).T  # [c, N]
+    payoff = np.stack([t[tuple(coords.T)] for t in tables])  # [N, c]
+    differ = coords[:, None, :] != coords[None, :, :]
+    move = differ.sum(axis=2) == 1
+    mover = differ.argmax(axis=2)
+    delta = payoff[mover, np.arange(len(component))[None, :]] - payoff[mover, np.arange(len(component))[:, None]]
+    return delta, move
+
+
+def _class_pi(tables: list[np.ndarray], chain: _SparseChain, component: np.ndarray, alpha: float, m: int,
+              tol: float, max_iterations: int) -> np.ndarray:
+    """Stationary distribution of the chain restricted to a sink class (the dense path's `classes[i].pi`)."""
+    if len(component) == 1:
+        return np.ones(1)
+    if len(component) <= DENSE_CLASS:
+        delta, move = _class_log_chain(tables, component.tolist())
+        eta = sum(n - 1 for n in tables[0].shape)
+        log_c = np.where(move, log_fixation_constant(alpha * delta, m) - np.log(eta), -np.inf)
+        return stationary_distribution(log_c)
+    # Power iteration on the restricted jump chain J[s, r] / w_s (w_s: the part of row s inside the class).
+    count = chain.block.size
+    w = np.zeros(count)
+    for idk, jump in zip(chain.ids, chain.within):
+        w[idk] += jump.sum(axis=2)
+    inside = np.zeros(count, dtype=bool)
+    inside[component] = True
+    y = inside / inside.sum()
+    quiet = 0
+    for _ in range(max_iterations):
+        z = chain.sweep(np.where(inside, y / np.where(inside, w, 1.0), 0.0))
+        z = 0.5 * (y + np.where(inside, z, 0.0) / z[inside].sum())
+        live = z > 1e-280
+        change = float(np.max(np.abs(z[live] - y[live]) / z[live]))
+        y = z
+        quiet = quiet + 1 if change < tol else 0
+        if quiet >= 3:
+            break
+    else:
+        raise SolverError(f"the sparse alpha-rank class distribution did not converge in {max_iterations} steps")
+    with np.errstate(divide="ignore"):
+        log_pi = np.log(y[component]) - np.log(w[component]) - chain.log_d[component]
+    return np.exp(log_pi - _logsumexp(log_pi))
+
+
+def _sparse_alpharank(
+    tables: list[np.ndarray], alpha: float, m: int, tol: float, max_iterations: int = 20_000
+) -> tuple[np.ndarray, list[list[int]], list[np.ndarray]]:
+    """pi, the sink classes and their own distributions, through the sparse chain."""
+    count = int(np.prod(tables[0].shape))
+    if count == 1:
+        return np.ones(1), [[0]], [np.ones(1)]
+    chain = _sparse_chain(tables, alpha, m)
+    log_pi = _sparse_solve(chain, tol, max_iterations) - chain.log_d
+    pi = np.exp(log_pi - _logsumexp(log_pi))
+    class_pis = [_class_pi(tables, chain, c, alpha, m, tol, max_iterations) for c in chain.sinks]
+    return pi, [c.tolist() for c in chain.sinks], class_pis
 
 
 # --- the front door -------------------------------------------------------------------------------------
@@ -349,6 +619,8 @@ def alpharank(
     local: bool = False,
     symmetric: bool = False,
     action_names: Any = None,
+    method: str = "auto",
+    tol: float = 1e-13,
 ) -> AlphaRankResult:
     """Alpha-rank of a game: a NormalFormGame (one population per player, or one with `symmetric`),
     a single square payoff matrix (one population), or a list of payoff tables in OpenSpiel's
@@ -356,6 +628,9 @@ def alpharank(
 
     `local` selects the local selection model (single population only; see the module docstring).
     `action_names` (one list per population) labels the profiles of raw payoff tables.
+    `method`: "dense" (GTH on the P x P chain), "sparse" (multi-population only: aggregation-
+    disaggregation on the jump chain, to componentwise relative change `tol`), or "auto" (sparse
+    for multi-population games with more than SPARSE_ABOVE profiles).
     """
     if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.floating, np.integer)) or not (
         np.isfinite(alpha) and alpha >= 0
@@ -363,17 +638,27 @@ def alpharank(
         raise SolverError(f"alpha must be a finite number >= 0, got {alpha!r}")
     if isinstance(population_size, bool) or not isinstance(population_size, (int, np.integer)) or population_size < 2:
         raise SolverError(f"population size must be an integer >= 2, got {population_size!r}")
+    if method not in ("auto", "dense", "sparse"):
+        raise SolverError(f"method must be 'auto', 'dense' or 'sparse', got {method!r}")
     m = int(population_size)
     tables, names = _tables(payoffs, symmetric)
-    count = tables[0].shape[0] if len(tables) == 1 else int(np.prod(tables[0].shape))
-    if count > MAX_PROFILES:
+    single = len(tables) == 1
+    count = tables[0].shape[0] if single else int(np.prod(tables[0].shape))
+    if single and method == "sparse":
+        raise SolverError("the sparse chain is for multi-population games; one population has one state per strategy")
+    sparse = not single and (method == "sparse" or (method == "auto" and count > SPARSE_ABOVE))
+    if sparse and sparse_bytes(tables[0].shape) > MAX_SPARSE_BYTES:
+        raise SolverError(
+            f"alpha-rank over {count} profiles (payoff shape {list(tables[0].shape)}) needs about "
+            f"{sparse_bytes(tables[0].shape) / 2**30:.1f} GiB for its sparse chain; the limit is "
+            f"{MAX_SPARSE_BYTES / 2**30:.0f} GiB"
+        )
+    if not sparse and count > MAX_PROFILES:
         raise SolverError(
             f"alpha-rank over {count} profiles (payoff shape {list(tables[0].shape)}) needs a dense "
-            f"{count} x {count} chain; at most {MAX_PROFILES} profiles are ranked"
+            f"{count} x {count} chain; at most {MAX_PROFILES} profiles are ranked densely "
+            "(method 'auto' or 'sparse' ranks larger multi-population games)"
         )
-    single = len(tables) == 1
-    profiles, log_c, edges = _chain(tables, float(alpha), m, local and single)
-    pi = stationary_distribution(log_c)
     sizes = tables[0].shape[:1] if single else tables[0].shape
     if action_names is not None:
         names = [[str(a) for a in population] for population in action_names]
@@ -381,18 +666,24 @@ def alpharank(
             raise PayoffError(f"action_names must give {list(sizes)} names (one list per population)")
     if names is None:
         names = [[str(i) for i in range(n)] for n in sizes]
+    if sparse:
+        profiles = [tuple(int(i) for i in index) for index in np.ndindex(*sizes)]
+        pi, components, class_pis = _sparse_alpharank(tables, float(alpha), m, tol)
+    else:
+        profiles, log_c, edges = _chain(tables, float(alpha), m, local and single)
+        pi = stationary_distribution(log_c)
+        components = _sink_components(edges)
+        class_pis = [stationary_distribution(log_c[np.ix_(c, c)]) for c in components]
     labels = [tuple(names[k][a] for k, a in enumerate(profile)) for profile in profiles]
-    classes = []
-    for component in _sink_components(edges):
-        sub = log_c[np.ix_(component, component)]
-        classes.append(
-            AlphaRankClass(
-                profiles=[profiles[i] for i in component],
-                labels=[labels[i] for i in component],
-                mass=float(pi[component].sum()),
-                pi=stationary_distribution(sub),
-            )
+    classes = [
+        AlphaRankClass(
+            profiles=[profiles[i] for i in component],
+            labels=[labels[i] for i in component],
+            mass=float(pi[component].sum()),
+            pi=class_pi,
         )
+        for component, class_pi in zip(components, class_pis)
+    ]
     classes.sort(key=lambda c: -c.mass)
     return AlphaRankResult(
         pi=pi,

@@ -31,7 +31,7 @@ class Kind:
     single_root: bool  # whether every key sits under `root` (then --set paths may leave it out)
     budget: str  # key path of its number of steps (what --generations sets)
     step: str  # what one step is called in its summaries and history ("generation", "round")
-    executor: str | None  # key path of its executor section (None: it trains in this process)
+    executor: str  # key path of its executor section (where its jobs and learners run)
 
 
 def _psro_engine() -> type:
@@ -61,7 +61,7 @@ def _selfplay_config() -> Callable[[Any], Any]:
 # Each kind's engine and config loader are imported on use, so that the CLI loads only the one it runs.
 KINDS: dict[str, Kind] = {
     "psro": Kind(_psro_engine, _psro_config, "league", False, "league.generations", "generation", "executor"),
-    "selfplay": Kind(_selfplay_engine, _selfplay_config, "selfplay", True, "selfplay.rounds", "round", None),
+    "selfplay": Kind(_selfplay_engine, _selfplay_config, "selfplay", True, "selfplay.rounds", "round", "selfplay.executor"),
 }
 # The root section of a config file of each kind.
 ROOT_SECTIONS: dict[str, str] = {name: kind.root for name, kind in KINDS.items()}
@@ -81,6 +81,10 @@ class LeagueEngine(Protocol):
     @classmethod
     def create(cls, config: Any, out: str | os.PathLike[str], executor: Any = None) -> "LeagueEngine":
         """A new league writing to `out` (refused if `out` already holds a league)."""
+
+    @classmethod
+    def read_config(cls, out: str | os.PathLike[str]) -> Any:
+        """The config of the league saved in `out`, read and checked without building anything."""
 
     @classmethod
     def load(cls, out: str | os.PathLike[str], executor: Any = None, generations: int | None = None) -> "LeagueEngine":
@@ -111,6 +115,17 @@ def kind_info(kind: str) -> Kind:
     if kind not in KINDS:
         raise LeagueConfigError(f"kind: unknown league kind {kind!r} (choose from {', '.join(KINDS)})")
     return KINDS[kind]
+
+
+def executor_config(kind: str, config: Any) -> Any:
+    """The `marl.config.ExecutorConfig` of a validated config of `kind` (its section at `Kind.executor`)."""
+    info = kind_info(kind)
+    path = info.executor.split(".")
+    if info.single_root:  # the validated config is the root section itself
+        path = path[1:]
+    for name in path:
+        config = getattr(config, name)
+    return config
 
 
 def engine_class(kind: str) -> type:

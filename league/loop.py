@@ -435,6 +435,11 @@ class League:
         return _summary(self.config, self.state(), self.path)
 
     @classmethod
+    def read_config(cls, out: str | os.PathLike) -> Config:
+        """The config of the league saved in `out`, checked as `load` checks it; nothing is built."""
+        return _read(LeagueDirectory(out))[0]
+
+    @classmethod
     def read_status(cls, out: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str, Any]], bool]:
         """``(summary, history, finished)`` of the league saved in `out`, checked but without building its game.
 

@@ -110,8 +110,10 @@ from league.population import (
     policy_to_json,
 )
 from league.selfplay_config import SEARCH_LEARNERS, SelfPlayConfig, config_from_dict, dump_config, learner_choice
-from league.selfplay_play import BOTH, MatchLearner, SelfPlayGame, WinningRandomPolicy
+from league.selfplay_learners import LeagueWorker, LocalLearners, MatchJob, MemberSpec, RoundPlan, RoundResult, Segment
+from league.selfplay_play import BOTH, SelfPlayGame
 from league.win_rates import WinRates
+from marl.checkpoint import StateFields
 from marl.ownership import Claim, claim
 
 __all__ = ["CONFIG_FILE", "FORMAT_VERSION", "STATE_FILE", "SelfPlayLeague", "config_from_dict"]
@@ -137,13 +139,19 @@ def _strategy(role: str, rule: SnapshotRule, anchor_share: float = 0.0) -> Any:
     }[role]()
 
 
-def _check_executor(executor: Any) -> None:
-    """Self-play leagues train in this process: an executor other than the local one is refused, not ignored."""
+def _pool(config: SelfPlayConfig, executor: Any) -> Any:
+    """Where the learners train: this process (no executor, or the local one), or Ray actors (a RayExecutor)."""
     from marl.executors import LocalExecutor
+    from marl.executors.ray import RayExecutor
 
-    if executor is not None and not isinstance(executor, LocalExecutor):
-        raise LeagueConfigError("executor: a self-play league trains its learners in this process; "
-                                "only PSRO leagues run their jobs on an executor")
+    if executor is None or isinstance(executor, LocalExecutor):
+        return LocalLearners(config)
+    if isinstance(executor, RayExecutor):
+        from league.selfplay_ray import RayLearners
+
+        return RayLearners(config, executor)
+    raise LeagueConfigError(f"executor: a self-play league trains on the local or the Ray executor, "
+                            f"not a {type(executor).__name__}")
 
 
 class SelfPlayLeague:
@@ -152,8 +160,8 @@ class SelfPlayLeague:
     kind = "selfplay"
     format_version = FORMAT_VERSION
 
-    def __init__(self, config: SelfPlayConfig, out: str | os.PathLike[str] | None) -> None:
-        """The league of `config` with its learners built, writing to `out` (None: in memory); see `create`."""
+    def __init__(self, config: SelfPlayConfig, out: str | os.PathLike[str] | None, executor: Any = None) -> None:
+        """The league of `config` with its learners built (on `executor`'s machines), writing to `out`; see `create`."""
         self.config = config
         self.out = Path(out) if out is not None else None
         self.game = SelfPlayGame(config)
@@ -173,7 +181,8 @@ class SelfPlayLeague:
                                       for s in config.learners})
         self.learner_side = {s.id: (s.side if s.side is not None else BOTH) for s in config.learners}
         self.algorithms = {s.id: learner_choice(config, s) for s in config.learners}
-        self.learners = {s.id: self._new_learner(s.id, 0) for s in config.learners}
+        self.pool = _pool(config, executor)
+        self.learner_states = self.pool.states()  # every learner's state at the last round's end
         self.learner_steps = {s.id: 0 for s in config.learners}
         self.resets = {s.id: 0 for s in config.learners}
         self.segments = 0  # training collectors started so far
@@ -181,7 +190,8 @@ class SelfPlayLeague:
         self.history: list[dict[str, Any]] = []
         self.elapsed_before = 0.0
         self._session_start = time.perf_counter()
-        self._policy_cache: dict[str, Any] = {}
+        self._members: dict[str, MemberSpec] = {}  # member id -> what a worker needs to play it
+        self._local: LeagueWorker | None = None  # plays members in this process (`member_policy`)
         self.claim: Claim | None = None  # this process's claim on `out` while it writes it (`marl.ownership`)
 
     def _own(self) -> None:
@@ -199,159 +209,52 @@ class SelfPlayLeague:
         """Whether the learner is a search learner (AlphaZero: trains on its own games, plays from states)."""
         return self.algorithms[learner_id][0] in SEARCH_LEARNERS
 
-    def _new_learner(self, learner_id: str, generation: int) -> Any:
-        from marl.envs import seed_int
-        from marl.learners.registry import build_learner
-
-        name, overrides = self.algorithms[learner_id]
-        seed = seed_int(self.config.seed, 7, len(learner_id), generation, *map(ord, learner_id))
-        if name in SEARCH_LEARNERS:
-            return self._new_search_learner(learner_id, name, overrides, seed)
-        obs_space, act_space, _ = self.game.side_space(self.learner_side[learner_id])
-        return build_learner(name, overrides, obs_space, act_space, seed, "selfplay")
-
-    def _new_search_learner(self, learner_id: str, name: str, overrides: dict[str, Any], seed: int) -> Any:
-        """A joint trainer of marl.ctde.registry (AlphaZero) for the league's game, built as `marl train` builds it."""
-        from marl.ctde.registry import build_trainer
-        from marl.errors import ConfigError
-
-        index = [s.id for s in self.config.learners].index(learner_id)
-        try:
-            return build_trainer(name, overrides, self.game.handle, seed, "selfplay")
-        except ConfigError as error:  # e.g. not an OpenSpiel game, not two-player zero-sum
-            raise LeagueConfigError(f"selfplay.learners[{index}].learner: {str(error).removeprefix('train.trainer: ')}") from None
+    @property
+    def learners(self) -> dict[str, Any]:
+        """The learner objects by id (leagues whose learners train in this process only)."""
+        if not isinstance(self.pool, LocalLearners):
+            raise LeagueError("the learners of this league train in Ray actors, not in this process")
+        return self.pool.learners
 
     def greedy_policy(self, learner_id: str) -> Any:
-        """The learner's current test-time policy (AlphaZero: greedy search with ``eval_simulations``)."""
-        learner = self.learners[learner_id]
-        if self.is_search(learner_id):
-            # Searching from the state, the player-0 policy serves either seat (the mover is read off the state).
-            return learner.policies(explore=False)[self.agents[0]]
-        return learner.policy(explore=False)
+        """The learner's current test-time policy (leagues whose learners train in this process only)."""
+        self.learners  # noqa: B018 -- refuses a league whose learners are elsewhere
+        return self.pool.worker.greedy_policy(learner_id)
 
-    def _search_member(self, learner_id: str, weights: Mapping[str, Any]) -> Any:
-        """A frozen AlphaZero network as a member: greedy search with its learner's ``eval_simulations``."""
-        import torch
+    def member_spec(self, member: Member) -> MemberSpec:
+        """What a worker needs to play `member` (a snapshot's member file read once, then kept)."""
+        spec = self._members.get(member.id)
+        if spec is None:
+            owner = member.info.get("learner")
+            tensors = None
+            if isinstance(member.policy, CheckpointPolicy):
+                tensors = self._member_file(member)
+            spec = self._members[member.id] = MemberSpec(member.id, member.population, member.policy,
+                                                         None if owner is None else str(owner), tensors)
+        return spec
 
-        from marl.planning.alphazero import AlphaZeroPolicy, PolicyValueNet
-
-        trainer = self.learners[learner_id]
-        config = trainer.config
-        with torch.random.fork_rng(devices=[]):  # building the module must not move the global torch RNG
-            net = PolicyValueNet(trainer.input_size, trainer.num_actions, config.hidden_sizes)
-        try:
-            net.load_state_dict(dict(weights))
-        except RuntimeError as error:
-            raise LeagueStateError(f"member network of {learner_id} does not fit its config ({error})") from None
-        return AlphaZeroPolicy(trainer.game, net, 0, config.search_config(config.eval_simulations), explore=False,
-                               temperature=config.temperature)
-
-    def member_policy(self, member: Member) -> Any:
-        """The frozen policy of a member (loaded from its file once, then cached)."""
-        cached = self._policy_cache.get(member.id)
-        if cached is None:
-            cached = self._policy_cache[member.id] = self._load_member_policy(member)
-        return cached
-
-    def _load_member_policy(self, member: Member) -> Any:
+    def _member_file(self, member: Member) -> dict[str, Any]:
         from marl.checkpoint import load_checkpoint
+        from marl.errors import CheckpointError
 
-        side = self.game.sides[member.population]
-        record = member.policy
-        if isinstance(record, UniformPolicy) or record == AnchorPolicy("uniform"):
-            return self.game.uniform_policy(side)
-        if record == AnchorPolicy("winning_random"):
-            from games.tactics import winning_moves
-
-            return WinningRandomPolicy(self.action_spaces[self.game.side_agents[side][0]].n, winning_moves(self.game.game_id))
-        if not isinstance(record, CheckpointPolicy):
-            raise LeagueStateError(f"member {member.id}: a self-play league cannot play a {type(record).__name__}")
         if self.out is None:
             raise LeagueError(f"member {member.id} has no file: the league has no directory")
-        tensors, _ = load_checkpoint(self.out / record.file)
-        owner = str(member.info.get("learner"))
-        if owner in self.algorithms and self.is_search(owner):
-            return self._search_member(owner, tensors["network"])
-        learner = self._new_learner(owner, 0)
-        learner.load_state_dict(tensors["learner"])
-        return learner.policy(explore=False)
+        try:
+            tensors, _ = load_checkpoint(self.out / member.policy.file)
+        except CheckpointError as error:
+            raise LeagueStateError(f"member {member.id}: {error}") from None
+        return tensors
+
+    def member_policy(self, member: Member) -> Any:
+        """The frozen policy of a member, built in this process (cached)."""
+        worker = self.pool.worker if isinstance(self.pool, LocalLearners) else self._local
+        if worker is None:
+            worker = self._local = LeagueWorker(self.config)
+        return worker.member_policy(self.member_spec(member))
 
     def play(self, first: Any, second: Any, episodes: int, seed: int, swap: bool = False) -> np.ndarray:
         """Returns [episodes, 2] of payoff seats 0 and 1 with `first` in seat 0 (`SelfPlayGame.play`)."""
         return self.game.play(first, second, episodes, seed, swap)
-
-    # --- training -----------------------------------------------------------------------------------
-
-    def _train_search(self, learner_id: str) -> dict[str, float]:
-        """``steps_per_round`` self-play moves of a search learner through its own `train_step`s (A13.217).
-
-        AlphaZero learns from games against itself with search; the matchmaker's opponent takes
-        no part (module docstring). The last train step may take up to one game's moves more.
-        """
-        trainer = self.learners[learner_id]
-        metrics: dict[str, list[float]] = {}
-        done = 0
-        while done < self.config.steps_per_round:
-            result = trainer.train_step(self.config.steps_per_round - done)
-            done += int(result.env_steps)
-            for key, value in result.metrics.items():
-                metrics.setdefault(key, []).append(float(value))
-        self.learner_steps[learner_id] += done
-        return {k: float(np.mean(v)) for k, v in metrics.items()}
-
-    def _train(self, learner_id: str, opponent: Any, total_steps: int, metrics: dict[str, list[float]]) -> None:
-        """`total_steps` env steps of the learner against `opponent`, half in each seat (symmetric games).
-
-        Each seat is one segment: a fresh collector, one lockstep step per collect -> observe ->
-        update (`marl.train.collect_and_update`). The update metrics are appended to `metrics`.
-        """
-        from marl.train import collect_and_update
-
-        side = self.learner_side[learner_id]
-        seats = [0, 1] if self.config.sides is None else [self.game.sides.index(side)]
-        for seat in seats:
-            steps = total_steps // len(seats)
-            collector = self.game.collector(int(self.rng.integers(2**31 - 1)))
-            self.segments += 1
-            try:
-                match = MatchLearner(self.game, self.learners[learner_id], opponent, side, seat)
-                done = 0
-                while done < steps:
-                    taken, update = collect_and_update(collector, match, 1, self.segments)
-                    done += taken
-                    for key, value in update.items():
-                        metrics.setdefault(key, []).append(float(value))
-                self.learner_steps[learner_id] += done
-            finally:
-                collector.close()
-
-    def _vs_uniform(self, learner_id: str) -> dict[str, Any]:
-        """The learner's greedy win rate and mean return against uniform play, half the episodes in each seat
-        (symmetric games: also the win rate in each seat)."""
-        side = self.learner_side[learner_id]
-        greedy = self.greedy_policy(learner_id)
-        half = max(1, self.config.uniform_eval_episodes // 2)
-        wins, returns, by_seat = [], [], []
-        if self.config.sides is None:
-            uniform = self.game.uniform_policy(side)
-            for seat in (0, 1):
-                table = (greedy, uniform) if seat == 0 else (uniform, greedy)
-                played = self.play(*table, half, int(self.rng.integers(2**31 - 1)))
-                won = played[:, seat] > played[:, 1 - seat]
-                wins.extend(won)
-                returns.extend(played[:, seat])
-                by_seat.append(float(np.mean(won)))
-        else:
-            seat = self.game.sides.index(side)
-            uniform = self.game.uniform_policy(self.game.sides[1 - seat])
-            table = (greedy, uniform) if seat == 0 else (uniform, greedy)
-            played = self.play(*table, 2 * half, int(self.rng.integers(2**31 - 1)))
-            wins.extend(played[:, seat] > played[:, 1 - seat])
-            returns.extend(played[:, seat])
-        result = {"win_rate_vs_uniform": float(np.mean(wins)), "return_vs_uniform": float(np.mean(returns))}
-        if by_seat:
-            result["win_rate_vs_uniform_by_seat"] = by_seat  # [as player 0, as player 1]
-        return result
 
     # --- the population -----------------------------------------------------------------------------
 
@@ -380,11 +283,16 @@ class SelfPlayLeague:
         return member
 
     def _grow_payoffs(self, member: Member) -> None:
-        """Sample the new member's matchups against every member it can meet (both seat orders)."""
+        """Sample the new member's matchups against every member it can meet (both seat orders).
+
+        The matches are independent jobs (`LeagueWorker.play`), seeded here in table order, so
+        the table is the same whether they run one after another or as Ray tasks.
+        """
         new = tuple(len(self.populations[p]) for p in self.seat_population)
         self.payoffs.grow(new)
         half = max(1, self.config.eval_episodes // 2)
-        policy = self.member_policy(member)
+        mine = self.member_spec(member)
+        entries, jobs = [], []
         for seat in (0, 1):
             if self.seat_population[seat] != member.population:
                 continue
@@ -392,30 +300,29 @@ class SelfPlayLeague:
             others = self.populations[self.seat_population[1 - seat]]
             for j, other in enumerate(others):
                 entry = (index, j) if seat == 0 else (j, index)
-                if self.payoffs.filled()[entry]:
+                if self.payoffs.filled()[entry] or entry in entries:
                     continue
-                first, second = (policy, self.member_policy(other)) if seat == 0 else (self.member_policy(other), policy)
+                theirs = self.member_spec(other)
                 # Table entry (i, j) is member i in seat 0 against member j in seat 1.
-                self.payoffs.add_samples(entry, self.play(first, second, 2 * half, int(self.rng.integers(2**31 - 1))))
+                first, second = (mine, theirs) if seat == 0 else (theirs, mine)
+                entries.append(entry)
+                jobs.append(MatchJob(first, second, 2 * half, int(self.rng.integers(2**31 - 1))))
+        for entry, played in zip(entries, self.pool.play(jobs), strict=True):
+            self.payoffs.add_samples(entry, played)
 
-    def _snapshot(self, learner_id: str) -> Member:
+    def _snapshot(self, learner_id: str, frozen: dict[str, Any]) -> Member:
+        """Freeze the learner (its round result's `frozen` tensors) into a new member of its population."""
         from marl.checkpoint import save_checkpoint
 
         population = self.game.population_of(self.learner_side[learner_id])
         member_id = self.populations[population].next_id()
         relative = f"members/{member_id}.pt"
-        learner = self.learners[learner_id]
         if self.out is not None:
-            if self.is_search(learner_id):  # the frozen best network only; the trainer's state is in league.pt
-                frozen = {"network": {k: v.detach().clone() for k, v in learner.best.state_dict().items()}}
-            else:
-                frozen = {"learner": learner.state_dict()}
             save_checkpoint(self.out / relative, frozen,
                             {"kind": "marl-selfplay-member", "member": member_id, "learner": learner_id})
+        self._members[member_id] = MemberSpec(member_id, population, CheckpointPolicy(relative), learner_id, frozen)
         spec = next(s for s in self.config.learners if s.id == learner_id)
         info = {**snapshot_info(Learner(spec.id, spec.role)), "steps": self.learner_steps[learner_id]}
-        if self.out is None:  # in-memory leagues keep the frozen policy object itself
-            self._policy_cache[member_id] = self.greedy_policy(learner_id)
         return self._add_member(population, spec.role, CheckpointPolicy(relative), info)
 
     def _elo(self) -> dict[str, float] | None:
@@ -440,14 +347,16 @@ class SelfPlayLeague:
         return self.round >= self.config.rounds
 
     def step(self) -> dict[str, Any]:
-        """One round: every learner trains against its matched opponent; due snapshots join; state saved."""
+        """One round: every learner's matches drawn, every learner trained, then due snapshots join in order; saved."""
         if self.finished:
             raise LeagueError("the self-play league has run all its rounds")
         self._own()
         self.round += 1
+        plans = {spec.id: self._plan(spec.id) for spec in self.config.learners}
+        results = self.pool.train_round({lid: plan for lid, (plan, _) in plans.items()})
         entry: dict[str, Any] = {"round": self.round, "learners": {}}
         for spec in self.config.learners:
-            entry["learners"][spec.id] = self._round_of(spec.id)
+            entry["learners"][spec.id] = self._finish(spec.id, plans[spec.id][1], results[spec.id])
         entry["elo"] = self._elo()
         entry["population_sizes"] = [len(p) for p in self.populations]
         entry["wall_time"] = self.wall_time
@@ -455,35 +364,47 @@ class SelfPlayLeague:
         self._save()
         return entry
 
-    def _round_of(self, learner_id: str) -> dict[str, Any]:
-        """One learner's part of a round: its matches, its training, its evaluation, a due snapshot; its record."""
+    def _plan(self, learner_id: str) -> tuple[RoundPlan, dict[str, Any]]:
+        """A learner's matches for this round, drawn from the table as the round starts, with every seed its
+        training and evaluation use; and the start of its history record."""
         candidates = self._candidates(learner_id)
         rates = self._win_rates()
-        segments = 1 if self.is_search(learner_id) else self.config.matches_per_round
-        matches = [self.matchmaker.next_matches(candidates, rates, [learner_id])[0] for _ in range(segments)]
-        if self.is_search(learner_id):
-            metrics = self._train_search(learner_id)  # its own self-play games; the opponent is not used
-        else:
-            collected: dict[str, list[float]] = {}
-            for k, segment in enumerate(matches):
+        count = 1 if self.is_search(learner_id) else self.config.matches_per_round
+        matches = [self.matchmaker.next_matches(candidates, rates, [learner_id])[0] for _ in range(count)]
+        segments = []
+        first_segment = self.segments
+        if not self.is_search(learner_id):  # a search learner trains on its own games: no opponent is used
+            seats = 2 if self.config.sides is None else 1
+            for k, match in enumerate(matches):
                 # Segment k gets its share of the round's steps (the remainder goes to the first ones).
-                share = self.config.steps_per_round // segments + (k < self.config.steps_per_round % segments)
-                opponent = self.member_policy(next(m for m in candidates if m.id == segment.opponent))
-                self._train(learner_id, opponent, share, collected)
-            metrics = {k: float(np.mean(v)) for k, v in collected.items()}
-        record = {"opponent": matches[0].opponent, "branch": matches[0].branch, "steps": self.learner_steps[learner_id],
-                  "metrics": metrics}
-        if segments > 1:
+                share = self.config.steps_per_round // count + (k < self.config.steps_per_round % count)
+                opponent = self.member_spec(next(m for m in candidates if m.id == match.opponent))
+                seeds = tuple(int(self.rng.integers(2**31 - 1)) for _ in range(seats))
+                segments.append(Segment(opponent, share, seeds))
+                self.segments += seats
+        uniform_seeds: tuple[int, ...] = ()
+        if self.config.uniform_eval_episodes > 0:
+            uniform_seeds = tuple(int(self.rng.integers(2**31 - 1)) for _ in range(2 if self.config.sides is None else 1))
+        record: dict[str, Any] = {"opponent": matches[0].opponent, "branch": matches[0].branch}
+        if count > 1:
             record["opponents"] = [m.opponent for m in matches]
             record["branches"] = [m.branch for m in matches]
-        if self.config.uniform_eval_episodes > 0:
-            record.update(self._vs_uniform(learner_id))
+        return RoundPlan(learner_id, tuple(segments), first_segment, uniform_seeds), record
+
+    def _finish(self, learner_id: str, record: dict[str, Any], result: RoundResult) -> dict[str, Any]:
+        """A learner's round after its training: its steps and state, a due snapshot (and reset); its record."""
+        self.learner_steps[learner_id] += result.steps
+        self.learner_states[learner_id] = result.state
+        record = {"opponent": record["opponent"], "branch": record["branch"], "steps": self.learner_steps[learner_id],
+                  "metrics": result.metrics, **{k: v for k, v in record.items() if k in ("opponents", "branches")},
+                  **result.vs_uniform}
+        candidates = self._candidates(learner_id)
         due = self.matchmaker.should_snapshot(learner_id, candidates, self._win_rates(), self.learner_steps)
         if due or self.round == self.config.rounds:
-            record["snapshot"] = self._snapshot(learner_id).id
+            record["snapshot"] = self._snapshot(learner_id, result.frozen).id
             if self.matchmaker.record_snapshot(learner_id, self.learner_steps[learner_id]):
                 self.resets[learner_id] += 1
-                self.learners[learner_id] = self._new_learner(learner_id, self.resets[learner_id])
+                self.learner_states[learner_id] = self.pool.reset(learner_id, self.resets[learner_id])
                 record["reset"] = True
         return record
 
@@ -516,10 +437,7 @@ class SelfPlayLeague:
         from league.manifest import MANIFEST_FILE, write_manifest
         from marl.checkpoint import save_checkpoint
 
-        tensors = {
-            "learners": {lid: learner.state_dict() for lid, learner in self.learners.items()},
-            "payoffs": self.payoffs.to_arrays(),
-        }
+        tensors = {"learners": dict(self.learner_states), "payoffs": self.payoffs.to_arrays()}
         meta = {
             "kind": _KIND,
             "config_yaml": dump_config(self.config),
@@ -546,7 +464,6 @@ class SelfPlayLeague:
         from games.io import atomic_write_text
         from league.manifest import MANIFEST_FILE
 
-        _check_executor(executor)
         if out is None:
             out = config.out
         if out is None:
@@ -554,13 +471,13 @@ class SelfPlayLeague:
         out = Path(out)
         if any((out / name).exists() for name in (STATE_FILE, MANIFEST_FILE, "state.json")):
             raise LeagueConfigError(f"{out} already holds a league; resume it with `marl league resume {out}`")
-        league = cls(config, out)
-        league._own()  # a start racing this one is refused before either writes
+        league = cls(config, out, executor)
         try:
+            league._own()  # a start racing this one is refused before either writes
             atomic_write_text(out / CONFIG_FILE, dump_config(config))
             league._initialize()
         except BaseException:
-            league.claim.release()
+            league.close()
             raise
         return league
 
@@ -571,54 +488,107 @@ class SelfPlayLeague:
         from marl.errors import CheckpointError
         from marl.schema import load_yaml_text
 
-        _check_executor(executor)
         out = Path(out)
         _check_format(out)
+        where = out / STATE_FILE
         try:
-            tensors, meta = load_checkpoint(out / STATE_FILE)
+            tensors, meta = load_checkpoint(where)
+            if meta.get("kind") != _KIND:
+                raise CheckpointError("not a self-play league state")
+            text = StateFields(meta, "meta").get("config_yaml", str)
         except CheckpointError as error:
-            raise LeagueStateError(str(error)) from None
-        if meta.get("kind") != _KIND:
-            raise LeagueStateError(f"{out / STATE_FILE}: not a self-play league state")
-        config = config_from_dict(load_yaml_text(meta["config_yaml"], f"{out / STATE_FILE} (config)"))
-        league = cls(config, out)
+            raise LeagueStateError(f"{where}: {str(error).removeprefix(f'checkpoint {where} ')}") from None
+        config = config_from_dict(load_yaml_text(text, f"{where} (config)"))
+        league = cls(config, out, executor)
         try:
             league._restore(tensors, meta)
-        except (KeyError, TypeError, ValueError) as error:
-            raise LeagueStateError(f"{out / STATE_FILE}: not a self-play league state ({error})") from None
-        if generations is not None:
-            if generations < max(1, league.round):
-                raise LeagueConfigError(f"generations: {generations} would shrink the league, which has run "
-                                        f"{league.round} rounds already")
-            league.config = dataclasses.replace(league.config, rounds=generations)
-            league._own()
+            if generations is not None:
+                if generations < max(1, league.round):
+                    raise LeagueConfigError(f"generations: {generations} would shrink the league, which has run "
+                                            f"{league.round} rounds already")
+                league.config = dataclasses.replace(league.config, rounds=generations)
+                league._own()
+        except BaseException:
+            league.close()
+            raise
         return league
 
     def _restore(self, tensors: Mapping[str, Any], meta: Mapping[str, Any]) -> None:
-        """Counters, learners (re-initialised as often as they were reset), RNGs, matchmaker, members, payoffs, history."""
+        """Counters, learners, RNGs, matchmaker, members, payoffs, history; every field type-checked first.
+
+        A field of the wrong type or out of range is a LeagueStateError naming it (``meta.resets.main``,
+        ``tensors.learners.main``), raised before any learner is touched.
+        """
+        from marl.errors import CheckpointError
+
         where = str(self.out / STATE_FILE)
-        self.round = int(meta["round"])
-        self.learner_steps = {k: int(v) for k, v in meta["learner_steps"].items()}
-        self.resets = {k: int(v) for k, v in meta["resets"].items()}
-        for lid, count in self.resets.items():
-            if count:
-                self.learners[lid] = self._new_learner(lid, count)
-        for lid, state in tensors["learners"].items():
-            self.learners[lid].load_state_dict(state)
-        self.segments = int(meta["segments"])
-        self.rng.bit_generator.state = meta["rng"]
-        self.matchmaker.load_state_dict(meta["matchmaker"])
-        self.populations = []
-        for data in meta["populations"]:
-            population = Population(int(data["index"]), tuple(data["seats"]))
-            for entry in data["members"]:
-                entry = dict(entry)
+        ids = [s.id for s in self.config.learners]
+        try:
+            head, body = StateFields(meta, "meta"), StateFields(tensors, "tensors")
+            round_ = head.count("round")
+            steps, resets = _per_learner(head, "learner_steps", ids), _per_learner(head, "resets", ids)
+            segments = head.count("segments")
+            states = _per_learner(body, "learners", ids, Mapping)
+            rng, matchmaker = head.get("rng", Mapping), head.get("matchmaker", Mapping)
+            history = head.get("history", list)
+            if len(history) != round_ or not all(isinstance(e, Mapping) for e in history):
+                raise CheckpointError(f"meta.history: expected {round_} round records, got {len(history)}")
+            elapsed = head.get("elapsed", (int, float))
+            payoffs = body.get("payoffs", Mapping)
+            populations = self._read_populations(head.get("populations", list), where)
+        except CheckpointError as error:
+            raise LeagueStateError(f"{where}: {error}") from None
+        generator = np.random.default_rng()
+        try:
+            generator.bit_generator.state = dict(rng)
+        except (KeyError, TypeError, ValueError) as error:
+            raise LeagueStateError(f"{where}: meta.rng: not a numpy generator state ({error})") from None
+        try:
+            self.matchmaker.load_state_dict(matchmaker)
+        except LeagueError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as error:
+            raise LeagueStateError(f"{where}: meta.matchmaker: not a matchmaker state ({error})") from None
+        self.payoffs = PayoffTable.from_arrays(dict(payoffs), where)
+        sizes = tuple(len(populations[p]) for p in self.seat_population)
+        if tuple(self.payoffs.sizes) != sizes:
+            raise LeagueStateError(f"{where}: tensors.payoffs: sizes {tuple(self.payoffs.sizes)} do not fit the population "
+                                   f"sizes {sizes}")
+        self.pool.load(states, resets)
+        self.round, self.learner_steps, self.resets, self.segments = round_, steps, resets, segments
+        self.rng, self.populations, self.history = generator, populations, [dict(e) for e in history]
+        self.learner_states, self.elapsed_before = dict(states), float(elapsed)
+
+    def _read_populations(self, data: list[Any], where: str) -> list[Population]:
+        """The populations of a saved state (CheckpointError naming the field)."""
+        from marl.errors import CheckpointError
+
+        if len(data) != len(self.game.sides):
+            raise CheckpointError(f"meta.populations: expected {len(self.game.sides)} populations, got {len(data)}")
+        populations = []
+        for k, item in enumerate(data):
+            fields = StateFields(item, f"meta.populations[{k}]")
+            index, seats, members = fields.count("index"), fields.get("seats", list), fields.get("members", list)
+            if index != k or seats != list(self.populations[k].seats):
+                raise CheckpointError(f"meta.populations[{k}]: index {index} / seats {seats} do not fit this league")
+            population = Population(k, tuple(seats))
+            for entry in members:
+                entry = dict(StateFields(entry, f"meta.populations[{k}].members").tree)
+                if "policy" not in entry:
+                    raise CheckpointError(f"meta.populations[{k}].members: a member without a policy")
                 policy = entry.pop("policy")
-                population.add(Member.from_metadata(entry, policy, where))
-            self.populations.append(population)
-        self.payoffs = PayoffTable.from_arrays(tensors["payoffs"], where)
-        self.history = list(meta["history"])
-        self.elapsed_before = float(meta["elapsed"])
+                try:
+                    population.add(Member.from_metadata(entry, policy, f"meta.populations[{k}].members"))
+                except LeagueError as error:
+                    raise CheckpointError(str(error)) from None
+            populations.append(population)
+        return populations
+
+    def close(self) -> None:
+        """Release the directory's claim and the learner pool (a Ray pool's actors)."""
+        if self.claim is not None:
+            self.claim.release()
+        self.pool.close()
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: kind, game, rounds, learners' last results, population sizes, Elo, the directory."""
@@ -626,25 +596,19 @@ class SelfPlayLeague:
                         self.wall_time, self.out)
 
     @classmethod
+    def read_config(cls, out: str | os.PathLike[str]) -> SelfPlayConfig:
+        """The config of the league saved in `out`, from ``league.pt``'s JSON header; nothing is built."""
+        return cls._read_header(Path(out))[0]
+
+    @classmethod
     def read_status(cls, out: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[str, Any]], bool]:
         """``(summary, history, finished)`` of the league in `out` from ``league.pt``'s JSON header (`marl league status`).
 
         No learner or game is built and the tensors are not read (`load` checks those).
         """
-        from marl.checkpoint import read_meta
-        from marl.errors import CheckpointError
-        from marl.schema import load_yaml_text
-
         out = Path(out)
-        _check_format(out)
+        config, meta = cls._read_header(out)
         where = out / STATE_FILE
-        try:
-            meta = read_meta(where)
-            if meta.get("kind") != _KIND or not isinstance(meta.get("config_yaml"), str):
-                raise CheckpointError(f"{where}: not a self-play league state")
-        except CheckpointError as error:
-            raise LeagueStateError(str(error)) from None
-        config = config_from_dict(load_yaml_text(meta["config_yaml"], f"{where} (config)"))
         try:
             round_, elapsed = int(meta["round"]), float(meta["elapsed"])
             steps = {str(k): int(v) for k, v in dict(meta["learner_steps"]).items()}
@@ -653,6 +617,23 @@ class SelfPlayLeague:
         except (KeyError, TypeError, ValueError) as error:
             raise LeagueStateError(f"{where}: not a self-play league state ({error})") from None
         return _summary(config, round_, steps, history, sizes, elapsed, out), history, round_ >= config.rounds
+
+    @classmethod
+    def _read_header(cls, out: Path) -> tuple[SelfPlayConfig, dict[str, Any]]:
+        """The config and the JSON header of ``league.pt`` in `out`, checked (LeagueStateError otherwise)."""
+        from marl.checkpoint import read_meta
+        from marl.errors import CheckpointError
+        from marl.schema import load_yaml_text
+
+        _check_format(out)
+        where = out / STATE_FILE
+        try:
+            meta = read_meta(where)
+            if meta.get("kind") != _KIND or not isinstance(meta.get("config_yaml"), str):
+                raise CheckpointError(f"{where}: not a self-play league state")
+        except CheckpointError as error:
+            raise LeagueStateError(str(error)) from None
+        return config_from_dict(load_yaml_text(meta["config_yaml"], f"{where} (config)")), meta
 
     def report(self, out: str | os.PathLike[str]) -> list[Path]:
         """Write the league's plots and ``report.md`` under `out` (`league.report.write_report`); return the files."""
@@ -698,3 +679,14 @@ def _check_format(out: Path) -> None:
     if not 1 <= manifest["format_version"] <= FORMAT_VERSION:
         raise LeagueStateError(f"{out}: a self-play league of format version {manifest['format_version']}; "
                                f"this version of marl reads format versions 1 to {FORMAT_VERSION}")
+
+
+def _per_learner(fields: Any, key: str, ids: list[str], kind: Any = int) -> dict[str, Any]:
+    """A saved mapping with exactly one entry per learner id: non-negative counts, or `kind` values."""
+    from marl.errors import CheckpointError
+
+    value = fields.get(key, Mapping)
+    if sorted(value) != sorted(ids):
+        raise CheckpointError(f"{fields.where}.{key}: expected the learners {sorted(ids)}, got {sorted(map(str, value))}")
+    inner = StateFields(value, f"{fields.where}.{key}")
+    return {lid: inner.count(lid) if kind is int else inner.get(lid, kind) for lid in ids}

@@ -29,6 +29,7 @@ from league.matchmaking import (
     Learner,
     SnapshotRule,
 )
+from marl.config import ExecutorConfig
 from marl.errors import ConfigError
 from marl.schema import from_dict, to_dict
 
@@ -128,6 +129,8 @@ class SelfPlayConfig:
     uniform_eval_episodes: int = field(default=100, metadata={"min": 0})  # per learner per round, vs uniform
     seed: int = field(default=0, metadata={"min": 0})
     out: str | None = None
+    # Where the learners train and the matches run: this process, or Ray (`league.selfplay_ray`).
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
 
 @dataclass
@@ -249,4 +252,6 @@ def dump_config(config: SelfPlayConfig) -> str:
                         for spec in data["learners"]]
     if data.get("anchor") is None:
         data.pop("anchor", None)
+    if config.executor == ExecutorConfig():
+        data.pop("executor", None)
     return yaml.safe_dump({"selfplay": data}, sort_keys=False)

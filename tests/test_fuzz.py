@@ -181,8 +181,8 @@ def gen_payoffs(rng: random.Random, tmp: Path) -> list[str]:
 
 
 def gen_alpharank_large(rng: random.Random, tmp: Path) -> list[str]:
-    """`marl eval alpharank` on a meta-game too large for a dense chain, and with bad numbers."""
-    size = rng.choice([60, 300])
+    """`marl eval alpharank` on a meta-game past the dense chain's size (the sparse chain ranks it), and with bad numbers."""
+    size = rng.choice([60, 120])
     path = tmp / "big.npy"
     np.save(path, np.random.default_rng(rng.randrange(2**32)).random((2, size, size)))
     return ["eval", "alpharank", "--payoffs", str(path), "--alpha", rng.choice(["1", "nan", "-1", "1e400"])]

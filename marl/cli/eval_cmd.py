@@ -386,6 +386,12 @@ def _print_exploitability(args: argparse.Namespace, name: str, result: Any, play
     emit(document, text, args.json)
 
 
+# A large meta-game's ranking is cut in the text output: the top profiles and classes, their
+# highest-mass members, and what the rest holds (`--json` has everything).
+_SHOWN_PROFILES = 30
+_SHOWN_CLASS_MEMBERS = 10
+
+
 def _alpharank(args: argparse.Namespace) -> int:
     from games.alpharank import alpharank
 
@@ -404,12 +410,19 @@ def _alpharank(args: argparse.Namespace) -> int:
             game, alpha=args.alpha, population_size=args.population_size, local=args.local, symmetric=args.symmetric
         )
     document = result.to_dict()
-    rows = [(" ".join(labels) if len(labels) > 1 else labels[0], mass) for labels, mass in result.ranking()]
-    class_lines = [
-        f"  class {k}: mass {c.mass:.6g}: "
-        + ", ".join(f"({','.join(lab)}) {p:.4g}" for lab, p in zip(c.labels, c.pi))
-        for k, c in enumerate(result.classes, start=1)
-    ]
+    ranking = result.ranking()
+    rows = [(" ".join(labels) if len(labels) > 1 else labels[0], mass) for labels, mass in ranking[:_SHOWN_PROFILES]]
+    if len(ranking) > _SHOWN_PROFILES:
+        rest = ranking[_SHOWN_PROFILES:]
+        rows.append((f"... {len(rest)} more profiles (--json lists all)", float(sum(mass for _, mass in rest))))
+    class_lines = []
+    for k, c in enumerate(result.classes[:_SHOWN_PROFILES], start=1):
+        top = sorted(range(len(c.pi)), key=lambda i: (-c.pi[i], i))
+        members = ", ".join(f"({','.join(c.labels[i])}) {c.pi[i]:.4g}" for i in top[:_SHOWN_CLASS_MEMBERS])
+        more = f", ... {len(top) - _SHOWN_CLASS_MEMBERS} more" if len(top) > _SHOWN_CLASS_MEMBERS else ""
+        class_lines.append(f"  class {k}: mass {c.mass:.6g}: {members}{more}")
+    if len(result.classes) > _SHOWN_PROFILES:
+        class_lines.append(f"  ... {len(result.classes) - _SHOWN_PROFILES} more classes (--json lists all)")
     populations = "one population" if result.single_population else "one population per player"
     text = "\n".join(
         [

@@ -246,17 +246,8 @@ def _drive(league: Any, args: argparse.Namespace) -> int:
     return 0
 
 
-def _refuse_executor(kind: str, info: Any, flags: dict[str, Any]) -> None:
-    """A kind without an executor section trains in this process: flags asking for more than local are refused."""
-    from league.errors import LeagueError
-
-    if info.executor is None and flags and flags != {"executor.kind": "local"}:
-        raise LeagueError(f"--executor/--ray-address/--num-workers: a {kind} league trains its learners "
-                          "in this process; only PSRO leagues run their jobs on an executor")
-
-
 def _run(args: argparse.Namespace) -> int:
-    from league.engine import config_from_data, config_kind, engine_class, kind_info
+    from league.engine import config_from_data, config_kind, engine_class, executor_config, kind_info
     from league.errors import LeagueError
     from marl.schema import apply_overrides, load_yaml, parse_overrides
 
@@ -267,9 +258,7 @@ def _run(args: argparse.Namespace) -> int:
     shorthands = {info.budget: args.generations, f"{info.root}.seed": args.seed, f"{info.root}.out": args.out}
     pairs += [(path, value) for path, value in shorthands.items() if value is not None]
     flags = executor_overrides(args)
-    _refuse_executor(kind, info, flags)
-    if info.executor is not None:
-        pairs += [(f"{info.executor}.{key.split('.', 1)[1]}", value) for key, value in flags.items()]
+    pairs += [(f"{info.executor}.{key.split('.', 1)[1]}", value) for key, value in flags.items()]
     data = apply_overrides(data, pairs)
     config = config_from_data(kind, data)
     out = (data.get(info.root) or {}).get("out")
@@ -277,14 +266,11 @@ def _run(args: argparse.Namespace) -> int:
         raise LeagueError(f"{args.config}: no output directory; give --out DIR or set {info.root}.out")
     from marl.executors import make_executor
 
-    executor = make_executor(getattr(config, info.executor)) if info.executor is not None else None
-    return _drive(engine_class(kind).create(config, out, executor), args)
+    return _drive(engine_class(kind).create(config, out, make_executor(executor_config(kind, config))), args)
 
 
 def _resume(args: argparse.Namespace) -> int:
-    from functools import reduce
-
-    from league.engine import engine_class, kind_info
+    from league.engine import engine_class, executor_config, kind_info
     from league.manifest import read_manifest
     from marl.config import ExecutorConfig
     from marl.executors import make_executor
@@ -292,15 +278,10 @@ def _resume(args: argparse.Namespace) -> int:
 
     kind = read_manifest(args.directory)["kind"]
     info, engine = kind_info(kind), engine_class(kind)
-    flags = executor_overrides(args)
-    _refuse_executor(kind, info, flags)
-    executor = None
-    if flags and info.executor is not None:
-        # The flags override the league's own executor section.
-        stored = engine.load(args.directory)  # checks the directory before anything starts; writes nothing
-        section = to_dict(reduce(getattr, info.executor.split("."), stored.config))
-        section.update({key.split(".", 1)[1]: value for key, value in flags.items()})
-        executor = make_executor(from_dict(ExecutorConfig, section, info.executor))
+    # The league's own executor section, with the flags over it: a league run on Ray resumes on Ray.
+    section = to_dict(executor_config(kind, engine.read_config(args.directory)))
+    section.update({key.split(".", 1)[1]: value for key, value in executor_overrides(args).items()})
+    executor = make_executor(from_dict(ExecutorConfig, section, info.executor))
     league = engine.load(args.directory, executor=executor, generations=args.generations)
     previous = league.claim.previous if getattr(league, "claim", None) is not None else None
     if previous is not None:

@@ -168,7 +168,7 @@ def test_directories_written_before_the_manifest_load(cli: CLI, tmp_path):
         (lambda d: ["run", str(_write(d, yaml.safe_dump(SELFPLAY))), "--out", str(d / "o"), "--set", "roundz=2"],
          "selfplay.roundz: unknown key"),
         (lambda d: ["run", str(ROOT / "configs/league/connect_four_alphastar.yaml"), "--out", str(d / "o"),
-                    "--executor", "ray"], "a selfplay league trains its learners in this process"),
+                    "--set", "executor.kind=slurm"], "selfplay.executor.kind"),
     ],
 )
 def test_errors_are_one_line_and_exit_2(cli: CLI, tmp_path, argv_fn, message):

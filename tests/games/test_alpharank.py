@@ -9,7 +9,17 @@ import pytest
 from open_spiel.python.egt import alpharank as openspiel_alpharank
 from scipy.special import logsumexp
 
-from games.alpharank import _chain, _gth_linear, _gth_log, _tables, alpharank, log_fixation_constant, stationary_distribution
+import games.alpharank as alpharank_module
+from games.alpharank import (
+    _chain,
+    _gth_linear,
+    _gth_log,
+    _sparse_alpharank,
+    _tables,
+    alpharank,
+    log_fixation_constant,
+    stationary_distribution,
+)
 from games.errors import PayoffError, SolverError
 from games.normal_form import NormalFormGame, matrix_game
 
@@ -189,13 +199,139 @@ def test_normal_form_game_three_players_and_labels() -> None:
 
 
 def test_a_meta_game_too_large_for_the_dense_chain_is_refused_at_once():
-    """A 300 x 300 bimatrix (90,000 profiles) is refused before its 60 GiB chain is allocated."""
+    """A 300 x 300 bimatrix is refused by the dense chain before its 60 GiB matrix is allocated, and a
+    3 x 200^3 game by the sparse one before its ~67 GiB of mutations."""
     import time
 
     rng = np.random.default_rng(0)
     start = time.perf_counter()
     with pytest.raises(SolverError, match=r"alpha-rank over 90000 profiles \(payoff shape \[300, 300\]\).*at most 2500"):
-        alpharank([rng.random((300, 300)), rng.random((300, 300))])
-    assert time.perf_counter() - start < 1.0
+        alpharank([rng.random((300, 300)), rng.random((300, 300))], method="dense")
+    huge = np.broadcast_to(np.zeros(1), (200, 200, 200))
+    with pytest.raises(SolverError, match=r"8000000 profiles .* needs about 6\d\.\d GiB for its sparse chain; the limit is 4 GiB"):
+        alpharank([huge, huge, huge])
+    assert time.perf_counter() - start < 2.0
     result = alpharank([rng.random((20, 20)), rng.random((20, 20))], alpha=1.0)
     assert result.pi.shape == (400,) and result.pi.sum() == pytest.approx(1.0, abs=1e-12)
+
+
+# --- the sparse chain against the dense GTH -------------------------------------------------------------
+
+
+def _assert_sparse_matches_dense(tables: list[np.ndarray], alpha: float, m: int = 50) -> tuple:
+    """Sparse and dense agree: TV, every probability above 1e-250, every class mass and class distribution."""
+    dense = alpharank(tables, alpha=alpha, population_size=m, method="dense")
+    sparse = alpharank(tables, alpha=alpha, population_size=m, method="sparse")
+    assert sparse.profiles == dense.profiles
+    assert 0.5 * np.abs(dense.pi - sparse.pi).sum() < 1e-10
+    visible = dense.pi > 1e-250
+    np.testing.assert_allclose(sparse.pi[visible], dense.pi[visible], rtol=1e-9, atol=0)
+    assert np.all(sparse.pi[~visible] < 1e-240)
+    by_profiles = {tuple(c.profiles): c for c in sparse.classes}
+    assert set(by_profiles) == {tuple(c.profiles) for c in dense.classes}
+    for c in dense.classes:
+        other = by_profiles[tuple(c.profiles)]
+        assert other.mass == pytest.approx(c.mass, rel=1e-9, abs=1e-300)
+        np.testing.assert_allclose(other.pi, c.pi, rtol=1e-9, atol=1e-300)
+    return dense, sparse
+
+
+@pytest.mark.parametrize("alpha", [0.1, 1.0, 10.0, 100.0])
+def test_sparse_matches_dense_on_random_games(alpha: float) -> None:
+    rng = np.random.default_rng(11)
+    for shape in [(20, 20), (6, 6, 6), (3, 7)]:
+        _assert_sparse_matches_dense([rng.random(shape) for _ in shape], alpha)
+
+
+def test_sparse_matches_dense_on_games_with_several_attractors() -> None:
+    bos = matrix_game("battle_of_sexes")
+    dense, sparse = _assert_sparse_matches_dense([bos.payoffs[0], bos.payoffs[1]], 100.0)
+    assert [c.mass for c in sparse.classes] == pytest.approx([0.5, 0.5], abs=1e-12)
+    # Coordination on the diagonal of a random game: five attractors, masses from ~1 down to 1e-44 at alpha 1.
+    rng = np.random.default_rng(0)
+    a, b = rng.random((15, 15)), rng.random((15, 15))
+    for i in range(4):
+        a[i, i] += 2 + 0.3 * i
+        b[i, i] += 2 + 0.1 * i
+    for alpha in (1.0, 10.0, 100.0):
+        dense, _ = _assert_sparse_matches_dense([a, b], alpha)
+        assert len(dense.classes) == 5
+    # Two copies of a coordination game swapped by a relabelling: twelve attractors, the two best with
+    # exactly equal mass (0.5 each at alpha 100), graded masses at alpha 1.
+    rng = np.random.default_rng(3)
+    x, y, x2, y2 = (rng.random((6, 6)) for _ in range(4))
+    for i in range(6):
+        x[i, i] += 1 + 0.2 * i
+        x2[i, i] += 1 + 0.1 * i
+    tables = [np.block([[x, y], [y, x]]), np.block([[x2, y2], [y2, x2]])]
+    for alpha in (1.0, 100.0):
+        dense, sparse = _assert_sparse_matches_dense(tables, alpha)
+        assert len(dense.classes) == 12
+    assert sorted(c.profiles for c in sparse.classes[:2]) == [[(5, 5)], [(11, 11)]]
+    assert [c.mass for c in sparse.classes[:2]] == pytest.approx([0.5, 0.5], abs=1e-12)
+
+
+def test_sparse_matches_dense_where_leaving_an_attractor_takes_two_uphill_steps() -> None:
+    """Three players score (number of others matching them)^2, plus 0.1 for action 0: from (0,0,0) the
+    cheapest way into the basin of (1,1,1) is two losing moves (the second loses only 0.1)."""
+    coords = np.indices((2, 2, 2))
+    tables = []
+    for p in range(3):
+        matches = sum((coords[q] == coords[p]).astype(float) for q in range(3) if q != p)
+        tables.append(matches**2 + 0.1 * (coords[p] == 0))
+    masses = {}
+    for alpha in (1.0, 3.0, 10.0, 100.0):
+        dense, sparse = _assert_sparse_matches_dense(tables, alpha)
+        assert sorted(c.profiles for c in dense.classes) == [[(0, 0, 0)], [(1, 1, 1)]]
+        assert sparse.classes[0].profiles == [(0, 0, 0)]
+        masses[alpha] = sparse.classes[1].mass
+    # The loser's mass falls like e^{-c alpha}; its relative error is checked above wherever it is > 1e-250.
+    assert 1e-7 < masses[1.0] < 1e-6 and 1e-20 < masses[3.0] < 1e-19 and 1e-64 < masses[10.0] < 1e-63
+    # The same structure inside a noisy 4 x 4 x 4 game.
+    rng = np.random.default_rng(2)
+    big = [np.pad(t, [(0, 2)] * 3) + 0.05 * rng.random((4, 4, 4)) for t in tables]
+    _assert_sparse_matches_dense(big, 100.0)
+
+
+def test_sparse_matches_dense_with_ties() -> None:
+    rng = np.random.default_rng(4)
+    for shape in [(12, 12), (5, 5, 5)]:
+        tables = [rng.integers(0, 3, shape).astype(float) for _ in shape]  # many zero-gain moves
+        for alpha in (1.0, 100.0):
+            _assert_sparse_matches_dense(tables, alpha)
+    flat = [np.zeros((5, 5)), np.zeros((5, 5))]  # every move neutral: one class, uniform
+    _, sparse = _assert_sparse_matches_dense(flat, 100.0)
+    np.testing.assert_allclose(sparse.pi, np.full(25, 1 / 25), rtol=1e-12)
+
+
+@pytest.mark.parametrize(("name", "alpha"), [("matching_pennies", 100.0), ("rps", 10.0), ("shapley", 100.0), ("prisoners_dilemma", 100.0)])
+def test_sparse_matches_dense_on_matrix_games_and_large_classes(name: str, alpha: float, monkeypatch) -> None:
+    game = matrix_game(name)
+    _assert_sparse_matches_dense([game.payoffs[0], game.payoffs[1]], alpha)
+    # Classes past DENSE_CLASS get their distribution by power iteration on the restricted chain
+    # (matching pennies' class is a 4-cycle: the lazy step is what makes it converge).
+    monkeypatch.setattr(alpharank_module, "DENSE_CLASS", 0)
+    _assert_sparse_matches_dense([game.payoffs[0], game.payoffs[1]], alpha)
+    rng = np.random.default_rng(2)  # no pure equilibrium: one sink class of 143 profiles
+    dense, _ = _assert_sparse_matches_dense([rng.random((12, 12)), rng.random((12, 12))], 100.0)
+    assert len(dense.classes) == 1 and len(dense.classes[0].profiles) == 143
+
+
+def test_auto_method_and_sparse_errors(monkeypatch) -> None:
+    rng = np.random.default_rng(6)
+    tables = [rng.random((21, 21)), rng.random((21, 21))]  # 441 profiles: above SPARSE_ABOVE
+    auto = alpharank(tables, alpha=10.0)
+    np.testing.assert_array_equal(auto.pi, alpharank(tables, alpha=10.0, method="sparse").pi)
+    assert 0.5 * np.abs(auto.pi - alpharank(tables, alpha=10.0, method="dense").pi).sum() < 1e-10
+    with pytest.raises(SolverError, match="did not converge in 3 steps"):
+        _sparse_alpharank(tables, 10.0, 50, 1e-13, max_iterations=3)
+    with pytest.raises(SolverError, match="multi-population"):
+        alpharank([rng.random((4, 4))], method="sparse")
+    with pytest.raises(SolverError, match="method"):
+        alpharank(tables, method="gmres")
+    bos = matrix_game("battle_of_sexes")
+    monkeypatch.setattr(alpharank_module, "MAX_BLOCKS", 2)  # two sink classes plus the transient block
+    with pytest.raises(SolverError, match="has 2 sink classes; .* limited to 2 blocks"):
+        alpharank(bos, method="sparse")
+    single = alpharank([np.ones((1, 1)), np.ones((1, 1))], method="sparse")
+    assert single.pi.tolist() == [1.0] and [c.profiles for c in single.classes] == [[(0, 0)]]

@@ -403,14 +403,14 @@ def test_load_with_generations_raises_the_round_budget(tmp_path):
         SelfPlayLeague.load(tmp_path / "run", generations=1)
 
 
-def test_a_remote_executor_is_refused_not_ignored(tmp_path):
+def test_an_executor_other_than_local_or_ray_is_refused_not_ignored(tmp_path):
     from marl.executors import LocalExecutor
 
     class Remote:
         def map(self, fn, jobs):
             return [fn(job) for job in jobs]
 
-    with pytest.raises(LeagueConfigError, match="trains its learners in this process"):
+    with pytest.raises(LeagueConfigError, match="trains on the local or the Ray executor, not a Remote"):
         SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run", executor=Remote())
     assert not (tmp_path / "run").exists()
     league = SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run", executor=LocalExecutor())

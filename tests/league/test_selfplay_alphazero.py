@@ -70,7 +70,7 @@ def test_an_alphazero_members_matches_search_from_the_state(tmp_path, monkeypatc
     torch.set_num_threads(1)
     league = SelfPlayLeague.create(_mixed(rounds=1), tmp_path / "run").run()
     member = next(m for m in league.populations[0] if m.info.get("learner") == "main")
-    league._policy_cache.clear()
+    league.pool.worker._policies.clear()  # the member is built afresh from its file's tensors
     policy = league.member_policy(member)
     calls = {"act_state": 0}
     states = []
