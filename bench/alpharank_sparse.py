@@ -9,7 +9,12 @@ variation distance between the two distributions and the largest relative error 
 masses are recorded. Each run also reports the stationarity residual of the sparse answer: the
 largest |log inflow - log outflow| over the profiles with pi > 1e-250 (0 at the exact answer).
 
+The anchor, OpenSpiel's `alpharank.compute` (dense: an eigen-decomposition of the P x P chain),
+runs beside ours on `--anchor-sizes` games at alpha 1 and 100; where it solves the chain the total
+variation distance between the two answers is recorded, where it raises its error is.
+
     python bench/alpharank_sparse.py [--sizes 30 50 100 200 300] [--seeds 0 1 2] [--dense-sizes 30 50]
+    python bench/alpharank_sparse.py --anchor-only   # add the OpenSpiel comparison to the existing file
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import write_results  # noqa: E402
+from common import RESULTS, write_results  # noqa: E402
 
 def residual(tables: list[np.ndarray], pi: np.ndarray, alpha: float, m: int) -> float:
     """Largest |log inflow - log outflow| over profiles with pi > 1e-250, from the chain's log entries."""
@@ -79,6 +84,28 @@ def worker(n: int, seed: int, method: str, out: str) -> None:
     print(json.dumps(document))
 
 
+def anchor_worker(n: int, seed: int, alpha: float) -> None:
+    """OpenSpiel's alpha-rank (`open_spiel.python.egt.alpharank.compute`, dense) and ours (auto) on one game."""
+    from open_spiel.python.egt import alpharank as openspiel_alpharank
+
+    from games.alpharank import alpharank
+
+    tables = np.random.default_rng(seed).random((2, n, n))
+    document: dict[str, Any] = {}
+    start = time.perf_counter()
+    ours = alpharank([tables[0], tables[1]], alpha=alpha, population_size=50)
+    document["marl_seconds"] = round(time.perf_counter() - start, 3)
+    start = time.perf_counter()
+    try:
+        _, _, pi, _, _ = openspiel_alpharank.compute([tables[0], tables[1]], m=50, alpha=alpha)
+    except Exception as error:  # OpenSpiel raises ValueError / overflow errors on the chains it cannot solve
+        document["openspiel_error"] = f"{type(error).__name__}: {str(error).splitlines()[0][:200]}"
+    else:
+        document["openspiel_tv_to_marl"] = float(0.5 * np.abs(np.asarray(pi, dtype=float) - ours.pi).sum())
+    document["openspiel_seconds"] = round(time.perf_counter() - start, 3)
+    print(json.dumps(document))
+
+
 def run(n: int, seed: int, method: str, directory: Path) -> tuple[dict[str, Any], np.ndarray]:
     """Run `worker` in a fresh process (its peak RSS is its own)."""
     out = directory / f"pi_{n}_{seed}_{method}.npy"
@@ -87,6 +114,28 @@ def run(n: int, seed: int, method: str, directory: Path) -> tuple[dict[str, Any]
         check=True, capture_output=True, text=True,
     ).stdout
     return json.loads(text.strip().splitlines()[-1]), np.load(out)
+
+
+def anchor(sizes: list[int], seeds: list[int]) -> dict[str, Any]:
+    """OpenSpiel's alpha-rank beside ours at each size, alpha 1 and 100, every seed (each pair in a fresh process)."""
+    out: dict[str, Any] = {}
+    for n in sizes:
+        for alpha in (1.0, 100.0):
+            runs = []
+            for seed in seeds:
+                text = subprocess.run([sys.executable, __file__, "--anchor-worker", str(n), str(seed), str(alpha)],
+                                      check=True, capture_output=True, text=True).stdout
+                runs.append({"seed": seed, **json.loads(text.strip().splitlines()[-1])})
+                print(n, alpha, runs[-1], flush=True)
+            solved = [r for r in runs if "openspiel_tv_to_marl" in r]
+            out[f"{n}x{n}_alpha{alpha:g}"] = {
+                "marl_seconds": spread([r["marl_seconds"] for r in runs]),
+                "openspiel_seconds": spread([r["openspiel_seconds"] for r in runs]),
+                "openspiel_failed": len(runs) - len(solved),
+                "openspiel_tv_to_marl": spread([r["openspiel_tv_to_marl"] for r in solved]) if solved else None,
+                "seeds": runs,
+            }
+    return out
 
 
 def spread(values: list[float]) -> dict[str, Any]:
@@ -100,11 +149,26 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[30, 50, 100, 200, 300])
     parser.add_argument("--dense-sizes", type=int, nargs="*", default=[30, 50])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--anchor-sizes", type=int, nargs="*", default=[20, 40],
+                        help="sizes at which OpenSpiel's dense alpha-rank runs beside ours, at alpha 1 and 100")
+    parser.add_argument("--anchor-only", action="store_true", help="run only the OpenSpiel comparison (kept with the rest)")
     parser.add_argument("--worker", nargs=4, help=argparse.SUPPRESS)
+    parser.add_argument("--anchor-worker", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
         n, seed, method, out = args.worker
         worker(int(n), int(seed), method, out)
+        return
+    if args.anchor_worker:
+        n, seed, alpha = args.anchor_worker
+        anchor_worker(int(n), int(seed), float(alpha))
+        return
+    if args.anchor_only:
+        path = RESULTS / "alpharank_sparse.json"
+        document = json.loads(path.read_text())
+        document["results"]["openspiel"] = anchor(args.anchor_sizes, args.seeds)
+        write_results("alpharank_sparse", document["command"], document["seeds"], document["results"])
+        print(path)
         return
     results: dict[str, Any] = {"alpha": 100.0, "population_size": 50}
     with tempfile.TemporaryDirectory() as tmp:
@@ -136,6 +200,7 @@ def main() -> None:
                 summary["tv_to_dense"] = spread([r["tv_to_dense"] for r in runs_d])
                 summary["class_mass_relative_error"] = spread([r["class_mass_relative_error"] for r in runs_d])
             results[f"{n}x{n}"] = {**summary, "seeds": runs}
+    results["openspiel"] = anchor(args.anchor_sizes, args.seeds)
     command = " ".join(["python", "bench/alpharank_sparse.py", *sys.argv[1:]])
     path = write_results("alpharank_sparse", command, args.seeds, results)
     print(path)

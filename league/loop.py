@@ -45,7 +45,7 @@ from league.payoffs import PayoffTable, new_blocks
 from league.population import Member, Population, check_distribution
 from league.state import LeagueDirectory, LeagueState
 from marl.executors import LocalExecutor
-from marl.ownership import Claim, claim
+from marl.ownership import Claim, claim, run_owned
 
 Callback = Callable[["League", dict[str, Any]], None]
 
@@ -177,18 +177,7 @@ class League:
         The directory's claim is released when the run returns or raises.
         """
         self._own()
-        try:
-            steps = 0
-            while not self.finished and (max_generations is None or steps < max_generations):
-                entry = self.step()
-                steps += 1
-                if self.claim is not None:
-                    self.claim.beat()
-                if callback is not None:
-                    callback(self, entry)
-        finally:
-            if self.claim is not None:
-                self.claim.release()
+        run_owned(self, callback, max_generations)
         return self
 
     def step(self) -> dict[str, Any]:

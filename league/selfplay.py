@@ -9,23 +9,29 @@ snapshot and reset rules, or plain latest / fictitious / prioritised fictitious 
 its config is `league.selfplay_config.SelfPlayConfig`, its matches are played by
 `league.selfplay_play.SelfPlayGame`.
 
-One round, for every learner in turn:
+One round, in three steps:
 
-1. the matchmaker draws its opponent (a member) from the learner's role, using win rates read
-   off the payoff table (`league.win_rates.WinRates.from_payoffs`);
-2. the learner trains for ``steps_per_round`` env steps against that frozen opponent, half of
-   them in each seat (symmetric games: one learner plays both seats), with the collect ->
-   observe -> update step of `marl train` (`marl.train.collect_and_update`) on a
-   `marl.collector.VectorCollector` (with ``matches_per_round: K`` the round's steps are split
-   into K segments, each against a fresh draw of step 1);
-3. if the role's snapshot rule fires, the learner's greedy policy is frozen into a new member
-   (its learner state saved once, ``members/<id>.pt``), the payoff table gains the new member's
-   row and column -- *sampled*: ``eval_episodes`` episodes per new pair, split over both seat
-   orders -- and the role's reset rule may re-initialise the learner.
+1. Plan (the driver, learner by learner): the matchmaker draws each learner's opponents (members)
+   from its role, using win rates read off the payoff table as the round starts
+   (`league.win_rates.WinRates.from_payoffs`), and the league RNG draws every seed the learner's
+   training and evaluation will use (`league.selfplay_learners.RoundPlan`).
+2. Train (the learner pool): every learner trains for ``steps_per_round`` env steps against its
+   frozen opponents, half of them in each seat (symmetric games: one learner plays both seats),
+   with the collect -> observe -> update step of `marl train` (`marl.train.collect_and_update`)
+   on a `marl.collector.VectorCollector` (with ``matches_per_round: K`` the round's steps are split
+   into K segments, each against its own draw of step 1), then is evaluated against uniform play. Locally
+   the learners train one after another in this process (`league.selfplay_learners.LocalLearners`);
+   under a Ray executor all at once, each in its own actor (`league.selfplay_ray.RayLearners`).
+   The plan fixes everything random, so both give the same round.
+3. Snapshots (the driver, in learner order): if the role's snapshot rule fires, the learner's
+   greedy policy is frozen into a new member (its learner state saved once, ``members/<id>.pt``),
+   the payoff table gains the new member's row and column -- *sampled*: ``eval_episodes`` episodes
+   per new pair, split over both seat orders, each pair one match job of the pool (a Ray task on
+   Ray) -- and the role's reset rule may re-initialise the learner.
 
-Every collector of a round is a segment of `marl train`'s bookkeeping: it is seeded from the
-league RNG, and the episode ids of segment k start at ``k << 32``, so that no learner takes a new
-episode for the continuation of an old one.
+Every collector of a round is a segment of `marl train`'s bookkeeping: its seed is in the plan, and
+the episode ids of segment k start at ``k << 32``, so that no learner takes a new episode for the
+continuation of an old one.
 
 After every round the whole league -- learners (weights, optimisers, buffers, RNGs), the
 matchmaker's state, the population, the payoff table, the league RNG and the history -- is written
@@ -114,7 +120,7 @@ from league.selfplay_learners import LeagueWorker, LocalLearners, MatchJob, Memb
 from league.selfplay_play import BOTH, SelfPlayGame
 from league.win_rates import WinRates
 from marl.checkpoint import StateFields
-from marl.ownership import Claim, claim
+from marl.ownership import Claim, claim, run_owned
 
 __all__ = ["CONFIG_FILE", "FORMAT_VERSION", "STATE_FILE", "SelfPlayLeague", "config_from_dict"]
 
@@ -209,29 +215,40 @@ class SelfPlayLeague:
         """Whether the learner is a search learner (AlphaZero: trains on its own games, plays from states)."""
         return self.algorithms[learner_id][0] in SEARCH_LEARNERS
 
+    def _local_pool(self) -> LocalLearners:
+        if not isinstance(self.pool, LocalLearners):
+            raise LeagueError("the learners of this league train in Ray actors, not in this process; "
+                              "load the league directory without an executor to use them here")
+        return self.pool
+
     @property
     def learners(self) -> dict[str, Any]:
         """The learner objects by id (leagues whose learners train in this process only)."""
-        if not isinstance(self.pool, LocalLearners):
-            raise LeagueError("the learners of this league train in Ray actors, not in this process")
-        return self.pool.learners
+        return self._local_pool().learners
 
     def greedy_policy(self, learner_id: str) -> Any:
         """The learner's current test-time policy (leagues whose learners train in this process only)."""
-        self.learners  # noqa: B018 -- refuses a league whose learners are elsewhere
-        return self.pool.worker.greedy_policy(learner_id)
+        return self._local_pool().worker.greedy_policy(learner_id)
 
-    def member_spec(self, member: Member) -> MemberSpec:
-        """What a worker needs to play `member` (a snapshot's member file read once, then kept)."""
+    def member_spec(self, member: Member, tensors: bool = True) -> MemberSpec:
+        """What a worker needs to play `member`; a snapshot's tensors unless `tensors` is False.
+
+        A league with a directory reads the tensors from the member file when asked, so the
+        driver does not hold every member's weights; an in-memory league keeps them. The pools
+        cache the members they were sent (`knows`), so the driver sends tensors only once.
+        """
         spec = self._members.get(member.id)
         if spec is None:
             owner = member.info.get("learner")
-            tensors = None
-            if isinstance(member.policy, CheckpointPolicy):
-                tensors = self._member_file(member)
-            spec = self._members[member.id] = MemberSpec(member.id, member.population, member.policy,
-                                                         None if owner is None else str(owner), tensors)
+            spec = MemberSpec(member.id, member.population, member.policy, None if owner is None else str(owner))
+            self._members[member.id] = spec
+        if tensors and spec.tensors is None and isinstance(member.policy, CheckpointPolicy):
+            spec = dataclasses.replace(spec, tensors=self._member_file(member))
         return spec
+
+    def _sent(self, member: Member) -> MemberSpec:
+        """`member` as the pool is sent it: without tensors when the pool has the member already."""
+        return self.member_spec(member, tensors=not self.pool.knows(member.id))
 
     def _member_file(self, member: Member) -> dict[str, Any]:
         from marl.checkpoint import load_checkpoint
@@ -291,7 +308,7 @@ class SelfPlayLeague:
         new = tuple(len(self.populations[p]) for p in self.seat_population)
         self.payoffs.grow(new)
         half = max(1, self.config.eval_episodes // 2)
-        mine = self.member_spec(member)
+        mine = self._sent(member)
         entries, jobs = [], []
         for seat in (0, 1):
             if self.seat_population[seat] != member.population:
@@ -302,7 +319,7 @@ class SelfPlayLeague:
                 entry = (index, j) if seat == 0 else (j, index)
                 if self.payoffs.filled()[entry] or entry in entries:
                     continue
-                theirs = self.member_spec(other)
+                theirs = self._sent(other)
                 # Table entry (i, j) is member i in seat 0 against member j in seat 1.
                 first, second = (mine, theirs) if seat == 0 else (theirs, mine)
                 entries.append(entry)
@@ -320,7 +337,8 @@ class SelfPlayLeague:
         if self.out is not None:
             save_checkpoint(self.out / relative, frozen,
                             {"kind": "marl-selfplay-member", "member": member_id, "learner": learner_id})
-        self._members[member_id] = MemberSpec(member_id, population, CheckpointPolicy(relative), learner_id, frozen)
+        self._members[member_id] = MemberSpec(member_id, population, CheckpointPolicy(relative), learner_id,
+                                              None if self.out is not None else frozen)
         spec = next(s for s in self.config.learners if s.id == learner_id)
         info = {**snapshot_info(Learner(spec.id, spec.role)), "steps": self.learner_steps[learner_id]}
         return self._add_member(population, spec.role, CheckpointPolicy(relative), info)
@@ -378,7 +396,7 @@ class SelfPlayLeague:
             for k, match in enumerate(matches):
                 # Segment k gets its share of the round's steps (the remainder goes to the first ones).
                 share = self.config.steps_per_round // count + (k < self.config.steps_per_round % count)
-                opponent = self.member_spec(next(m for m in candidates if m.id == match.opponent))
+                opponent = self._sent(next(m for m in candidates if m.id == match.opponent))
                 seeds = tuple(int(self.rng.integers(2**31 - 1)) for _ in range(seats))
                 segments.append(Segment(opponent, share, seeds))
                 self.segments += seats
@@ -411,16 +429,7 @@ class SelfPlayLeague:
     def run(self, callback: Callable[["SelfPlayLeague", dict[str, Any]], None] | None = None) -> "SelfPlayLeague":
         """Run the remaining rounds; `callback(league, entry)` after each; the directory's claim is released at the end."""
         self._own()
-        try:
-            while not self.finished:
-                entry = self.step()
-                if self.claim is not None:
-                    self.claim.beat()
-                if callback is not None:
-                    callback(self, entry)
-        finally:
-            if self.claim is not None:
-                self.claim.release()
+        run_owned(self, callback)
         return self
 
     @property
@@ -526,9 +535,9 @@ class SelfPlayLeague:
         try:
             head, body = StateFields(meta, "meta"), StateFields(tensors, "tensors")
             round_ = head.count("round")
-            steps, resets = _per_learner(head, "learner_steps", ids), _per_learner(head, "resets", ids)
+            steps, resets = head.keyed("learner_steps", ids), head.keyed("resets", ids)
             segments = head.count("segments")
-            states = _per_learner(body, "learners", ids, Mapping)
+            states = body.keyed("learners", ids, Mapping)
             rng, matchmaker = head.get("rng", Mapping), head.get("matchmaker", Mapping)
             history = head.get("history", list)
             if len(history) != round_ or not all(isinstance(e, Mapping) for e in history):
@@ -545,8 +554,8 @@ class SelfPlayLeague:
             raise LeagueStateError(f"{where}: meta.rng: not a numpy generator state ({error})") from None
         try:
             self.matchmaker.load_state_dict(matchmaker)
-        except LeagueError:
-            raise
+        except LeagueStateError as error:
+            raise LeagueStateError(f"{where}: meta.matchmaker: {str(error).removeprefix('matchmaker state: ')}") from None
         except (KeyError, TypeError, ValueError, IndexError, AttributeError) as error:
             raise LeagueStateError(f"{where}: meta.matchmaker: not a matchmaker state ({error})") from None
         self.payoffs = PayoffTable.from_arrays(dict(payoffs), where)
@@ -680,13 +689,3 @@ def _check_format(out: Path) -> None:
         raise LeagueStateError(f"{out}: a self-play league of format version {manifest['format_version']}; "
                                f"this version of marl reads format versions 1 to {FORMAT_VERSION}")
 
-
-def _per_learner(fields: Any, key: str, ids: list[str], kind: Any = int) -> dict[str, Any]:
-    """A saved mapping with exactly one entry per learner id: non-negative counts, or `kind` values."""
-    from marl.errors import CheckpointError
-
-    value = fields.get(key, Mapping)
-    if sorted(value) != sorted(ids):
-        raise CheckpointError(f"{fields.where}.{key}: expected the learners {sorted(ids)}, got {sorted(map(str, value))}")
-    inner = StateFields(value, f"{fields.where}.{key}")
-    return {lid: inner.count(lid) if kind is int else inner.get(lid, kind) for lid in ids}

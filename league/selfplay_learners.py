@@ -165,6 +165,10 @@ class LeagueWorker:
 
     # --- members ------------------------------------------------------------------------------------
 
+    def knows(self, member_id: str) -> bool:
+        """Whether this worker has the member's policy already."""
+        return member_id in self._policies
+
     def member_policy(self, spec: MemberSpec) -> Any:
         """The frozen policy of a member (built on first sight, then cached by id)."""
         cached = self._policies.get(spec.id)
@@ -343,6 +347,10 @@ class LocalLearners:
     def reset(self, learner_id: str, generation: int) -> dict[str, Any]:
         """Re-initialise a learner (`LeagueWorker.reset`)."""
         return self.worker.reset(learner_id, generation)
+
+    def knows(self, member_id: str) -> bool:
+        """Whether the worker has built this member's policy (it needs no tensors for it again)."""
+        return self.worker.knows(member_id)
 
     def play(self, jobs: list[MatchJob]) -> list[np.ndarray]:
         """Every match, in order."""

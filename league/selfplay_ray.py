@@ -156,6 +156,10 @@ class RayLearners:
         ray.get([self._actors[lid].load.remote(states[lid], int(resets.get(lid, 0))) for lid in self.ids])
         self._start = {lid: (states[lid], int(resets.get(lid, 0))) for lid in self.ids}
 
+    def knows(self, member_id: str) -> bool:
+        """Whether the member is in the object store already (the driver need not send its tensors again)."""
+        return member_id in self._specs
+
     def _ref(self, spec: Any) -> Any:
         import ray
 

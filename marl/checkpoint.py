@@ -184,8 +184,10 @@ class StateFields:
         if key not in self.tree:
             raise CheckpointError(f"{self.where}.{key}: missing")
         value = self.tree[key]
-        if kind is int and isinstance(value, bool) or not isinstance(value, kind):
-            raise CheckpointError(f"{self.where}.{key}: expected {getattr(kind, '__name__', kind)}, got {type(value).__name__}")
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        if isinstance(value, bool) and int in kinds and bool not in kinds or not isinstance(value, kind):
+            names = " or ".join(getattr(k, "__name__", str(k)) for k in kinds)
+            raise CheckpointError(f"{self.where}.{key}: expected {names}, got {type(value).__name__}")
         return value
 
     def count(self, key: str) -> int:
@@ -211,6 +213,14 @@ class StateFields:
         if value.dtype != np.int8 or value.ndim != 1:
             raise CheckpointError(f"{self.where}.{key}: an action mask is a 1-d int8 array")
         return value
+
+    def keyed(self, key: str, keys: list[str], kind: Any = int) -> dict[str, Any]:
+        """A dict entry with exactly `keys`: its values non-negative counts (`kind` int) or checked to be `kind`."""
+        value = self.get(key, Mapping)
+        if sorted(map(str, value)) != sorted(keys):
+            raise CheckpointError(f"{self.where}.{key}: expected the keys {sorted(keys)}, got {sorted(map(str, value))}")
+        inner = StateFields(value, f"{self.where}.{key}")
+        return {k: inner.count(k) if kind is int else inner.get(k, kind) for k in keys}
 
     def agents(self, key: str, agents: set[str]) -> Mapping[str, Any]:
         """A dict entry keyed by agent ids of this game."""

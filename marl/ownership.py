@@ -35,12 +35,13 @@ import time
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Callable
 
 from games.io import atomic_write_text, parse_json
 from marl.errors import MarlError
 
-__all__ = ["HEARTBEAT_SECONDS", "LOCK_FILE", "OWNER_FILE", "STALE_SECONDS", "Claim", "DirectoryInUseError", "Owner",
-           "claim", "owner_alive", "read_owner", "run_status"]
+__all__ = ["Claim", "DirectoryInUseError", "HEARTBEAT_SECONDS", "LOCK_FILE", "OWNER_FILE", "Owner", "STALE_SECONDS",
+           "claim", "owner_alive", "pid_alive", "read_owner", "run_owned", "run_status"]
 
 OWNER_FILE = "owner.json"
 LOCK_FILE = ".owner.lock"
@@ -294,3 +295,23 @@ def claim(directory: str | os.PathLike[str]) -> Claim:
     hold.count = 1
     return Claim(key, previous)
 
+
+
+def run_owned(engine: Any, callback: Callable[[Any, Any], None] | None = None, limit: int | None = None) -> None:
+    """Step `engine` until it is finished (or `limit` steps), beating its claim after each step and releasing it at the end.
+
+    `engine` has ``finished``, ``step()`` and ``claim`` (a `Claim` or None), as the league engines do;
+    `callback(engine, entry)` runs after each step with the step's result.
+    """
+    try:
+        steps = 0
+        while not engine.finished and (limit is None or steps < limit):
+            entry = engine.step()
+            steps += 1
+            if engine.claim is not None:
+                engine.claim.beat()
+            if callback is not None:
+                callback(engine, entry)
+    finally:
+        if engine.claim is not None:
+            engine.claim.release()

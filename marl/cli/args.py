@@ -43,32 +43,12 @@ def bounded_int(low: int, high: int, what: str) -> Callable[[str], int]:
     return parse
 
 
-def positive_int(text: str) -> int:
-    """An integer in [1, MAX_COUNT]."""
-    value = _integer(text, "a positive integer")
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    if value > MAX_COUNT:
-        raise argparse.ArgumentTypeError(f"expected a positive integer <= {MAX_COUNT}, got {value}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    """An integer in [0, MAX_COUNT]."""
-    value = _integer(text, "a non-negative integer")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
-    if value > MAX_COUNT:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer <= {MAX_COUNT}, got {value}")
-    return value
-
-
-def seed_int(text: str) -> int:
-    """A random seed: an integer in [0, 2**31 - 1]."""
-    value = _integer(text, "a seed (an integer)")
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"expected a seed in [0, {MAX_SEED}], got {value}")
-    return value
+positive_int = bounded_int(1, MAX_COUNT, "a positive integer")
+positive_int.__doc__ = "An integer in [1, MAX_COUNT] (an argparse type)."
+non_negative_int = bounded_int(0, MAX_COUNT, "a non-negative integer")
+non_negative_int.__doc__ = "An integer in [0, MAX_COUNT] (an argparse type)."
+seed_int = bounded_int(0, MAX_SEED, "a seed")
+seed_int.__doc__ = "A random seed: an integer in [0, 2**31 - 1] (an argparse type)."
 
 
 def output_file_problem(path: str) -> str | None:
@@ -145,12 +125,21 @@ def add_command(group: Any, name: str, help: str, description: str, handler: Cal
     return parser
 
 
-def non_negative_float(text: str) -> float:
-    """A finite number >= 0 (an argparse type)."""
+def finite_float(text: str, bound: float = math.inf) -> float:
+    """A finite number of magnitude at most `bound` (an argparse type)."""
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a number, got {_shown(text)}") from None
+    if not math.isfinite(value) or abs(value) > bound:
+        limit = "" if bound == math.inf else f" of magnitude <= {bound:g}"
+        raise argparse.ArgumentTypeError(f"expected a finite number{limit}, got {_shown(text)}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0 (an argparse type)."""
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {_shown(text)}")
     return value

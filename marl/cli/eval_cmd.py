@@ -8,14 +8,13 @@ a `games.GameError`, which `marl.cli.main` prints as one line with exit code 2.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import Any, Callable
 
 from games.io import read_json
 from games.nash_methods import METHODS as NASH_METHODS
-from marl.cli.args import (add_command, add_command_group, bounded_int, non_negative_float, output_file, positive_int,
-                           seed_int)
+from marl.cli.args import (add_command, add_command_group, bounded_int, finite_float, non_negative_float, output_file,
+                           positive_int, seed_int)
 from marl.cli.output import emit, table
 
 CFR_METHODS = ("cfr", "cfr+", "mccfr")
@@ -47,13 +46,7 @@ def _positive_float(text: str) -> float:
 
 
 def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
-    if not math.isfinite(value) or abs(value) > 1e12:
-        raise argparse.ArgumentTypeError(f"expected a finite number of magnitude <= 1e12, got {text[:40]!r}")
-    return value
+    return finite_float(text, 1e12)
 
 
 def _prior_sd(text: str) -> float:

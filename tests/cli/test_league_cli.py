@@ -332,3 +332,33 @@ def test_report_plots_have_a_legend_integer_ticks_and_whole_titles(cli: CLI, tmp
     for name in ("elo.png", "exploitability_generation.png", "meta_strategy.png"):
         assert all(len(line) <= 80 for _, _, title in figures[name] for line in title.splitlines())
     assert "\n" in figures["elo.png"][0][2]  # the long Elo title is wrapped, not cut off
+
+
+@pytest.mark.parametrize("kind", ["psro", "selfplay"])
+def test_resume_runs_on_the_executor_the_league_stored_with_the_flags_over_it(cli: CLI, tmp_path, monkeypatch, kind):
+    from marl.config import ExecutorConfig
+    from marl.executors import LocalExecutor
+
+    if kind == "psro":
+        config, key = KUHN, "executor"
+        run = ["--generations", "1"]
+    else:
+        config, key = _write(tmp_path, yaml.safe_dump(SELFPLAY), "sp.yaml"), "selfplay.executor"
+        run = []
+    out = tmp_path / "league"
+    # A league started with its executor section set to Ray (two workers) -- here run locally, since
+    # make_executor is replaced by a recorder that hands back the local executor.
+    made = []
+
+    def recording(section):
+        made.append(section)
+        return LocalExecutor()
+
+    monkeypatch.setattr("marl.executors.make_executor", recording)
+    assert cli("league", "run", str(config), "--out", str(out), *run, "--set", f"{key}.kind=ray",
+               "--set", f"{key}.num_workers=2")[0] == 0
+    assert made[-1] == ExecutorConfig(kind="ray", num_workers=2)
+    assert cli("league", "resume", str(out), "--generations", "2")[0] == 0
+    assert made[-1] == ExecutorConfig(kind="ray", num_workers=2)  # the stored section, not the local default
+    assert cli("league", "resume", str(out), "--generations", "3", "--num-workers", "1")[0] == 0
+    assert made[-1] == ExecutorConfig(kind="ray", num_workers=1)  # the flags over it

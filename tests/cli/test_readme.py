@@ -40,6 +40,10 @@ SKIP = {
     "marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn_ray --executor ray --num-workers 2": (
         "starts a local Ray cluster (about 10 s); tests/league/test_ray_league.py runs leagues on Ray"
     ),
+    "marl league run configs/league/connect_four_alphastar.yaml --out runs/c4_ray --executor ray --num-workers 2 "
+    "--set rounds=1 --set steps_per_round=2000": (
+        "starts a local Ray cluster and three learner actors; tests/league/test_ray_selfplay.py runs self-play leagues on Ray"
+    ),
     "marl train configs/train/ippo_simple_spread.yaml --out runs/ippo_ray --executor ray --num-workers 2": (
         "starts a local Ray cluster (about 10 s); tests/marl/test_ray_collector.py trains through Ray"
     ),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 import signal
 import threading
@@ -48,26 +49,13 @@ def local_league(tmp_path_factory):
 
 
 def _learner_states_equal(a: SelfPlayLeague, b: SelfPlayLeague) -> None:
-    assert sorted(a.learner_states) == sorted(b.learner_states)
-    for lid in a.learner_states:
-        _assert_tree_equal(a.learner_states[lid], b.learner_states[lid], lid)
+    """Every learner's weights, optimiser, buffer and RNG states serialise to the same bytes."""
+    def serialised(league: SelfPlayLeague) -> bytes:
+        buffer = io.BytesIO()
+        torch.save({lid: league.learner_states[lid] for lid in sorted(league.learner_states)}, buffer)
+        return buffer.getvalue()
 
-
-def _assert_tree_equal(x, y, where: str) -> None:
-    if isinstance(x, dict):
-        assert isinstance(y, dict) and sorted(map(str, x)) == sorted(map(str, y)), where
-        for key in x:
-            _assert_tree_equal(x[key], y[key], f"{where}.{key}")
-    elif isinstance(x, (list, tuple)):
-        assert len(x) == len(y), where
-        for k, (a, b) in enumerate(zip(x, y)):
-            _assert_tree_equal(a, b, f"{where}[{k}]")
-    elif isinstance(x, torch.Tensor):
-        assert torch.equal(x, y), where
-    elif hasattr(x, "shape"):
-        assert (x == y).all(), where
-    else:
-        assert x == y, where
+    assert serialised(a) == serialised(b)
 
 
 def test_a_league_on_ray_ends_identical_to_the_local_league(local_ray, local_league, tmp_path):

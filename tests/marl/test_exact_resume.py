@@ -10,11 +10,6 @@ wall-time fields) must be identical. One case sends a real SIGKILL to a ``marl t
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +21,8 @@ import yaml
 from marl.checkpoint import load_checkpoint, read_meta, save_checkpoint
 from marl.config import train_config_from_dict
 from marl.train import Trainer, train
+
+from kill_support import kill_at_first_checkpoint
 
 REPO = Path(__file__).resolve().parents[2]
 PRESETS = REPO / "configs" / "train"
@@ -192,32 +189,13 @@ def test_an_episode_that_does_not_replay_is_restarted_with_one_warning(tmp_path:
     assert not np.array_equal(final_state(tmp_path / "killed")[0]["independent"]["learners"]["agent_0"]["q"], learned)
 
 
-DRIVER = "import sys\nimport marl.cli as cli\n\nsys.exit(cli.main(sys.argv[1:]))\n"
-
-
 def test_a_sigkilled_ppo_run_resumes_bit_for_bit(tmp_path: Path) -> None:
     data = {**CASES["ppo_connect_four"], **SCHEDULE, "num_env_steps": 3000, "checkpoint_every": 257, "eval_every": 0}
     config = tmp_path / "run.yaml"
     config.write_text(yaml.safe_dump({"train": data}), encoding="utf-8")
-    (tmp_path / "driver.py").write_text(DRIVER, encoding="utf-8")
     run_dir = tmp_path / "killed"
-    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    process = subprocess.Popen([sys.executable, str(tmp_path / "driver.py"), "train", str(config), "--out", str(run_dir)],
-                               cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     checkpoint = run_dir / "checkpoint.pt"
-    deadline = time.monotonic() + 60
-    try:
-        while not checkpoint.exists() and process.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.005)
-        assert checkpoint.exists(), process.stderr.read().decode() if process.poll() is not None else "no checkpoint"
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=30)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-        process.stderr.close()
-    assert process.returncode == -signal.SIGKILL
+    kill_at_first_checkpoint(tmp_path, ["train", str(config), "--out", str(run_dir)], checkpoint)
     assert 257 <= read_meta(checkpoint)["env_steps"] < 3000 and not (run_dir / "summary.json").exists()
     assert in_flight(final_state(run_dir)[1]) > 0
 

@@ -4,11 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
-import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -23,6 +19,8 @@ from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.learners import registry
 from marl.learners.tabular import TabularQLearning
 from marl.train import Trainer, resume, train
+
+from kill_support import kill_at_first_checkpoint
 
 
 @pytest.fixture
@@ -40,8 +38,6 @@ def register_tabular():
 
 
 torch.set_num_threads(1)
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 def cliff(**train_keys: Any) -> TrainConfig:
@@ -146,16 +142,6 @@ def test_resume_before_the_first_checkpoint_starts_over_and_a_corrupt_checkpoint
         Trainer.resume_from(tmp_path / "early")
 
 
-DRIVER = textwrap.dedent(
-    """
-    import sys
-    import marl.cli as cli
-
-    sys.exit(cli.main(sys.argv[1:]))
-    """
-)
-
-
 def test_a_run_killed_with_sigkill_resumes_from_its_last_checkpoint(tmp_path: Path) -> None:
     config = tmp_path / "cliff.yaml"
     config.write_text(
@@ -164,28 +150,9 @@ def test_a_run_killed_with_sigkill_resumes_from_its_last_checkpoint(tmp_path: Pa
         "  log_every: 500\n",
         encoding="utf-8",
     )
-    driver = tmp_path / "driver.py"
-    driver.write_text(DRIVER, encoding="utf-8")
     run_dir = tmp_path / "killed"
-    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    process = subprocess.Popen(
-        [sys.executable, str(driver), "train", str(config), "--out", str(run_dir)],
-        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )
     checkpoint = run_dir / "checkpoint.pt"
-    deadline = time.monotonic() + 60
-    try:
-        while not checkpoint.exists() and process.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.005)
-        assert checkpoint.exists(), process.stderr.read().decode() if process.poll() is not None else "no checkpoint"
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=30)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-        process.stderr.close()
-    assert process.returncode == -signal.SIGKILL  # killed, not finished
+    kill_at_first_checkpoint(tmp_path, ["train", str(config), "--out", str(run_dir)], checkpoint)
     killed_at = read_meta(checkpoint)["env_steps"]
     assert 1000 <= killed_at < 12000
     assert not (run_dir / "summary.json").exists()
