@@ -1,4 +1,4 @@
-"""Exact mathematics of OpenSpiel (extensive-form) games: tables, exploitability, CFR baselines.
+"""Exact mathematics of OpenSpiel (extensive-form) games: tables, exploitability, CFR baselines, the sequence-form LP.
 
 A marl policy is a duck-typed object with ``action_probabilities(obs [B, D], legal_mask [B, A])
 -> [B, A]``; in an OpenSpiel game the observation it sees is
@@ -30,7 +30,9 @@ from games.io import atomic_write_text
 from games.types import ExploitabilityResult
 
 POLICY_FORMAT = "marl.tabular_policy/1"
-SOLVER_METHODS = ("cfr", "cfr+", "mccfr")
+SOLVER_METHODS = ("cfr", "cfr+", "mccfr", "sequence-form-lp")
+# The exact solver among SOLVER_METHODS: one LP, no iterations (games.sequence_form).
+EXACT_SOLVER = "sequence-form-lp"
 
 # Probabilities are checked to this tolerance and then renormalised, so that float32 softmax
 # noise is accepted while a policy that really puts mass on an illegal action is not.
@@ -539,7 +541,8 @@ def exploitability_from_file(game: pyspiel.Game | str, path: str | os.PathLike |
 
 def _normalise_method(method: str) -> str:
     lowered = str(method).strip().lower()
-    aliases = {"cfr_plus": "cfr+", "cfrplus": "cfr+", "external_sampling_mccfr": "mccfr"}
+    aliases = {"cfr_plus": "cfr+", "cfrplus": "cfr+", "external_sampling_mccfr": "mccfr",
+               "sequence_form_lp": EXACT_SOLVER}
     lowered = aliases.get(lowered, lowered)
     if lowered not in SOLVER_METHODS:
         raise SolverError(f"unknown solver method {method!r}; choose one of {', '.join(SOLVER_METHODS)}")
@@ -547,14 +550,21 @@ def _normalise_method(method: str) -> str:
 
 
 def solve(game: pyspiel.Game, method: str = "cfr+", iterations: int = 100, seed: int = 0) -> PolicyTable:
-    """The AVERAGE policy of OpenSpiel's C++ CFR, CFR+ or external-sampling MCCFR after `iterations`.
+    """The AVERAGE policy of OpenSpiel's C++ CFR, CFR+ or external-sampling MCCFR after `iterations`,
+    or the exact equilibrium of the sequence-form LP (``"sequence-form-lp"``).
 
     CFR's and CFR+'s average strategies converge to a Nash equilibrium in two-player zero-sum games;
-    MCCFR samples the opponents' and chance actions with a generator seeded by `seed`.
+    MCCFR samples the opponents' and chance actions with a generator seeded by `seed`. The LP
+    (two-player zero-sum games only; `games.sequence_form.SequenceFormError` for others) has no
+    iterations and no randomness: `iterations` is checked and `seed` ignored.
     """
     method = _normalise_method(method)
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
         raise SolverError(f"iterations must be a positive integer, got {iterations!r}")
+    if method == EXACT_SOLVER:
+        from games.sequence_form import solve_lp
+
+        return check_table(game, solve_lp(game).table, "sequence-form LP policy")
     if game.get_type().dynamics != pyspiel.GameType.Dynamics.SEQUENTIAL:
         raise SolverError(f"CFR needs a turn-based game; {describe_game(game)} has simultaneous moves")
     if method == "mccfr":
@@ -571,7 +581,14 @@ def solve(game: pyspiel.Game, method: str = "cfr+", iterations: int = 100, seed:
 def solve_to_file(
     game: pyspiel.Game, method: str, iterations: int, out: str | os.PathLike, seed: int = 0
 ) -> dict[str, Any]:
-    """Run `solve`, write the average policy to `out` and summarise it (exploitability included)."""
+    """Run `solve`, write the average policy to `out` and summarise it (exploitability included).
+
+    The sequence-form LP's summary has the game's value for player 0 (``game_value``) and the
+    seconds of building its matrices and of the LP, in place of iterations and seed.
+    """
+    method = _normalise_method(method)
+    if method == EXACT_SOLVER:
+        return _solve_lp_to_file(game, out)
     start = time.perf_counter()
     table = solve(game, method, iterations, seed)
     seconds = time.perf_counter() - start
@@ -579,7 +596,7 @@ def solve_to_file(
     save_tabular_policy(out, game, table)
     return {
         "game": describe_game(game),
-        "method": _normalise_method(method),
+        "method": method,
         "iterations": int(iterations),
         "seed": int(seed),
         "seconds": seconds,
@@ -590,7 +607,35 @@ def solve_to_file(
     }
 
 
+def _solve_lp_to_file(game: pyspiel.Game, out: str | os.PathLike) -> dict[str, Any]:
+    """`solve_to_file` for the sequence-form LP (its `seconds` leave out importing scipy's LP solver)."""
+    import scipy.optimize  # noqa: F401
+
+    from games.sequence_form import solve_lp
+
+    start = time.perf_counter()
+    solution = solve_lp(game)
+    table = check_table(game, solution.table, "sequence-form LP policy")
+    seconds = time.perf_counter() - start
+    result = exploitability(game, table)
+    save_tabular_policy(out, game, table)
+    return {
+        "game": describe_game(game),
+        "method": EXACT_SOLVER,
+        "seconds": seconds,
+        "build_seconds": solution.build_seconds,
+        "lp_seconds": solution.lp_seconds,
+        "num_sequences": list(solution.num_sequences),
+        "game_value": solution.value,
+        "exploitability": result.exploitability,
+        "nash_conv": result.nash_conv,
+        "values": result.values,
+        "out": os.fspath(out),
+    }
+
+
 __all__ = [
+    "EXACT_SOLVER",
     "POLICY_FORMAT",
     "SOLVER_METHODS",
     "PlayerInfoStates",

@@ -7,24 +7,27 @@ seat s, so a two-population game has a ``[N, n_0, n_1]`` table and a symmetric o
 game an ``[N, n, n]`` table. It grows as members join; only the new entries are evaluated
 (`new_blocks` names them; `league.backends.payoff_block_job` evaluates them).
 
-`SequenceForm` is the *sequence form* of a turn-based OpenSpiel game tree (realisation plans).
-Each member's policy is turned into its realisation plan x[seq] = product of its own action
-probabilities along the sequence, and the value of a matchup is Σ_z c(z) u(z) Π_p x_p[seq_p(z)]
-over terminal histories z (chance reach c). This is exactly what ``pyspiel.expected_returns``
-computes history by history (the tests check them against each other), but one tree walk
-serves every matchup, so a whole row of the table is a single matrix product.
+`SequenceForm` is the *sequence form* of a turn-based OpenSpiel game tree (realisation plans),
+built by `games.sequence_form` and raising LeagueError here. Each member's policy is turned into
+its realisation plan x[seq] = product of its own action probabilities along the sequence, and
+the value of a matchup is Σ_z c(z) u(z) Π_p x_p[seq_p(z)] over terminal histories z (chance
+reach c). This is exactly what ``pyspiel.expected_returns`` computes history by history (the
+tests check them against each other), but one tree walk serves every matchup, so a whole row of
+the table is a single matrix product.
 """
 
 from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import fields
 from functools import lru_cache
 from typing import Any, Sequence
 
 import numpy as np
 
+from games import sequence_form as games_sequence_form
+from games.errors import PolicyError
 from league.errors import LeagueError, LeagueStateError
 
 # z of a two-sided 95% normal confidence interval, for entries estimated from samples.
@@ -52,185 +55,36 @@ def exact_model(game_id: str) -> Any:
 # --- the sequence form of an OpenSpiel game ------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class SequenceForm:
-    """One player-indexed description of a turn-based OpenSpiel game tree, built by one walk.
-
-    Per player p: `keys[p]` its information states (parents before children), `parent[p][i]` the
-    sequence that leads to information state i (0 is the empty sequence), `sequence[p][i, a]` the
-    sequence "i then a" (-1 where a is illegal), `levels[p]` the information states grouped by
-    how many own decisions precede them. Per terminal outcome: each player's last sequence and
-    the chance-weighted returns, summed over terminal histories that share all sequences.
-    """
-
-    num_players: int
-    num_actions: int
-    keys: tuple[tuple[str, ...], ...]
-    index: tuple[dict[str, int], ...]
-    parent: tuple[np.ndarray, ...]
-    sequence: tuple[np.ndarray, ...]
-    legal: tuple[np.ndarray, ...]
-    legal_actions: tuple[tuple[tuple[int, ...], ...], ...]
-    levels: tuple[tuple[np.ndarray, ...], ...]
-    num_sequences: tuple[int, ...]
-    terminal_sequences: np.ndarray  # [T, N] int
-    terminal_values: np.ndarray  # [T, N] float: Σ chance reach * returns
+class SequenceForm(games_sequence_form.SequenceForm):
+    """`games.sequence_form.SequenceForm` as leagues use it: a member's table that does not fit raises LeagueError."""
 
     def probabilities(self, player: int, tables: Sequence[Any]) -> np.ndarray:
         """Stack the tables' rows at `player`'s information states -> [K, I, A] (LeagueError on a gap)."""
-        keys = self.keys[player]
-        rows = np.empty((len(tables), len(keys), self.num_actions), dtype=np.float64)
-        for k, table in enumerate(tables):
-            if not isinstance(table, dict):
-                raise LeagueError(f"a policy of player {player} is a {type(table).__name__}, not a table")
-            try:
-                rows[k] = [table[key] for key in keys]
-            except KeyError as error:
-                raise LeagueError(f"a policy of player {player} lacks information state {error.args[0]!r}") from None
-            except ValueError:
-                raise LeagueError(
-                    f"a policy of player {player} has rows that are not {self.num_actions} probabilities"
-                ) from None
-        return rows
-
-    def realization_plans(self, player: int, tables: Sequence[Any]) -> np.ndarray:
-        """Realisation plans [K, S_p] of `player` for each table: x[seq] = own reach of the sequence."""
-        probs = self.probabilities(player, tables)
-        plans = np.zeros((len(tables), self.num_sequences[player]), dtype=np.float64)
-        plans[:, 0] = 1.0
-        parent, sequence = self.parent[player], self.sequence[player]
-        for level in self.levels[player]:
-            sub = sequence[level]
-            rows, actions = np.nonzero(sub >= 0)
-            infostates = level[rows]
-            plans[:, sub[rows, actions]] = plans[:, parent[infostates]] * probs[:, infostates, actions]
-        return plans
-
-    def values(self, plans: Sequence[np.ndarray]) -> np.ndarray:
-        """Expected returns [N, K_0, ..., K_{N-1}] of every matchup of the given realisation plans."""
-        # Each player's plan read at the terminal outcomes' sequences: [K_p, T].
-        reached = [plan[:, self.terminal_sequences[:, p]] for p, plan in enumerate(plans)]
-        if self.num_players == 2:
-            return np.stack(
-                [(reached[0] * self.terminal_values[:, p]) @ reached[1].T for p in range(2)]
-            )
-        letters = "abcdefghijklmnopqrs"[: self.num_players]
-        spec = ",".join(f"{letter}t" for letter in letters) + ",tp->p" + letters
-        return np.einsum(spec, *reached, self.terminal_values, optimize=True)
+        try:
+            return super().probabilities(player, tables)
+        except PolicyError as error:
+            raise LeagueError(str(error)) from None
 
 
 _SEQUENCE_FORMS: "OrderedDict[str, SequenceForm]" = OrderedDict()
 
 
 def sequence_form(game: Any) -> SequenceForm:
-    """The (cached) sequence form of a turn-based, perfect-recall OpenSpiel game."""
+    """The (cached) sequence form of a turn-based, perfect-recall OpenSpiel game (LeagueError for any other)."""
     cache_key = str(game)
     cached = _SEQUENCE_FORMS.get(cache_key)
     if cached is not None:
         _SEQUENCE_FORMS.move_to_end(cache_key)
         return cached
-    built = _build_sequence_form(game)
+    try:
+        form = games_sequence_form.build_sequence_form(game)
+    except games_sequence_form.SequenceFormError as error:
+        raise LeagueError(str(error)) from None
+    built = SequenceForm(**{field.name: getattr(form, field.name) for field in fields(form)})
     _SEQUENCE_FORMS[cache_key] = built
     while len(_SEQUENCE_FORMS) > _TREE_CACHE_SIZE:
         _SEQUENCE_FORMS.popitem(last=False)
     return built
-
-
-def _build_sequence_form(game: Any) -> SequenceForm:
-    import pyspiel
-
-    from games.openspiel_env import info_state_key
-
-    game_type = game.get_type()
-    if game_type.dynamics != pyspiel.GameType.Dynamics.SEQUENTIAL:
-        raise LeagueError(f"game {game} has simultaneous moves; the exact league needs a turn-based game")
-    if game_type.chance_mode == pyspiel.GameType.ChanceMode.SAMPLED_STOCHASTIC:
-        raise LeagueError(f"game {game} has sampled chance; its tree cannot be walked exactly")
-    num_players = game.num_players()
-    num_actions = game.num_distinct_actions()
-    index: list[dict[str, int]] = [{} for _ in range(num_players)]
-    parents: list[list[int]] = [[] for _ in range(num_players)]
-    depths: list[list[int]] = [[] for _ in range(num_players)]
-    sequences: list[list[np.ndarray]] = [[] for _ in range(num_players)]
-    legals: list[list[np.ndarray]] = [[] for _ in range(num_players)]
-    next_sequence = [1] * num_players
-    outcomes: dict[tuple[int, ...], np.ndarray] = {}
-
-    def walk(state: Any, chance: float, seqs: tuple[int, ...], depth: tuple[int, ...]) -> None:
-        if state.is_terminal():
-            # returns() sums every reward of the history, so intermediate rewards are counted too.
-            value = chance * np.asarray(state.returns(), dtype=np.float64)
-            if seqs in outcomes:
-                outcomes[seqs] += value
-            else:
-                outcomes[seqs] = value
-            return
-        if state.is_chance_node():
-            for action, probability in state.chance_outcomes():
-                if probability > 0.0:
-                    walk(state.child(action), chance * probability, seqs, depth)
-            return
-        player = state.current_player()
-        key = info_state_key(state, player)
-        position = index[player].get(key)
-        legal_actions = state.legal_actions()
-        if position is None:
-            position = len(parents[player])
-            index[player][key] = position
-            parents[player].append(seqs[player])
-            depths[player].append(depth[player])
-            row = np.full(num_actions, -1, dtype=np.int64)
-            for action in legal_actions:
-                row[action] = next_sequence[player]
-                next_sequence[player] += 1
-            sequences[player].append(row)
-            mask = np.zeros(num_actions, dtype=bool)
-            mask[legal_actions] = True
-            legals[player].append(mask)
-        elif parents[player][position] != seqs[player]:
-            # Own reach per information state is only defined under perfect recall.
-            raise LeagueError(f"game {game} does not have perfect recall (information state {key!r})")
-        row = sequences[player][position]
-        deeper = depth[:player] + (depth[player] + 1,) + depth[player + 1 :]
-        for action in legal_actions:
-            walk(state.child(action), chance, seqs[:player] + (int(row[action]),) + seqs[player + 1 :], deeper)
-
-    walk(game.new_initial_state(), 1.0, (0,) * num_players, (0,) * num_players)
-
-    def frozen(array: np.ndarray) -> np.ndarray:
-        array.flags.writeable = False
-        return array
-
-    levels = []
-    for player in range(num_players):
-        depth_array = np.asarray(depths[player], dtype=np.int64)
-        levels.append(
-            tuple(frozen(np.flatnonzero(depth_array == d)) for d in range(int(depth_array.max(initial=-1)) + 1))
-        )
-    terminal_sequences = np.array(list(outcomes), dtype=np.int64).reshape(-1, num_players)
-    terminal_values = np.array(list(outcomes.values()), dtype=np.float64).reshape(-1, num_players)
-    return SequenceForm(
-        num_players=num_players,
-        num_actions=num_actions,
-        keys=tuple(tuple(index[p]) for p in range(num_players)),
-        index=tuple(index),
-        parent=tuple(frozen(np.asarray(parents[p], dtype=np.int64)) for p in range(num_players)),
-        sequence=tuple(
-            frozen(np.stack(sequences[p]) if sequences[p] else np.zeros((0, num_actions), dtype=np.int64))
-            for p in range(num_players)
-        ),
-        legal=tuple(
-            frozen(np.stack(legals[p]) if legals[p] else np.zeros((0, num_actions), dtype=bool))
-            for p in range(num_players)
-        ),
-        legal_actions=tuple(
-            tuple(tuple(int(a) for a in np.flatnonzero(mask)) for mask in legals[p]) for p in range(num_players)
-        ),
-        levels=tuple(levels),
-        num_sequences=tuple(next_sequence),
-        terminal_sequences=frozen(terminal_sequences),
-        terminal_values=frozen(terminal_values),
-    )
 
 
 # --- evaluation jobs ------------------------------------------------------------------------------

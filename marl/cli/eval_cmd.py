@@ -1,4 +1,4 @@
-"""`marl eval`: equilibria, exploitability, alpha-rank, correlated equilibria, Elo, CFR and Markov solvers.
+"""`marl eval`: equilibria, Stackelberg and Pareto, exploitability, alpha-rank, correlated equilibria, Elo, CFR, Markov.
 
 Numpy, scipy, pygambit and pyspiel are imported inside the handlers, so `marl --help` stays fast.
 Every problem with the input (files, payoffs, policies, methods that do not apply) is raised as
@@ -17,7 +17,7 @@ from marl.cli.args import (add_command, add_command_group, bounded_int, finite_f
                            positive_int, seed_int)
 from marl.cli.output import emit, table
 
-CFR_METHODS = ("cfr", "cfr+", "mccfr")
+CFR_METHODS = ("cfr", "cfr+", "mccfr", "sequence-form-lp")  # games.extensive.SOLVER_METHODS, without importing pyspiel
 # Iterations of a learning dynamic or of CFR past which a run would not finish in a day.
 MAX_ITERATIONS = 10**8
 _iterations = bounded_int(1, MAX_ITERATIONS, "a number of iterations")
@@ -88,6 +88,14 @@ _TEXT: dict[str, tuple[str, str]] = {
         "following, pure equilibria, or learning dynamics. "
         "Example: marl eval nash --game matrix/battle_of_sexes --method enumerate --json"
     ),
+    "stackelberg": (
+        "strong Stackelberg equilibrium of a two-player game",
+        "The strong Stackelberg equilibrium of a two-player normal-form game: the leader (--leader) "
+        "commits to the mixed strategy that is best for it once the follower best-responds, ties "
+        "broken in the leader's favour; one LP per follower action (Conitzer & Sandholm 2006). "
+        "Beside it, the best pure commitment and the leader's payoffs at the Nash equilibria. "
+        "Example: marl eval stackelberg --game matrix/battle_of_sexes --leader 1 --json"
+    ),
     "exploitability": (
         "NashConv and exploitability of a policy",
         "NashConv (sum of best-response gains) and exploitability (NashConv / players) of a "
@@ -128,7 +136,7 @@ _TEXT: dict[str, tuple[str, str]] = {
 
 
 def register(sub: Any) -> None:
-    """Add `marl eval nash|exploitability|alpharank|correlated|elo|solve|markov`."""
+    """Add `marl eval nash|stackelberg|exploitability|alpharank|correlated|elo|solve|markov`."""
     eval_sub = add_command_group(
         sub,
         "eval",
@@ -142,6 +150,9 @@ def register(sub: Any) -> None:
     p.add_argument("--iterations", type=_iterations, default=None, help="iterations of the learning dynamics")
     p.add_argument("--time-limit", type=_positive_float, default=DEFAULT_TIME_LIMIT, metavar="SECONDS",
                    help=f"stop a Gambit method that runs longer than this (default {DEFAULT_TIME_LIMIT:g})")
+
+    p = _eval_command(eval_sub, "stackelberg", _stackelberg)
+    p.add_argument("--leader", type=int, choices=(0, 1), default=0, help="the player who commits first (default 0)")
 
     p = _eval_command(eval_sub, "exploitability", _exploitability)
     p.add_argument("--policy", required=True, metavar="uniform|FILE", help="'uniform' or a policy file")
@@ -165,7 +176,7 @@ def register(sub: Any) -> None:
     p = _eval_command(eval_sub, "solve", _solve, file_flag=None)
     p.add_argument("--game", required=True, metavar="ID", help="an OpenSpiel game id (openspiel/...)")
     p.add_argument("--method", choices=CFR_METHODS, default="cfr+", help="solver (default cfr+)")
-    p.add_argument("--iterations", type=_iterations, default=100, help="iterations (default 100)")
+    p.add_argument("--iterations", type=_iterations, default=100, help="iterations (default 100; not used by sequence-form-lp)")
     p.add_argument("--out", required=True, type=output_file, metavar="FILE", help="where to write the average policy")
     p.add_argument("--seed", type=seed_int, default=0, help="random seed (MCCFR; default 0)")
 
@@ -259,6 +270,7 @@ def _format_strategy(names: list[str], probabilities: Any) -> str:
 
 def _nash(args: argparse.Namespace) -> int:
     from games.nash import solve_nash
+    from games.solution_concepts import pareto_report
 
     game = _normal_form_game(args, "nash")
     result = solve_nash(game, method=args.method, all_equilibria=args.all, iterations=args.iterations,
@@ -273,8 +285,58 @@ def _nash(args: argparse.Namespace) -> int:
         f"{_game_name(args, game)}: {result.method}, {count} equilibri{'um' if count == 1 else 'a'}"
         f"{' (complete)' if result.complete else ''}"
     )
-    text = "\n".join([header, result.note, "", table(["#", "player", "strategy", "payoff"], rows)])
-    emit(document, text, args.json)
+    pareto = pareto_report(game, [e.payoffs for e in result.equilibria])
+    document["pareto"] = pareto.to_dict()
+    lines = [header, result.note, "", table(["#", "player", "strategy", "payoff"], rows), "", _pareto_line(pareto)]
+    emit(document, "\n".join(lines), args.json)
+    return 0
+
+
+def _pareto_line(pareto: Any) -> str:
+    """One line: which equilibria are Pareto efficient, and how many pure profiles are Pareto optimal."""
+    def yes(flag: bool) -> str:
+        return "yes" if flag else "no"
+
+    verdicts = ", ".join(
+        f"#{k} {yes(v.efficient_among_pure)}/{yes(v.efficient_among_mixed)}" for k, v in enumerate(pareto.verdicts, 1)
+    )
+    cells = int(pareto.game.payoffs[0].size)
+    return (
+        f"Pareto efficient (among pure / mixed outcomes): {verdicts or 'no equilibria'}; "
+        f"{len(pareto.optimal_profiles)} of {cells} pure profiles are Pareto optimal (--json lists them)"
+    )
+
+
+def _stackelberg(args: argparse.Namespace) -> int:
+    from games.solution_concepts import stackelberg
+
+    game = _normal_form_game(args, "stackelberg")
+    result = stackelberg(game, leader=args.leader)
+    leader_actions, follower_actions = game.actions[result.leader], game.actions[result.follower]
+    responses = ", ".join(follower_actions[j] for j in result.follower_best_responses)
+    if result.nash_leader_payoffs:
+        nash = ", ".join(f"{v:.6g}" for v in sorted(set(round(v, 12) for v in result.nash_leader_payoffs)))
+        nash_line = f"leader's payoff at the Nash equilibria ({result.nash_method}): {nash}; commitment gains " \
+                    f"{result.commitment_gain:.6g}"
+    else:
+        nash_line = f"no Nash equilibrium to compare with (method {result.nash_method})"
+    rows = [(follower_actions[j], "never a best response" if v is None else float(v))
+            for j, v in enumerate(result.response_values)]
+    text = "\n".join(
+        [
+            f"{_game_name(args, game)}: strong Stackelberg equilibrium, leader {game.players[result.leader]}, "
+            f"follower {game.players[result.follower]}",
+            f"leader commits to: {_format_strategy(leader_actions, result.commitment)}",
+            f"follower responds: {follower_actions[result.response]} (best responses: {responses})",
+            f"payoffs: leader {result.leader_payoff:.6g}, follower {result.follower_payoff:.6g}",
+            f"best pure commitment: {leader_actions[result.pure_commitment]}, answered by "
+            f"{follower_actions[result.pure_response]}: leader {result.pure_leader_payoff:.6g}",
+            nash_line,
+            "",
+            table(["follower action", "leader's best payoff when it is the reply (LP)"], rows),
+        ]
+    )
+    emit(result.to_dict(), text, args.json)
     return 0
 
 
@@ -502,7 +564,8 @@ def _solve(args: argparse.Namespace) -> int:
 
     spec = games.spec(args.game)
     if spec.exact_model != "openspiel":
-        raise SolverError(f"`marl eval solve` runs CFR on OpenSpiel games; {spec.id} is not one (try `marl eval nash`)")
+        raise SolverError(f"`marl eval solve` runs CFR and the sequence-form LP on OpenSpiel games; {spec.id} is not one "
+                          "(try `marl eval nash`)")
     from games.extensive import solve_to_file
 
     summary = solve_to_file(games.model(args.game), args.method, args.iterations, args.out, args.seed)

@@ -30,8 +30,12 @@ def write(tmp_path: Path, name: str, content: str | dict) -> str:
 @needs_gambit
 def test_nash_json_shape_battle_of_sexes(cli: CLI) -> None:
     document = cli.json("eval", "nash", "--game", "matrix/battle_of_sexes", "--all")
-    assert set(document) == {"method", "complete", "equilibria", "note"}
+    assert set(document) == {"method", "complete", "equilibria", "note", "pareto"}
     assert document["method"] == "enumerate" and document["complete"] is True
+    # The mixed equilibrium (6/5, 6/5) is Pareto dominated; the two pure ones are efficient.
+    efficient = {tuple(map(tuple, e["strategies"])): v["efficient_among_mixed"]
+                 for e, v in zip(document["equilibria"], document["pareto"]["equilibria"])}
+    assert efficient == {((1.0, 0.0), (1.0, 0.0)): True, ((0.6, 0.4), (0.4, 0.6)): False, ((0.0, 1.0), (0.0, 1.0)): True}
     strategies = sorted(tuple(map(tuple, e["strategies"])) for e in document["equilibria"])
     assert strategies == [((0.0, 1.0), (0.0, 1.0)), ((0.6, 0.4), (0.4, 0.6)), ((1.0, 0.0), (1.0, 0.0))]
     assert all(len(e["payoffs"]) == 2 for e in document["equilibria"])
@@ -349,3 +353,13 @@ def test_solve_out_is_checked_before_solving(cli: CLI, tmp_path: Path, out: str,
 def test_solve_numbers_are_range_checked(cli: CLI, tmp_path: Path, extra: list[str], needle: str) -> None:
     code, _, err = cli("eval", "solve", "--game", "openspiel/kuhn_poker", "--out", str(tmp_path / "p.json"), *extra)
     assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+
+
+def test_solve_by_the_sequence_form_lp_writes_an_exact_policy(cli: CLI, tmp_path: Path) -> None:
+    out = tmp_path / "kuhn_lp.json"
+    document = cli.json("eval", "solve", "--game", "openspiel/kuhn_poker", "--method", "sequence-form-lp", "--out", str(out))
+    assert abs(document["game_value"] + 1 / 18) < 1e-9 and document["exploitability"] < 1e-9
+    assert cli.json("eval", "exploitability", "--game", "openspiel/kuhn_poker", "--policy", str(out))["nash_conv"] < 1e-9
+    code, _, stderr = cli("eval", "solve", "--game", "openspiel/kuhn_poker?players=3", "--method", "sequence-form-lp",
+                          "--out", str(tmp_path / "three.json"))
+    assert code == 2 and "two-player" in stderr and not (tmp_path / "three.json").exists()
