@@ -19,10 +19,11 @@ One round, in three steps:
    frozen opponents, half of them in each seat (symmetric games: one learner plays both seats),
    with the collect -> observe -> update step of `marl train` (`marl.train.collect_and_update`)
    on a `marl.collector.VectorCollector` (with ``matches_per_round: K`` the round's steps are split
-   into K segments, each against its own draw of step 1), then is evaluated against uniform play. Locally
-   the learners train one after another in this process (`league.selfplay_learners.LocalLearners`);
-   under a Ray executor all at once, each in its own actor (`league.selfplay_ray.RayLearners`).
-   The plan fixes everything random, so both give the same round.
+   into K segments, each against its own draw of step 1), then is evaluated against uniform
+   play. Locally the learners train one after another in this process
+   (`league.selfplay_learners.LocalLearners`); under a Ray executor all at once, each in its own
+   actor (`league.selfplay_ray.RayLearners`). The plan fixes everything random, so both give the
+   same round.
 3. Snapshots (the driver, in learner order): if the role's snapshot rule fires, the learner's
    greedy policy is frozen into a new member (its learner state saved once, ``members/<id>.pt``),
    the payoff table gains the new member's row and column -- *sampled*: ``eval_episodes`` episodes

@@ -7,7 +7,8 @@ or `marl.core.DescribesProtocol`. Its uniform constructor is ``Trainer(config, g
 ``game`` a `marl.core.GameHandle`.
 
 Unlike per-agent learners (`marl.learners.registry`), a joint trainer needs the whole game:
-the centralised critic sees every agent, DIAL routes messages, AlphaZero searches a model.
+the centralised critic sees every agent, DIAL routes messages, AlphaZero searches a model, and
+minimax-Q, Nash-Q and friend-or-foe Q learn over joint actions (`marl.ctde.markov_q`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ _TRAINERS: dict[str, tuple[str, str, str] | tuple[type, type]] = {
     "dial": ("marl.ctde.dial", "DIAL", "DIALConfig"),
     "rial": ("marl.ctde.dial", "RIAL", "RIALConfig"),
     "alphazero": ("marl.planning.alphazero", "AlphaZero", "AlphaZeroConfig"),
+    "minimax_q": ("marl.ctde.markov_q", "MinimaxQ", "MinimaxQConfig"),
+    "nash_q": ("marl.ctde.markov_q", "NashQ", "NashQConfig"),
+    "fof_q": ("marl.ctde.markov_q", "FriendOrFoeQ", "FriendOrFoeQConfig"),
 }
 
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import io
 import os
 import signal
 import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import ray
 import torch
@@ -49,13 +49,20 @@ def local_league(tmp_path_factory):
 
 
 def _learner_states_equal(a: SelfPlayLeague, b: SelfPlayLeague) -> None:
-    """Every learner's weights, optimiser, buffer and RNG states serialise to the same bytes."""
-    def serialised(league: SelfPlayLeague) -> bytes:
-        buffer = io.BytesIO()
-        torch.save({lid: league.learner_states[lid] for lid in sorted(league.learner_states)}, buffer)
-        return buffer.getvalue()
+    """Every learner's weights, optimiser, buffer and RNG states are equal, leaf by leaf (same tree, same values)."""
+    from torch.utils._pytree import tree_flatten  # torch's own tree walk: dicts, lists and tuples as nodes
 
-    assert serialised(a) == serialised(b)
+    leaves_a, spec_a = tree_flatten(a.learner_states)
+    leaves_b, spec_b = tree_flatten(b.learner_states)
+    assert spec_a == spec_b
+    for x, y in zip(leaves_a, leaves_b, strict=True):
+        assert type(x) is type(y)
+        if isinstance(x, torch.Tensor):
+            assert x.dtype == y.dtype and torch.equal(x, y)
+        elif isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
+        else:
+            assert x == y or (x != x and y != y)  # equal, or both NaN
 
 
 def test_a_league_on_ray_ends_identical_to_the_local_league(local_ray, local_league, tmp_path):
@@ -87,9 +94,10 @@ def test_a_learner_actor_killed_mid_round_is_replayed_and_nothing_is_lost(local_
     killed = threading.Event()
 
     def kill_once_busy() -> None:
-        # Round 2 has started once the actor burns CPU again: kill it mid-training.
+        # Round 2's training has started once the actor burns CPU again (a round takes it over a
+        # second of CPU; idle, it uses none): kill it as soon as it starts.
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and _cpu_seconds(pid) < before + 0.3:
+        while time.monotonic() < deadline and _cpu_seconds(pid) < before + 0.05:
             time.sleep(0.01)
         os.kill(pid, signal.SIGKILL)
         killed.set()
