@@ -588,45 +588,29 @@ def solve_to_file(
     """
     method = _normalise_method(method)
     if method == EXACT_SOLVER:
-        return _solve_lp_to_file(game, out)
-    start = time.perf_counter()
-    table = solve(game, method, iterations, seed)
+        import scipy.optimize  # noqa: F401 -- imported first: the seconds leave out loading the LP solver
+
+        from games.sequence_form import solve_lp
+
+        start = time.perf_counter()
+        solution = solve_lp(game)
+        table = check_table(game, solution.table, "sequence-form LP policy")
+        before: dict[str, Any] = {}
+        after = {"build_seconds": solution.build_seconds, "lp_seconds": solution.lp_seconds,
+                 "num_sequences": list(solution.num_sequences), "game_value": solution.value}
+    else:
+        start = time.perf_counter()
+        table = solve(game, method, iterations, seed)
+        before, after = {"iterations": int(iterations), "seed": int(seed)}, {}
     seconds = time.perf_counter() - start
     result = exploitability(game, table)
     save_tabular_policy(out, game, table)
     return {
         "game": describe_game(game),
         "method": method,
-        "iterations": int(iterations),
-        "seed": int(seed),
+        **before,
         "seconds": seconds,
-        "exploitability": result.exploitability,
-        "nash_conv": result.nash_conv,
-        "values": result.values,
-        "out": os.fspath(out),
-    }
-
-
-def _solve_lp_to_file(game: pyspiel.Game, out: str | os.PathLike) -> dict[str, Any]:
-    """`solve_to_file` for the sequence-form LP (its `seconds` leave out importing scipy's LP solver)."""
-    import scipy.optimize  # noqa: F401
-
-    from games.sequence_form import solve_lp
-
-    start = time.perf_counter()
-    solution = solve_lp(game)
-    table = check_table(game, solution.table, "sequence-form LP policy")
-    seconds = time.perf_counter() - start
-    result = exploitability(game, table)
-    save_tabular_policy(out, game, table)
-    return {
-        "game": describe_game(game),
-        "method": EXACT_SOLVER,
-        "seconds": seconds,
-        "build_seconds": solution.build_seconds,
-        "lp_seconds": solution.lp_seconds,
-        "num_sequences": list(solution.num_sequences),
-        "game_value": solution.value,
+        **after,
         "exploitability": result.exploitability,
         "nash_conv": result.nash_conv,
         "values": result.values,

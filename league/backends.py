@@ -37,6 +37,7 @@ from typing import Any, Protocol, Sequence
 
 import numpy as np
 
+from games.errors import PolicyError
 from league.errors import LeagueError
 from league.fictitious import best_pure_action
 from league import markov_psro
@@ -305,7 +306,10 @@ class OpenSpielBackend(_Backend):
         """Raise LeagueError unless `policy` has a probability row over the legal actions of each information state."""
         if not isinstance(policy, TabularPolicy) or set(policy.table) != set(self.form.keys[seat]):
             raise LeagueError(f"{what} is not a table over the information states of seat {seat}")
-        probs = self.form.probabilities(seat, [policy.table])[0]
+        try:
+            probs = self.form.probabilities(seat, [policy.table])[0]
+        except PolicyError as error:
+            raise LeagueError(f"{what}: {error}") from None
         legal = self.form.legal[seat]
         if not np.all(np.isfinite(probs)) or probs.min() < 0 or np.abs(probs[~legal]).max(initial=0.0) > 0 or np.abs(
             probs.sum(axis=1) - 1.0

@@ -19,20 +19,16 @@ the table is a single matrix product.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
-from dataclasses import fields
 from functools import lru_cache
 from typing import Any, Sequence
 
 import numpy as np
 
 from games import sequence_form as games_sequence_form
-from games.errors import PolicyError
 from league.errors import LeagueError, LeagueStateError
 
 # z of a two-sided 95% normal confidence interval, for entries estimated from samples.
 _Z95 = 1.959963984540054
-_TREE_CACHE_SIZE = 8
 
 
 # --- game resolution (shared by every job; cached per process) ---------------------------------
@@ -55,36 +51,15 @@ def exact_model(game_id: str) -> Any:
 # --- the sequence form of an OpenSpiel game ------------------------------------------------------
 
 
-class SequenceForm(games_sequence_form.SequenceForm):
-    """`games.sequence_form.SequenceForm` as leagues use it: a member's table that does not fit raises LeagueError."""
-
-    def probabilities(self, player: int, tables: Sequence[Any]) -> np.ndarray:
-        """Stack the tables' rows at `player`'s information states -> [K, I, A] (LeagueError on a gap)."""
-        try:
-            return super().probabilities(player, tables)
-        except PolicyError as error:
-            raise LeagueError(str(error)) from None
-
-
-_SEQUENCE_FORMS: "OrderedDict[str, SequenceForm]" = OrderedDict()
+SequenceForm = games_sequence_form.SequenceForm
 
 
 def sequence_form(game: Any) -> SequenceForm:
-    """The (cached) sequence form of a turn-based, perfect-recall OpenSpiel game (LeagueError for any other)."""
-    cache_key = str(game)
-    cached = _SEQUENCE_FORMS.get(cache_key)
-    if cached is not None:
-        _SEQUENCE_FORMS.move_to_end(cache_key)
-        return cached
+    """The sequence form of a turn-based, perfect-recall OpenSpiel game (`games.sequence_form`'s cache; LeagueError for any other)."""
     try:
-        form = games_sequence_form.build_sequence_form(game)
+        return games_sequence_form.sequence_form(game)
     except games_sequence_form.SequenceFormError as error:
         raise LeagueError(str(error)) from None
-    built = SequenceForm(**{field.name: getattr(form, field.name) for field in fields(form)})
-    _SEQUENCE_FORMS[cache_key] = built
-    while len(_SEQUENCE_FORMS) > _TREE_CACHE_SIZE:
-        _SEQUENCE_FORMS.popitem(last=False)
-    return built
 
 
 # --- evaluation jobs ------------------------------------------------------------------------------

@@ -18,18 +18,6 @@ from marl.play import UniformRandomPolicy
 torch.set_num_threads(1)
 
 
-@pytest.fixture(scope="module")
-def kuhn() -> pyspiel.Game:
-    """Two-player Kuhn poker."""
-    return load_game("kuhn_poker")
-
-
-@pytest.fixture(scope="module")
-def leduc() -> pyspiel.Game:
-    """Two-player Leduc poker."""
-    return load_game("leduc_poker")
-
-
 class MaskedMLPPolicy:
     """A small seeded torch MLP over the information-state tensor with a masked softmax."""
 

@@ -10,19 +10,6 @@ import pytest
 
 from games import extensive, sequence_form
 from games.errors import GameError, SolverError
-from games.openspiel_env import load_game
-
-
-@pytest.fixture(scope="module")
-def kuhn() -> pyspiel.Game:
-    """Two-player Kuhn poker."""
-    return load_game("kuhn_poker")
-
-
-@pytest.fixture(scope="module")
-def leduc() -> pyspiel.Game:
-    """Two-player Leduc poker."""
-    return load_game("leduc_poker")
 
 
 def _random_table(game: pyspiel.Game, seed: int) -> dict[str, np.ndarray]:
