@@ -66,11 +66,13 @@ for _name, (_desc, _kind) in _MATRIX.items():
 _MARKOV = {
     "soccer": ("Littman's (1994) two-player zero-sum soccer on a 4x5 grid", "zero-sum"),
     "grid_game": ("Hu & Wellman's (2003) general-sum grid game 1 on a 3x3 grid", "general-sum"),
+    "riverswim": ("Strehl & Littman's (2008) RiverSwim, one swimmer on a chain (?states=6); a test of exploration",
+                  "cooperative"),
 }
 
 
 # Options of a Markov game beyond max_steps, passed to its builder (soccer's start possession, say).
-_MARKOV_OPTIONS: dict[str, dict[str, Any]] = {"soccer": {"start_ball": "random"}}
+_MARKOV_OPTIONS: dict[str, dict[str, Any]] = {"soccer": {"start_ball": "random"}, "riverswim": {"states": 6}}
 
 
 def _markov_game(name: str, options: dict[str, Any]):
@@ -78,6 +80,10 @@ def _markov_game(name: str, options: dict[str, Any]):
 
     if name == "soccer":
         return soccer(start_ball=options["start_ball"])
+    if name == "riverswim":
+        from games.mdp import river_swim
+
+        return river_swim(states=options["states"])
     return markov_game(name)
 
 
@@ -106,6 +112,7 @@ for _name, (_desc, _kind) in _MARKOV.items():
             options={"max_steps": 100, **_MARKOV_OPTIONS.get(_name, {})},
             env_fn=_markov_env(_name),
             model_fn=_markov_model(_name),
+            players_fn=(lambda options: 1) if _name == "riverswim" else (lambda options: 2),
         )
     )
 

@@ -14,6 +14,8 @@ r(s, a), the expected reward of the step, and absorbing terminal states that pay
   environments' own dynamics; `blackjack` is built by enumeration (gymnasium's Blackjack has no
   table) with the rules of gymnasium's ``Blackjack-v1`` with ``sab=True``: Sutton & Barto
   (2018), Example 5.1 (described below).
+- `river_swim` is Strehl & Littman's (2008) RiverSwim chain, the standard test of exploration in
+  finite MDPs (UCRL2, R-max, PSRL are measured on it; `marl.exploration.optimism`).
 - `gym_model` builds the model of a registered ``gym/<id>`` game from its options, refusing the
   options whose dynamics lie outside the table.
 
@@ -62,6 +64,7 @@ FROZEN_LAKE_ACTIONS = ("left", "down", "right", "up")
 CLIFF_WALKING_ACTIONS = ("up", "right", "down", "left")
 TAXI_ACTIONS = ("south", "north", "east", "west", "pickup", "dropoff")
 BLACKJACK_ACTIONS = ("stick", "hit")
+RIVER_SWIM_ACTIONS = ("left", "right")
 FROZEN_LAKE_MAPS = ("4x4", "8x8")
 
 _TAXI_PLACES = ("R", "G", "Y", "B")  # gymnasium's four pickup/dropoff locations, in its order
@@ -320,6 +323,43 @@ def blackjack(gamma: float = 1.0) -> MarkovGame:
 # --- the registered gym/* games -------------------------------------------------------------------------
 
 
+def river_swim(states: int = 6, gamma: float = 0.95) -> MarkovGame:
+    """RiverSwim (Strehl & Littman 2008, "An analysis of model-based interval estimation for MDPs").
+
+    A chain of `states` cells, swimming starts in the leftmost. "left" (with the current) always
+    moves one cell left (the leftmost cell stays) and pays 0.005 in the leftmost cell; "right"
+    (against the current) moves right with probability 0.35, stays with 0.6 and drifts left with
+    0.05 in the middle cells, moves right with 0.6 from the leftmost (else stays), and in the
+    rightmost cell stays with 0.6 (else drifts left) paying 1. The numbers are those of Osband,
+    Russo & Van Roy (2013, PSRL) and the UCRL-family papers, rewards scaled into [0, 1]. The small
+    sure reward near the start traps an agent that does not explore: reaching the far end needs a
+    run of "right" moves that ε-greedy almost never makes. There is no terminal state (the task is
+    continuing: average reward or discounted); `gamma` is the discount a discounted planner uses.
+    """
+    if isinstance(states, bool) or not isinstance(states, int) or states < 2:
+        raise GameOptionError(f"option 'states' must be an integer of at least 2, got {states!r}")
+    n = states
+    P = np.zeros((n, 2, n))
+    R = np.zeros((1, n, 2))
+    for s in range(n):
+        P[s, 0, max(s - 1, 0)] = 1.0
+        if s == 0:
+            P[s, 1, 0], P[s, 1, 1] = 0.4, 0.6
+        elif s == n - 1:
+            P[s, 1, s], P[s, 1, s - 1] = 0.6, 0.4
+        else:
+            P[s, 1, s - 1], P[s, 1, s], P[s, 1, s + 1] = 0.05, 0.6, 0.35
+    R[0, 0, 0] = 0.005
+    R[0, n - 1, 1] = 1.0
+    initial = np.zeros(n)
+    initial[0] = 1.0
+    return MarkovGame(
+        P, R, gamma=gamma, initial=initial, terminal=np.zeros(n, dtype=bool), players=["agent_0"],
+        state_names=[f"cell {s}" for s in range(n)], action_names=[list(RIVER_SWIM_ACTIONS)],
+        name=f"RiverSwim ({n} cells)",
+    )
+
+
 def gym_model(name: str, options: Mapping[str, Any]) -> MarkovGame:
     """The exact model of the registered game ``gym/<name>`` under its resolved options.
 
@@ -423,7 +463,8 @@ def grid_layout(game: Any) -> GridLayout | None:
 
 __all__ = [
     "BLACKJACK_ACTIONS", "BLACKJACK_DRAW", "BLACKJACK_LOSE", "BLACKJACK_STATES", "BLACKJACK_WIN",
-    "CLIFF_WALKING_ACTIONS", "FROZEN_LAKE_ACTIONS", "FROZEN_LAKE_MAPS", "GridLayout", "TAXI_ACTIONS",
+    "CLIFF_WALKING_ACTIONS", "FROZEN_LAKE_ACTIONS", "FROZEN_LAKE_MAPS", "GridLayout", "RIVER_SWIM_ACTIONS",
+    "TAXI_ACTIONS",
     "blackjack", "blackjack_state", "cliff_walking", "dealer_outcomes", "from_transition_table", "frozen_lake",
-    "grid_layout", "gym_model", "is_blackjack", "reachable_states", "taxi", "with_gamma",
+    "grid_layout", "gym_model", "is_blackjack", "reachable_states", "river_swim", "taxi", "with_gamma",
 ]
