@@ -23,7 +23,7 @@ model's expected reward of the step taken.
   uses the empirical r̂, p̂ for known pairs and sends every unknown pair to a fictitious state
   paying r_max for ever, so the greedy policy of the discounted optimal values (γ = `gamma`, value
   iteration) drives the agent towards the unknown. It replans when a pair becomes known.
-- `EpsilonGreedyQ` — Q-learning (A13.123) with ε-greedy actions and a constant step size, the
+- `EpsilonGreedyQ` — Q-learning (A13.124) with ε-greedy actions and a constant step size, the
   undirected baseline that the optimistic methods are measured against.
 
 `run_mdp` plays one learner for T steps and records its regret curve and where it went.

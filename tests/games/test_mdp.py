@@ -341,3 +341,20 @@ def test_grid_layout_reads_state_names() -> None:
     cliff = mdp.grid_layout(mdp.cliff_walking())
     assert cliff is not None and (cliff.rows, cliff.cols) == (4, 12) and "".join(cliff.letters[3]) == "SCCCCCCCCCCG"
     assert mdp.grid_layout(mdp.blackjack()) is None and mdp.grid_layout(mdp.taxi()) is None
+
+
+def test_river_swim_is_strehl_and_littmans_chain():
+    from games.mdp import river_swim
+
+    game = river_swim(states=6)
+    P, R = game.transitions, game.rewards[0]
+    np.testing.assert_allclose(P.sum(axis=-1), 1.0)
+    np.testing.assert_array_equal(P[:, 0].argmax(axis=-1), [0, 0, 1, 2, 3, 4])  # left: one cell down the current
+    np.testing.assert_allclose(P[0, 1, :2], [0.4, 0.6])
+    np.testing.assert_allclose(P[3, 1, 2:5], [0.05, 0.6, 0.35])
+    np.testing.assert_allclose(P[5, 1, 4:], [0.4, 0.6])
+    assert R[0, 0] == 0.005 and R[5, 1] == 1.0 and np.count_nonzero(R) == 2
+    assert not game.terminal.any() and game.initial[0] == 1.0
+    assert games.model("markov/riverswim?states=8").num_states == 8
+    with pytest.raises(GameOptionError):
+        river_swim(states=1)
