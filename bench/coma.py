@@ -1,5 +1,8 @@
 """COMA against its independent actor-critic baseline (IAC) on mpe/simple_spread: learning curves, 3 seeds each.
 
+``--agents 5`` trains the five-agent presets (``*_simple_spread_n5.yaml``, the same with N=5):
+more agents share the one team reward, so each agent's own action explains less of it.
+
 Why this task: the three agents learn from one team reward (the mean of theirs: how well all
 landmarks are covered, and the collisions), so an agent's return depends on what the others do.
 IAC's critic Q(o_a, ·) sees only agent a's observation and must average the others' actions into
@@ -47,28 +50,31 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.common import RESULTS, pyplot, save_figure, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-PRESETS = {"coma": "coma_simple_spread.yaml", "iac": "iac_simple_spread.yaml"}
+PRESET_FILES = {
+    3: {"coma": "coma_simple_spread.yaml", "iac": "iac_simple_spread.yaml"},
+    5: {"coma": "coma_simple_spread_n5.yaml", "iac": "iac_simple_spread_n5.yaml"},
+}
 
 
-def preset_config(trainer: str, seed: int, steps: int | None, eval_every: int | None, eval_episodes: int | None):
-    """The `TrainConfig` of `trainer`'s preset with `seed` and whichever of the schedule keys are given."""
+def preset_config(preset: str, seed: int, steps: int | None, eval_every: int | None, eval_episodes: int | None):
+    """The `TrainConfig` of the preset file `preset` with `seed` and whichever of the schedule keys are given."""
     from marl.config import load_train_config
 
     overrides = [f"seed={seed}", "checkpoint_every=0"]
     for key, value in (("num_env_steps", steps), ("eval_every", eval_every), ("eval_episodes", eval_episodes)):
         if value is not None:
             overrides.append(f"{key}={value}")
-    return load_train_config(ROOT / "configs" / "train" / PRESETS[trainer], overrides)
+    return load_train_config(ROOT / "configs" / "train" / preset, overrides)
 
 
-def run_one(trainer: str, seed: int, steps: int | None, eval_every: int | None, eval_episodes: int | None,
+def run_one(trainer: str, preset: str, seed: int, steps: int | None, eval_every: int | None, eval_episodes: int | None,
             final_episodes: int, out: Path) -> dict[str, Any]:
     """Train one preset run (in a worker process); its curve, final evaluation and times."""
     torch.set_num_threads(1)
     from bench.ippo_simple_spread import final_evaluation
     from marl.train import train
 
-    config = preset_config(trainer, seed, steps, eval_every, eval_episodes)
+    config = preset_config(preset, seed, steps, eval_every, eval_episodes)
     if out.exists():
         shutil.rmtree(out)
     cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -115,7 +121,7 @@ def separated(summary: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
     return out
 
 
-def plot(summary: dict[str, list[dict[str, Any]]], anchor: float, path: Path) -> None:
+def plot(summary: dict[str, list[dict[str, Any]]], anchor: float, path: Path, title: str) -> None:
     """Median curves with their min-max bands, and the random anchor."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
@@ -126,7 +132,7 @@ def plot(summary: dict[str, list[dict[str, Any]]], anchor: float, path: Path) ->
         ax.fill_between(x, [p["min"] for p in points], [p["max"] for p in points], color=color, alpha=0.2,
                         label=f"{trainer} (min-max over seeds)")
     ax.axhline(anchor, color="grey", linestyle="--", label=f"uniform random {anchor:.1f}")
-    save_figure(fig, ax, path, "env steps", "greedy mean return per agent", "COMA vs IAC on mpe/simple_spread")
+    save_figure(fig, ax, path, "env steps", "greedy mean return per agent", title)
 
 
 def main() -> None:
@@ -140,29 +146,33 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="runs trained at the same time, one process each")
     parser.add_argument("--out-root", type=Path, default=ROOT / "runs" / "bench" / "coma")
     parser.add_argument("--name", default="coma", help="results file bench/results/<name>.json")
+    parser.add_argument("--agents", type=int, choices=sorted(PRESET_FILES), default=3,
+                        help="simple_spread's N: which preset pair to train")
     args = parser.parse_args()
+    presets = PRESET_FILES[args.agents]
     if args.jobs < 1:
         parser.error("--jobs must be at least 1")
     torch.set_num_threads(1)
     from bench.ctde_mpe import random_anchor
 
     start = time.perf_counter()
-    jobs = [(trainer, seed) for seed in args.seeds for trainer in PRESETS]
+    jobs = [(trainer, seed) for seed in args.seeds for trainer in presets]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_one, trainer, seed, args.steps, args.eval_every, args.eval_episodes,
+        futures = [pool.submit(run_one, trainer, presets[trainer], seed, args.steps, args.eval_every, args.eval_episodes,
                                args.final_episodes, args.out_root / f"{trainer}_s{seed}") for trainer, seed in jobs]
         finished = [future.result() for future in futures]
     for run in finished:
         last = run["curve"][-1]["eval_mean_return"] if run["curve"] else None
         print(f"{run['trainer']} seed {run['seed']}: last evaluation {last}, final policy "
               f"{run['final_policy']['mean_return']:.2f} ({run['wall_seconds']:.0f} s)", flush=True)
-    runs = {trainer: [r for r in finished if r["trainer"] == trainer] for trainer in PRESETS}
-    anchors = {seed: random_anchor(preset_config("coma", seed, args.steps, args.eval_every, args.eval_episodes))
+    runs = {trainer: [r for r in finished if r["trainer"] == trainer] for trainer in presets}
+    anchors = {seed: random_anchor(preset_config(presets["coma"], seed, args.steps, args.eval_every, args.eval_episodes))
                for seed in args.seeds}
     summary = {trainer: summarise(group) for trainer, group in runs.items()}
     results = {
-        "task": "mpe/simple_spread?N=3, max_cycles 25, team reward = the agents' mean (greedy mean per-agent return)",
-        "presets": {trainer: f"configs/train/{preset}" for trainer, preset in PRESETS.items()},
+        "task": f"mpe/simple_spread?N={args.agents}, max_cycles 25, team reward = the agents' mean "
+                "(greedy mean per-agent return)",
+        "presets": {trainer: f"configs/train/{preset}" for trainer, preset in presets.items()},
         "steps_per_run": runs["coma"][0]["env_steps"],
         "random_anchor": {str(seed): value for seed, value in anchors.items()},
         "summary": summary,
@@ -176,7 +186,8 @@ def main() -> None:
     }
     command = "python " + " ".join(shlex.quote(a) for a in ["bench/coma.py", *sys.argv[1:]])
     path = write_results(args.name, command, list(args.seeds), results)
-    plot(summary, statistics.median(anchors.values()), RESULTS / f"{args.name}.png")
+    plot(summary, statistics.median(anchors.values()), RESULTS / f"{args.name}.png",
+         f"COMA vs IAC on mpe/simple_spread, N={args.agents}")
     print(f"separated at: {results['separated_at']}")
     print(path)
 

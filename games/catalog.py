@@ -190,6 +190,30 @@ def _add_family(prefix: str, table: dict[str, dict[str, Any]], factory: Callable
 _add_family("mpe", MPE_SCENARIOS, make_mpe)
 _add_family("classic", CLASSIC_GAMES, make_classic)
 
+# --- bsuite (the optional bsuite extra) ------------------------------------------------------------
+
+
+def _deep_sea(options: dict[str, Any]):
+    from games.bsuite_env import make_deep_sea
+
+    return make_deep_sea(options)
+
+
+_add(
+    GameSpec(
+        id="bsuite/deep_sea",
+        description="bsuite's Deep Sea (Osband et al. 2019): an NxN grid (?size=N) the agent falls through one row a "
+                    "step, moving left or right; only N moves right in a row reach the +1 treasure (each costs 0.01/N); "
+                    "?deterministic=false: bsuite's windy variant; single agent agent_0 (bsuite extra)",
+        api="parallel",
+        kind="cooperative",
+        exact_model="none",
+        options={"size": 10, "deterministic": True, "mapping_seed": 42},
+        players_fn=lambda options: 1,
+        env_fn=_deep_sea,
+    )
+)
+
 # --- VMAS (the optional vmas extra): each scenario is a one-copy ParallelEnv and natively batched ---
 
 

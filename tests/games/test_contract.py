@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
 
@@ -11,7 +13,10 @@ from games.check import GameContractError, check_game
 # vmas/* (the optional vmas extra) have their own contract tests with short horizons in
 # tests/games/test_vmas.py: a one-copy VMAS step costs up to ~0.3 s (road_traffic), so full
 # episodes of all 30 scenarios here would take minutes, and fail without vmas.
-GAME_IDS = [s.id for s in games.list_games() if not s.id.startswith("vmas/")]
+# bsuite/* (the optional bsuite extra) are checked here when bsuite is installed (the test command
+# installs it) and in tests/games/test_bsuite_env.py, which skips without it.
+_LEFT_OUT = ("vmas/",) + (() if importlib.util.find_spec("bsuite") else ("bsuite/",))
+GAME_IDS = [s.id for s in games.list_games() if not s.id.startswith(_LEFT_OUT)]
 # Game variants with non-default options that the contract must hold for too.
 VARIANTS = [
     ("openspiel/kuhn_poker", {"players": 3}),
