@@ -365,7 +365,7 @@ def simulate(bandit: Bandit, learner: Learner, horizon: int, seed: int = 0,
         regret += expected.max() - expected[arms]
         reward += rewards
         pulls[rows, arms] += 1.0
-        if t + 1 == marks[next_mark]:
+        if next_mark < marks.size and t + 1 == marks[next_mark]:
             curve[:, next_mark] = regret
             next_mark += 1
     hindsight = np.full(runs, np.nan)

@@ -343,7 +343,7 @@ def run_mdp(game: Any, learner: TabularLearner, steps: int, seed: int = 0,
         learner.observe(state, action, reward, nxt)
         total += reward
         state = nxt
-        if t + 1 == marks[next_mark]:
+        if next_mark < marks.size and t + 1 == marks[next_mark]:
             curve[next_mark] = (t + 1) * rho - total
             next_mark += 1
     return MDPRun(checkpoints=marks, regret=curve, total_reward=total, state_visits=visits, first_visit=first,

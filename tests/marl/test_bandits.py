@@ -68,6 +68,8 @@ def test_simulate_records_pseudo_regret_from_the_pull_counts():
     np.testing.assert_allclose(run.regret[:, -1], run.pulls @ gaps)
     assert run.checkpoints[-1] == 300 and np.all(np.diff(run.regret, axis=1) >= -1e-12)
     assert np.all(run.pulls.sum(axis=1) == 300)
+    early = simulate(bandit, EpsilonGreedy(runs=5, num_arms=5), horizon=300, seed=3, checkpoints=[10, 100])
+    assert early.checkpoints.tolist() == [10, 100] and early.pulls.sum() == 5 * 300
 
 
 def test_thompson_and_ucb_beat_epsilon_greedy_and_ucb1_stays_within_its_bound():

@@ -97,3 +97,8 @@ def test_bad_games_and_settings_raise_config_errors():
         RMax(6, 2, gamma=1.0)
     with pytest.raises(ConfigError, match="steps"):
         run_mdp(river_swim(), UCRL2(6, 2), 0)
+
+
+def test_checkpoints_before_the_end_are_recorded_and_the_run_goes_on():
+    run = run_mdp(river_swim(), EpsilonGreedyQ(6, 2), 500, seed=1, checkpoints=[100, 200])
+    assert run.checkpoints.tolist() == [100, 200] and run.state_visits.sum() == 500
