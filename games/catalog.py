@@ -338,3 +338,38 @@ for _name, (_desc, _options) in _GYM.items():
             model_fn=_gym_model(_name) if _name in _GYM_MODELS else None,
         )
     )
+
+# --- MiniGrid (the optional minigrid extra), in the gym/ family: the 7x7 view flattened ----------
+# gymnasium id -> (what the task is, minigrid's own default max_steps: its truncation).
+_MINIGRID: dict[str, tuple[str, int]] = {
+    "MiniGrid-Empty-5x5-v0": ("an empty 5x5 room (3x3 floor), the goal in the far corner", 100),
+    "MiniGrid-DoorKey-5x5-v0": ("pick up the key, unlock the door in the wall, reach the goal; 5x5, the layout drawn "
+                                "at every reset", 250),
+    "MiniGrid-DoorKey-6x6-v0": ("DoorKey on a 6x6 grid", 360),
+    "MiniGrid-MultiRoom-N2-S4-v0": ("two small rooms joined by a closed door: open it, reach the goal", 40),
+}
+
+
+def _minigrid_env(name: str):
+    def build(options: dict[str, Any]):
+        from games.minigrid_env import make_minigrid
+
+        return make_minigrid(name, options)
+
+    return build
+
+
+for _name, (_desc, _max_steps) in _MINIGRID.items():
+    _add(
+        GameSpec(
+            id=f"gym/{_name}",
+            description=f"MiniGrid {_name}: {_desc}; observation the agent's 7x7x3 view as Box(0, 1, (147,)), "
+                        f"7 actions, ?max_steps= (truncation); single agent agent_0 (minigrid extra)",
+            api="parallel",
+            kind="cooperative",
+            exact_model="none",
+            options={"max_steps": _max_steps},
+            players_fn=lambda options: 1,
+            env_fn=_minigrid_env(_name),
+        )
+    )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import typing
 from pathlib import Path
 
 import pytest
@@ -52,7 +53,7 @@ CLIFF = "train:\n  game: gym/CliffWalking-v1\n  learner: tabular_q\n  num_envs: 
 _SMALL = {"learning_starts": 50, "batch_size": 32, "rollout_steps": 64, "minibatch_size": 32, "num_episodes": 1,
           "update_every": 10, "batch_episodes": 4, "games_per_step": 1, "num_simulations": 4, "sgd_steps": 1,
           "min_buffer": 16, "eval_simulations": 4, "train_frequency": 50, "population_size": 4, "num_chains": 2,
-          "num_parents": 2, "num_offspring": 4, "episodes_per_step": 1, "train_steps": 2}
+          "num_parents": 2, "num_offspring": 4, "episodes_per_step": 1, "train_steps": 2, "train_rows": 64}
 
 
 def _quick_overrides(section: str, config_class: type) -> list[str]:
@@ -70,7 +71,17 @@ def _preset_case(data: dict) -> tuple[str, str, list[str]]:
         return "trainer", name, _quick_overrides("trainer_config", config_class)
     name = train["learner"]
     _, config_class, _ = learners.resolve(name, "train")
-    return "learner", name, _quick_overrides("learner_config", config_class)
+    overrides = _quick_overrides("learner_config", config_class)
+    if name == "intrinsic":
+        # The wrapper's inner learner (learner_config.inner_config) and its bonus's model section
+        # (learner_config.<kind>) are nested configs: shorten them there too.
+        section = train["learner_config"]
+        _, inner_class, _ = learners.resolve(section["inner"], "train")
+        overrides += _quick_overrides("learner_config.inner_config", inner_class)
+        model_class = typing.get_type_hints(config_class).get(section["kind"])
+        if dataclasses.is_dataclass(model_class):
+            overrides += _quick_overrides(f"learner_config.{section['kind']}", model_class)
+    return "learner", name, overrides
 
 
 @pytest.mark.parametrize("preset", PRESETS, ids=lambda p: p.stem)

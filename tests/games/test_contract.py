@@ -14,8 +14,13 @@ from games.check import GameContractError, check_game
 # tests/games/test_vmas.py: a one-copy VMAS step costs up to ~0.3 s (road_traffic), so full
 # episodes of all 30 scenarios here would take minutes, and fail without vmas.
 # bsuite/* (the optional bsuite extra) are checked here when bsuite is installed (the test command
-# installs it) and in tests/games/test_bsuite_env.py, which skips without it.
-_LEFT_OUT = ("vmas/",) + (() if importlib.util.find_spec("bsuite") else ("bsuite/",))
+# installs it) and in tests/games/test_bsuite_env.py, which skips without it; so are the MiniGrid
+# tasks (the minigrid extra; tests/games/test_minigrid.py).
+_LEFT_OUT = (
+    ("vmas/",)
+    + (() if importlib.util.find_spec("bsuite") else ("bsuite/",))
+    + (() if importlib.util.find_spec("minigrid") else ("gym/MiniGrid-",))
+)
 GAME_IDS = [s.id for s in games.list_games() if not s.id.startswith(_LEFT_OUT)]
 # Game variants with non-default options that the contract must hold for too.
 VARIANTS = [
