@@ -10,7 +10,10 @@ composition" and "Prioritized fictitious self-play", and its pseudocode ``multia
 - `FictitiousSelfPlay`: uniform over all past snapshots (of the learner, or of the whole league).
 - `PrioritizedFictitiousSelfPlay` (PFSP): candidate B is drawn with probability
   f(P[A beats B]) / sum_C f(P[A beats C]), with f_hard(x) = (1 - x)^p (AlphaStar's default,
-  p = 2: "squared") and f_var(x) = x(1 - x) (opponents of the learner's own level).
+  p = 2: "squared") and f_var(x) = x(1 - x) (opponents of the learner's own level). The
+  weightings ``thompson`` and ``ucb`` make the choice a bandit over opponents instead
+  (`bandit_weights`): they weigh how sure each win rate is too, so an opponent met rarely is
+  tried again before it is written off.
 - `MainAgent`: 35% self-play against the main agents' latest snapshots, 50% PFSP (f_hard)
   against all past players, 15% PFSP against forgotten main players and past main exploiters it
   still loses to; when there are none, that 15% goes to self-play, as in the paper.
@@ -65,24 +68,62 @@ FICTITIOUS_SELF_PLAY = "fictitious_self_play"
 PRIORITIZED_FICTITIOUS_SELF_PLAY = "prioritized_fictitious_self_play"
 ROLES = (MAIN_AGENT, MAIN_EXPLOITER, LEAGUE_EXPLOITER, LATEST_SELF_PLAY, FICTITIOUS_SELF_PLAY,
          PRIORITIZED_FICTITIOUS_SELF_PLAY)
-WEIGHTINGS = ("hard", "variance", "linear", "linear_capped")
+WEIGHTINGS = ("hard", "variance", "linear", "linear_capped", "thompson", "ucb")
+_BANDIT_WEIGHTINGS = ("thompson", "ucb")
+_GRID = np.linspace(0.0, 1.0, 2001)  # where Thompson's choice probabilities are integrated
 
 
 # --- PFSP weightings ---------------------------------------------------------------------------
 
 
-def pfsp_weights(win_rates: Any, weighting: str = "hard", p: float = 2.0) -> np.ndarray:
+def bandit_weights(win_rates: Any, counts: Any, weighting: str) -> np.ndarray:
+    """Which opponent to play next as a bandit over candidates (seed A13.198, A13.200): play where we may lose.
+
+    Each candidate is an arm whose unknown value is the chance θ of losing to it, seen through
+    n episodes with win rate x (n x wins, n (1 − x) losses).
+
+    - ``thompson``: θ ~ Beta(n (1 − x) + 1, n x + 1), the posterior from a uniform prior; the
+      probability of each candidate is the probability that its draw is the largest
+      (∫ p_k(θ) Π_{j≠k} F_j(θ) dθ, integrated on a grid), so drawing from it is Thompson sampling.
+    - ``ucb``: UCB1 on the loss rate, index (1 − x) + √(2 ln(Σn + 1) / n) (+∞ for an unplayed
+      candidate); the largest index gets probability 1, shared equally on a tie.
+    """
+    from scipy.stats import beta as beta_distribution
+
+    x = np.asarray(win_rates, dtype=np.float64).reshape(-1)
+    n = np.asarray(counts, dtype=np.float64).reshape(-1)
+    if n.shape != x.shape or not np.all(np.isfinite(n)) or np.any(n < 0):
+        raise LeagueError(f"{weighting} matchmaking needs an episode count >= 0 per candidate, got {n.tolist()}")
+    if weighting == "ucb":
+        with np.errstate(divide="ignore"):
+            index = np.where(n > 0, (1.0 - x) + np.sqrt(2.0 * math.log(n.sum() + 1.0) / np.maximum(n, 1e-300)), np.inf)
+        best = index >= index.max()
+        return best / best.sum()
+    losses, wins = n * (1.0 - x) + 1.0, n * x + 1.0
+    pdf = beta_distribution.pdf(_GRID[None, :], losses[:, None], wins[:, None])
+    cdf = beta_distribution.cdf(_GRID[None, :], losses[:, None], wins[:, None])
+    others = np.array([np.prod(np.delete(cdf, k, axis=0), axis=0) for k in range(x.size)])
+    probs = np.trapezoid(np.nan_to_num(pdf * others), _GRID, axis=1)
+    return probs / probs.sum()
+
+
+def pfsp_weights(win_rates: Any, weighting: str = "hard", p: float = 2.0, counts: Any = None) -> np.ndarray:
     """PFSP probabilities f(x) / sum f(x) over candidates with win rates x (uniform when every f(x) is 0).
 
     ``hard``: f(x) = (1 - x)^p; ``variance``: f(x) = x (1 - x); ``linear``: 1 - x;
     ``linear_capped``: min(0.5, 1 - x). The uniform fallback (all candidates beaten, or all at
-    0 or 1 under f_var) is the AlphaStar pseudocode's.
+    0 or 1 under f_var) is the AlphaStar pseudocode's. ``thompson`` and ``ucb`` weigh by the
+    evidence too and need `counts`, the episodes behind each rate (`bandit_weights`).
     """
     x = np.asarray(win_rates, dtype=np.float64).reshape(-1)
     if x.size == 0:
         raise LeagueError("PFSP needs at least one candidate")
     if not np.all(np.isfinite(x)) or x.min() < 0.0 or x.max() > 1.0:
         raise LeagueError(f"PFSP win rates must lie in [0, 1], got {x.tolist()}")
+    if weighting in _BANDIT_WEIGHTINGS:
+        if counts is None:
+            raise LeagueError(f"PFSP weighting {weighting!r} needs the episode count behind each win rate")
+        return bandit_weights(x, counts, weighting)
     if weighting == "hard":
         if not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):
             raise LeagueError(f"PFSP f_hard exponent p must be positive, got {p!r}")
@@ -182,6 +223,10 @@ class MatchContext:
     def win_rate(self, learner_id: str, member_id: str) -> float:
         """P[learner beats member] (0.5 when unknown)."""
         return self.win_rates.rate(self.row(learner_id), member_id)
+
+    def games(self, learner_id: str, member_id: str) -> float:
+        """The episodes behind `win_rate` (0 when unknown)."""
+        return self.win_rates.games(self.row(learner_id), member_id)
 
     def win_rate_vs_learner(self, learner_id: str, other_learner: str) -> float:
         """P[learner beats the current `other_learner`]: against its own row if measured, else its latest snapshot."""
@@ -357,7 +402,8 @@ class PrioritizedFictitiousSelfPlay(_Strategy):
              weighting: str | None = None) -> dict[str, float]:
         """PFSP distribution of the learner over `candidates`."""
         rates = np.array([context.win_rate(learner_id, c) for c in candidates])
-        probs = pfsp_weights(rates, weighting or self.weighting, self.p)
+        counts = np.array([context.games(learner_id, c) for c in candidates])
+        probs = pfsp_weights(rates, weighting or self.weighting, self.p, counts)
         return {c: float(q) for c, q in zip(candidates, probs)}
 
     def branches(self, learner_id, context):

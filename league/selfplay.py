@@ -133,16 +133,18 @@ FORMAT_VERSION = 1
 _KIND = "marl-selfplay-league"  # meta["kind"] of league.pt
 
 
-def _strategy(role: str, rule: SnapshotRule, anchor_share: float = 0.0) -> Any:
+def _strategy(role: str, rule: SnapshotRule, anchor_share: float = 0.0, weighting: str | None = None) -> Any:
     """The matchmaking strategy of a role with this league's snapshot rule (team games: pool "league");
-    main agents give `anchor_share` of their matches to the anchor members."""
+    main agents give `anchor_share` of their matches to the anchor members; `weighting` replaces the
+    PFSP weighting of the roles that draw by win rate (None: the role's default)."""
+    pfsp = {} if weighting is None else {"weighting": weighting}
     return {
-        MAIN_AGENT: lambda: MainAgent(snapshot=rule, anchor_share=anchor_share),
-        MAIN_EXPLOITER: lambda: MainExploiter(snapshot=rule),
-        LEAGUE_EXPLOITER: lambda: LeagueExploiter(snapshot=rule),
+        MAIN_AGENT: lambda: MainAgent(snapshot=rule, anchor_share=anchor_share, **pfsp),
+        MAIN_EXPLOITER: lambda: MainExploiter(snapshot=rule, **pfsp),
+        LEAGUE_EXPLOITER: lambda: LeagueExploiter(snapshot=rule, **pfsp),
         LATEST_SELF_PLAY: lambda: LatestSelfPlay(snapshot=rule),
         FICTITIOUS_SELF_PLAY: lambda: FictitiousSelfPlay(pool="league", snapshot=rule),
-        PRIORITIZED_FICTITIOUS_SELF_PLAY: lambda: PrioritizedFictitiousSelfPlay(pool="league", snapshot=rule),
+        PRIORITIZED_FICTITIOUS_SELF_PLAY: lambda: PrioritizedFictitiousSelfPlay(pool="league", snapshot=rule, **pfsp),
     }[role]()
 
 
@@ -184,8 +186,8 @@ class SelfPlayLeague:
         # that plays "the latest main agent" has an opponent before the first snapshot.
         specs = [Learner(s.id, s.role, initial_member=self._initial_member_id(s.side)) for s in config.learners]
         self.matchmaker = Matchmaker(specs, np.random.default_rng([config.seed, 1]),
-                                     {s.id: _strategy(s.role, rule, config.anchor.share if config.anchor else 0.0)
-                                      for s in config.learners})
+                                     {s.id: _strategy(s.role, rule, config.anchor.share if config.anchor else 0.0,
+                                                      s.weighting) for s in config.learners})
         self.learner_side = {s.id: (s.side if s.side is not None else BOTH) for s in config.learners}
         self.algorithms = {s.id: learner_choice(config, s) for s in config.learners}
         self.pool = _pool(config, executor)

@@ -24,8 +24,10 @@ import numpy as np
 from league.errors import LeagueConfigError
 from league.matchmaking import (
     FICTITIOUS_SELF_PLAY,
+    LATEST_SELF_PLAY,
     MAIN_AGENT,
     PRIORITIZED_FICTITIOUS_SELF_PLAY,
+    WEIGHTINGS,
     Learner,
     SnapshotRule,
 )
@@ -69,6 +71,9 @@ class LearnerSpec:
     side: str | None = None
     learner: str | None = None
     learner_config: dict[str, Any] | None = None
+    # The PFSP weighting of the roles that draw by win rate (None: the role's default); "thompson"
+    # and "ucb" draw opponents as a bandit (league.matchmaking.bandit_weights).
+    weighting: str | None = None
 
 
 @dataclass
@@ -181,12 +186,23 @@ def config_from_dict(data: Any) -> SelfPlayConfig:
     for index, spec in enumerate(config.learners):
         Learner(spec.id, spec.role)  # checks the role
         _check_learner_layout(config, spec, f"selfplay.learners[{index}]")
+        _check_weighting(spec, f"selfplay.learners[{index}]")
     if config.sides is not None and len(config.sides) != 2:
         raise LeagueConfigError(f"selfplay.sides: a team league has exactly two sides, got {sorted(config.sides)}")
     if config.anchor is not None:
         _check_anchor(config)
     SnapshotRule(**dataclasses.asdict(config.snapshot)).validate("selfplay.snapshot")
     return config
+
+
+def _check_weighting(spec: LearnerSpec, where: str) -> None:
+    """A weighting is one of PFSP's, on a role that draws opponents by win rate."""
+    if spec.weighting is None:
+        return
+    if spec.weighting not in WEIGHTINGS:
+        raise LeagueConfigError(f"{where}.weighting: expected one of {', '.join(WEIGHTINGS)}, got {spec.weighting!r}")
+    if spec.role in (LATEST_SELF_PLAY, FICTITIOUS_SELF_PLAY):
+        raise LeagueConfigError(f"{where}.weighting: role {spec.role!r} does not draw opponents by win rate")
 
 
 def _check_learner_layout(config: SelfPlayConfig, spec: LearnerSpec, where: str) -> None:

@@ -25,9 +25,14 @@ UNPLAYED_WIN_RATE = 0.5
 
 
 class WinRates:
-    """P[row beats column] over league ids; NaN marks an unplayed pair, read as 0.5."""
+    """P[row beats column] over league ids; NaN marks an unplayed pair, read as 0.5.
 
-    def __init__(self, ids: Sequence[str], matrix: Any) -> None:
+    ``counts[row, column]`` is the number of episodes behind each rate (0 where unknown): what the
+    bandit matchmaking weightings (`league.matchmaking.pfsp_weights`, ``thompson`` and ``ucb``)
+    need besides the rates.
+    """
+
+    def __init__(self, ids: Sequence[str], matrix: Any, counts: Any = None) -> None:
         ids = [str(i) for i in ids]
         if len(set(ids)) != len(ids):
             raise LeagueError(f"win-rate ids are not unique: {ids}")
@@ -37,9 +42,13 @@ class WinRates:
         known = values[~np.isnan(values)]
         if np.any(~np.isfinite(known)) or np.any(known < 0.0) or np.any(known > 1.0):
             raise LeagueError("win rates must lie in [0, 1] (NaN for unplayed pairs)")
+        games = np.zeros(values.shape) if counts is None else np.asarray(counts, dtype=np.float64)
+        if games.shape != values.shape or not np.all(np.isfinite(games)) or np.any(games < 0):
+            raise LeagueError(f"episode counts must be a {values.shape} array of numbers >= 0")
         self.ids = ids
         self.index = {member_id: position for position, member_id in enumerate(ids)}
         self.matrix = values
+        self.counts = games
 
     def __contains__(self, member_id: object) -> bool:
         return member_id in self.index
@@ -56,17 +65,25 @@ class WinRates:
         value = self.known(row, column)
         return UNPLAYED_WIN_RATE if value is None else value
 
+    def games(self, row: str | None, column: str) -> float:
+        """The episodes behind P[row beats column] (0 when either id is unknown or the pair was never played)."""
+        if row is None or row not in self.index or column not in self.index:
+            return 0.0
+        return float(self.counts[self.index[row], self.index[column]])
+
     def rates(self, row: str | None, columns: Iterable[str]) -> np.ndarray:
         """`rate` for each column."""
         return np.array([self.rate(row, c) for c in columns], dtype=np.float64)
 
-    def with_row(self, row_id: str, rates: Mapping[str, float]) -> "WinRates":
-        """A copy with `row_id` added (or overwritten): its win rates, and 1 - rate as the columns'."""
+    def with_row(self, row_id: str, rates: Mapping[str, float], counts: Mapping[str, float] | None = None) -> "WinRates":
+        """A copy with `row_id` added (or overwritten): its win rates, and 1 - rate as the columns'; `counts` their episodes."""
         ids = list(self.ids)
         if row_id not in self.index:
             ids.append(row_id)
         matrix = np.full((len(ids), len(ids)), np.nan)
         matrix[: len(self.ids), : len(self.ids)] = self.matrix
+        games = np.zeros((len(ids), len(ids)))
+        games[: len(self.ids), : len(self.ids)] = self.counts
         position = ids.index(row_id)
         for column, value in rates.items():
             if column not in self.index and column != row_id:
@@ -77,7 +94,8 @@ class WinRates:
             other = ids.index(column)
             matrix[position, other] = value
             matrix[other, position] = 1.0 - value
-        return WinRates(ids, matrix)
+            games[position, other] = games[other, position] = float((counts or {}).get(column, 0.0))
+        return WinRates(ids, matrix, games)
 
     @staticmethod
     def from_payoffs(
@@ -113,6 +131,7 @@ class WinRates:
             start += len(pop)
         total = np.zeros((len(ids), len(ids)))
         seen = np.zeros((len(ids), len(ids)))
+        games = np.zeros((len(ids), len(ids)))
         filled = table.filled()
         for seat in (0, 1):
             # values[a, b]: return of the member a sitting in `seat` against b in the other seat.
@@ -123,6 +142,7 @@ class WinRates:
             rate = np.clip((np.where(mask, values, 0.0) - low) / (high - low), 0.0, 1.0)
             total[np.ix_(rows, cols)] += np.where(mask, rate, 0.0)
             seen[np.ix_(rows, cols)] += mask
+            games[np.ix_(rows, cols)] += table.count if seat == 0 else table.count.T
         with np.errstate(invalid="ignore", divide="ignore"):
             matrix = np.where(seen > 0, total / np.maximum(seen, 1), np.nan)
-        return WinRates(ids, matrix)
+        return WinRates(ids, matrix, games)

@@ -142,6 +142,36 @@ def test_win_rates_from_payoff_table_with_unplayed_pair():
     dist = PrioritizedFictitiousSelfPlay("hard").opponent_distribution("L", context)
     w = np.array([0.25, 0.01, 0.25])
     np.testing.assert_allclose([dist[a], dist[b], dist[c]], w / w.sum())
+    # The episodes behind each rate: 4 sampled in one seat order for (a, b), none where exact or unplayed.
+    assert rates.games(a, b) == 4 and rates.games(b, a) == 4
+    assert rates.games(b, c) == 0 and rates.games(a, c) == 0 and rates.games(a, "unknown") == 0
+
+
+def test_thompson_and_ucb_weightings_by_hand():
+    # Thompson: an unplayed candidate (Beta(1, 1)) against one beaten 90 times in 100 (Beta(11, 91)):
+    # P(U > θ) = 1 − E[θ] = 1 − 11/102 for θ ~ Beta(11, 91).
+    probs = pfsp_weights([0.9, 0.5], "thompson", counts=[100, 0])
+    np.testing.assert_allclose(probs, [11 / 102, 1 - 11 / 102], atol=1e-6)
+    np.testing.assert_allclose(pfsp_weights([0.3, 0.3], "thompson", counts=[20, 20]), [0.5, 0.5])
+    # More evidence of losing makes a candidate likelier: same rate, more games, larger share.
+    assert pfsp_weights([0.2, 0.5], "thompson", counts=[200, 200])[0] > 0.999
+    # UCB1 on the loss rate: index (1 − x) + √(2 ln(Σn + 1) / n); an unplayed candidate first.
+    n, x = np.array([100.0, 10.0, 5.0]), np.array([0.9, 0.5, 0.2])
+    index = (1 - x) + np.sqrt(2 * math.log(n.sum() + 1) / n)
+    np.testing.assert_array_equal(pfsp_weights(x, "ucb", counts=n), np.eye(3)[np.argmax(index)])
+    np.testing.assert_array_equal(pfsp_weights(x, "ucb", counts=[100, 0, 5]), [0, 1, 0])
+    with pytest.raises(LeagueError, match="episode count"):
+        pfsp_weights(x, "ucb")
+
+
+def test_a_thompson_pfsp_learner_reads_counts_from_the_context():
+    population = make_population([(None, None)] * 2)
+    a, b = (m.id for m in population)
+    rates = WinRates([a, b], np.full((2, 2), np.nan)).with_row("L", {a: 0.9, b: 0.9}, counts={a: 100, b: 2})
+    context = MatchContext(population, rates, [Learner("L", "prioritized_fictitious_self_play")])
+    dist = PrioritizedFictitiousSelfPlay("thompson").opponent_distribution("L", context)
+    np.testing.assert_allclose(sum(dist.values()), 1.0)
+    assert dist[b] > 0.6 > dist[a]  # the same win rate on 2 games is far less certain
 
 
 # --- AlphaStar roles ------------------------------------------------------------------------------

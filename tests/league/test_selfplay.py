@@ -92,6 +92,10 @@ def test_main_exploiter_is_reset_on_every_snapshot(tmp_path):
     ({"selfplay": {"game": "openspiel/tic_tac_toe", "learner_config": {"lr": 1}}}, "selfplay.learner_config.lr"),
     ({"selfplay": {"game": "mpe/simple_tag", "sides": {"a": ["adversary_0"], "b": ["agent_0"]},
                    "learners": [{"id": "x", "role": "main_agent", "side": "a"}]}}, "team games"),
+    ({"selfplay": {"game": "openspiel/tic_tac_toe", "learners": [{"id": "a", "role": "self_play",
+                                                                 "weighting": "thompson"}]}}, "does not draw"),
+    ({"selfplay": {"game": "openspiel/tic_tac_toe", "learners": [{"id": "a", "role": "prioritized_fictitious_self_play",
+                                                                 "weighting": "greedy"}]}}, r"learners\[0\].weighting"),
 ])
 def test_config_errors_name_the_key(data, message):
     with pytest.raises(LeagueConfigError, match=message):
@@ -111,6 +115,20 @@ def test_win_rates_feed_matchmaking(tmp_path):
     matrix = np.asarray(rates.matrix)
     off = ~np.eye(len(ids), dtype=bool)
     assert np.all((matrix[off] >= 0) & (matrix[off] <= 1))
+    # Every sampled pair carries its episodes (both seat orders), what the bandit weightings read.
+    filled = league.payoffs.filled()
+    np.testing.assert_array_equal(rates.counts, league.payoffs.count + league.payoffs.count.T)
+    assert rates.counts[filled].min() > 0
+
+
+def test_a_learner_can_draw_its_opponents_by_thompson_sampling(tmp_path):
+    config = _tic_tac_toe(rounds=2)
+    learners = [dataclasses.replace(spec, weighting="thompson") if spec.role != "self_play" else spec
+                for spec in config.learners]
+    league = SelfPlayLeague.create(dataclasses.replace(config, learners=learners), tmp_path / "run").run()
+    strategies = {lid: s for lid, s in league.matchmaker.strategies.items()}
+    assert all(getattr(s, "weighting", "thompson") == "thompson" for s in strategies.values())
+    assert len(league.history) == 2
 
 
 def test_an_exploiter_before_the_main_agents_first_snapshot_plays_the_initial_member(tmp_path):
