@@ -47,7 +47,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import RESULTS, pyplot, save_figure, write_results  # noqa: E402
+from bench.common import (  # noqa: E402
+    RESULTS, pyplot, save_figure, separated, spread, summarise_curves, write_results,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESET_FILES = {
@@ -90,35 +92,10 @@ def run_one(trainer: str, preset: str, seed: int, steps: int | None, eval_every:
             "run_dir": str(out)}
 
 
-def spread(runs: list[dict[str, Any]], values: list[float]) -> dict[str, Any]:
-    """Median and full range of one figure over `runs`, with every seed's value (`values` in `runs` order)."""
-    return {"median": statistics.median(values), "min": min(values), "max": max(values),
-            "per_seed": {str(run["seed"]): value for run, value in zip(runs, values)}}
 
 
-def summarise(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per evaluation point that every run has: median, min, max and each seed's value."""
-    points = sorted(set.intersection(*({p["env_steps"] for p in run["curve"]} for run in runs)))
-    table = []
-    for step in points:
-        values = [next(p["eval_mean_return"] for p in run["curve"] if p["env_steps"] == step) for run in runs]
-        table.append({"env_steps": step, **spread(runs, values)})
-    return table
 
 
-def separated(summary: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
-    """Evaluation points where one trainer's worst seed is above the other's best (the ranges do not overlap)."""
-    iac = {p["env_steps"]: p for p in summary["iac"]}
-    out = []
-    for point in summary["coma"]:
-        other = iac.get(point["env_steps"])
-        if other is None:
-            continue
-        if point["min"] > other["max"]:
-            out.append({"env_steps": point["env_steps"], "leader": "coma", "gap": point["min"] - other["max"]})
-        elif other["min"] > point["max"]:
-            out.append({"env_steps": point["env_steps"], "leader": "iac", "gap": other["min"] - point["max"]})
-    return out
 
 
 def plot(summary: dict[str, list[dict[str, Any]]], anchor: float, path: Path, title: str) -> None:
@@ -168,7 +145,7 @@ def main() -> None:
     runs = {trainer: [r for r in finished if r["trainer"] == trainer] for trainer in presets}
     anchors = {seed: random_anchor(preset_config(presets["coma"], seed, args.steps, args.eval_every, args.eval_episodes))
                for seed in args.seeds}
-    summary = {trainer: summarise(group) for trainer, group in runs.items()}
+    summary = {trainer: summarise_curves(group) for trainer, group in runs.items()}
     results = {
         "task": f"mpe/simple_spread?N={args.agents}, max_cycles 25, team reward = the agents' mean "
                 "(greedy mean per-agent return)",
@@ -176,7 +153,7 @@ def main() -> None:
         "steps_per_run": runs["coma"][0]["env_steps"],
         "random_anchor": {str(seed): value for seed, value in anchors.items()},
         "summary": summary,
-        "separated_at": separated(summary),
+        "separated_at": separated(summary, "coma", "iac"),
         "final_policy": {trainer: spread(group, [r["final_policy"]["mean_return"] for r in group])
                          for trainer, group in runs.items()},
         "final_episodes": args.final_episodes,

@@ -7,6 +7,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import statistics
 import sys
 from pathlib import Path
 from typing import Any, Iterator
@@ -75,6 +76,37 @@ def save_figure(fig: Any, ax: Any, path: Path, xlabel: str, ylabel: str, title: 
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=100)
+
+
+def spread(runs: list[dict[str, Any]], values: list[float]) -> dict[str, Any]:
+    """Median and full range of one figure over `runs`, with every seed's value (`values` in `runs` order)."""
+    return {"median": statistics.median(values), "min": min(values), "max": max(values),
+            "per_seed": {str(run["seed"]): value for run, value in zip(runs, values)}}
+
+
+def summarise_curves(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per evaluation point that every run's ``curve`` has: median, min, max and each seed's ``eval_mean_return``."""
+    points = sorted(set.intersection(*({p["env_steps"] for p in run["curve"]} for run in runs)))
+    table = []
+    for step in points:
+        values = [next(p["eval_mean_return"] for p in run["curve"] if p["env_steps"] == step) for run in runs]
+        table.append({"env_steps": step, **spread(runs, values)})
+    return table
+
+
+def separated(summary: dict[str, list[dict[str, Any]]], first: str, second: str) -> list[dict[str, Any]]:
+    """Evaluation points where one method's worst seed is above the other's best (the ranges do not overlap)."""
+    others = {p["env_steps"]: p for p in summary[second]}
+    out = []
+    for point in summary[first]:
+        other = others.get(point["env_steps"])
+        if other is None:
+            continue
+        if point["min"] > other["max"]:
+            out.append({"env_steps": point["env_steps"], "leader": first, "gap": point["min"] - other["max"]})
+        elif other["min"] > point["max"]:
+            out.append({"env_steps": point["env_steps"], "leader": second, "gap": other["min"] - point["max"]})
+    return out
 
 
 def marl_greedy_returns(policy: Any, make_env: Any, episodes: int, seed: int, agent: str = "agent_0") -> list[float]:

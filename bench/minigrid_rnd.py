@@ -46,7 +46,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import RESULTS, marl_greedy_returns, pyplot, save_figure, write_results  # noqa: E402
+from bench.common import (  # noqa: E402
+    RESULTS, marl_greedy_returns, pyplot, save_figure, separated, spread, summarise_curves, write_results,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESETS = {"ppo": "ppo_minigrid_doorkey.yaml", "ppo_rnd": "ppo_rnd_minigrid_doorkey.yaml"}
@@ -119,35 +121,10 @@ def run_one(method: str, seed: int, steps: int | None, eval_every: int | None, e
             "wall_seconds": wall, "cpu_seconds": cpu, "run_dir": str(out)}
 
 
-def spread(runs: list[dict[str, Any]], values: list[float]) -> dict[str, Any]:
-    """Median and full range of one figure over `runs`, with every seed's value (`values` in `runs` order)."""
-    return {"median": statistics.median(values), "min": min(values), "max": max(values),
-            "per_seed": {str(run["seed"]): value for run, value in zip(runs, values)}}
 
 
-def summarise(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per evaluation point that every run has: median, min, max and each seed's greedy return."""
-    points = sorted(set.intersection(*({p["env_steps"] for p in run["curve"]} for run in runs)))
-    table = []
-    for step in points:
-        values = [next(p["eval_mean_return"] for p in run["curve"] if p["env_steps"] == step) for run in runs]
-        table.append({"env_steps": step, **spread(runs, values)})
-    return table
 
 
-def separated(summary: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
-    """Evaluation points where one method's worst seed is above the other's best (the ranges do not overlap)."""
-    plain = {p["env_steps"]: p for p in summary["ppo"]}
-    out = []
-    for point in summary["ppo_rnd"]:
-        other = plain.get(point["env_steps"])
-        if other is None:
-            continue
-        if point["min"] > other["max"]:
-            out.append({"env_steps": point["env_steps"], "leader": "ppo_rnd", "gap": point["min"] - other["max"]})
-        elif other["min"] > point["max"]:
-            out.append({"env_steps": point["env_steps"], "leader": "ppo", "gap": other["min"] - point["max"]})
-    return out
 
 
 def plot(summary: dict[str, list[dict[str, Any]]], path: Path) -> None:
@@ -195,7 +172,7 @@ def main() -> None:
               f"{final['sampling']['mean_return']:.3f} (goal {final['sampling']['goal_rate']:.2f}) "
               f"({run['cpu_seconds']:.0f} s CPU)", flush=True)
     runs = {method: [r for r in finished if r["method"] == method] for method in args.methods}
-    summary = {method: summarise(group) for method, group in runs.items()}
+    summary = {method: summarise_curves(group) for method, group in runs.items()}
     configs = {method: preset_config(method, args.seeds[0], args.steps, args.eval_every, args.eval_episodes, args.coef)
                for method in args.methods}
     results = {
@@ -205,7 +182,7 @@ def main() -> None:
         "learner_config": {method: config.learner_config for method, config in configs.items()},
         "steps_per_run": finished[0]["env_steps"],
         "summary": summary,
-        "separated_at": separated(summary) if set(summary) == set(PRESETS) else [],
+        "separated_at": separated(summary, "ppo_rnd", "ppo") if set(summary) == set(PRESETS) else [],
         "final_policy": {method: {mode: {key: spread(group, [r["final_policy"][mode][key] for r in group])
                                          for key in ("mean_return", "goal_rate")}
                                   for mode in ("greedy", "sampling")}
