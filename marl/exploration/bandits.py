@@ -8,8 +8,8 @@ R(T).
 Everything here is vectorised over runs: a learner holds its statistics as arrays ``[runs, K]``
 and chooses one arm per run per step, so a thousand independent runs cost one numpy call per step
 (regret curves over 1000 runs take seconds). The field's bandit libraries (MABWiser, PyBandits)
-run one bandit per object and step in Python, a thousand times slower for this use; that is why
-the algorithms are written here.
+run one bandit per object, so 1000 runs would be 1000 Python calls a step; that is why the
+algorithms are written here.
 
 Environments:
 
