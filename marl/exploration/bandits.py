@@ -7,9 +7,10 @@ R(T).
 
 Everything here is vectorised over runs: a learner holds its statistics as arrays ``[runs, K]``
 and chooses one arm per run per step, so a thousand independent runs cost one numpy call per step
-(1000 runs of 100,000 steps: 18 s for ε-greedy to 94 s for Thompson sampling here, `bench/bandits.py`). The field's bandit libraries (MABWiser, PyBandits)
-run one bandit per object, so 1000 runs would be 1000 Python calls a step; that is why the
-algorithms are written here.
+(1000 runs of 100,000 steps: 18 s for ε-greedy to 94 s for Thompson sampling here,
+`bench/bandits.py`). The field's bandit libraries (MABWiser, PyBandits) run one bandit per
+object, so 1000 runs would be 1000 Python calls a step; that is why the algorithms are written
+here.
 
 Environments:
 
