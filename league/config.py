@@ -52,6 +52,8 @@ META_SOLVERS = tuple(_META_SOLVER_REGISTRY)
 ORACLES = tuple(_ORACLE_REGISTRY)
 POPULATION_MODES = ("auto", "per_seat", "shared")
 EXPLOITABILITY_METHODS = ("auto", "exact", "approximate")
+PAYOFF_METHODS = ("exact", "sampled")
+PAYOFF_SCHEDULES = ("bandit", "uniform")  # league.evaluation_schedule.SCHEDULES
 # The exact (non-iterative) methods of games.nash.solve_nash; iterative ones would make the
 # meta-strategy approximate without saying so.
 NASH_METHODS = EXACT_METHODS
@@ -164,6 +166,26 @@ class ExploitabilityConfig:
 
 
 @dataclass
+class PayoffsConfig:
+    """How the payoff table is measured.
+
+    ``exact``: the backend's exact values. ``sampled`` (two-player zero-sum OpenSpiel games with
+    the ``nash`` meta-solver): episodes of the members, every matchup first `min_samples`, then
+    `chunk` at a time where `schedule` puts them, until the bound on the Nash meta-strategy's
+    NashConv over the entries' 95% intervals is at most `epsilon` or `budget` episodes have been
+    played in the generation (`league.evaluation_schedule.sample_until_bound`). The
+    exploitability the league reports stays exact.
+    """
+
+    method: str = field(default="exact", metadata={"choices": PAYOFF_METHODS})
+    schedule: str = field(default="bandit", metadata={"choices": PAYOFF_SCHEDULES})
+    epsilon: float = field(default=0.1, metadata={"min": 0.0, "exclusive_min": True})
+    min_samples: int = field(default=10, metadata={"min": 2})
+    chunk: int = field(default=20, metadata={"min": 1})
+    budget: int = field(default=200_000, metadata={"min": 1})
+
+
+@dataclass
 class Config:
     """Everything a league run needs."""
 
@@ -176,6 +198,7 @@ class Config:
     # The "rllib_ppo" oracle's options, validated by league.rllib_oracle (only read by that oracle).
     rllib: dict = field(default_factory=dict)
     exploitability: ExploitabilityConfig = field(default_factory=ExploitabilityConfig)
+    payoffs: PayoffsConfig = field(default_factory=PayoffsConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
 
@@ -220,6 +243,14 @@ def _check_game(config: Config) -> None:
         raise LeagueConfigError(
             f"league.oracle: the search_br oracle needs a normal-form or OpenSpiel game; {bare!r} has exact model "
             f"{spec.exact_model!r}"
+        )
+    if config.payoffs.method == "sampled" and not (
+        spec.exact_model == "openspiel" and players == 2 and spec.kind == "zero-sum" and config.league.meta_solver == "nash"
+    ):
+        raise LeagueConfigError(
+            "payoffs.method: 'sampled' needs a two-player zero-sum OpenSpiel game and the nash meta-solver; "
+            f"this league has {bare!r} ({spec.exact_model}, {players} players, {spec.kind}) and "
+            f"meta_solver {config.league.meta_solver!r}"
         )
     if config.exploitability.method == "approximate" and spec.exact_model != "openspiel":
         raise LeagueConfigError(
@@ -283,7 +314,7 @@ def config_to_dict(config: Config) -> dict[str, Any]:
     """The fully resolved config as a nested dict (what `config.yaml` of a league directory holds).
 
     The `rl`, `search` and `rllib` sections are left out while no oracle uses them and they hold only
-    defaults, `exploitability` and `executor` while they are the defaults (auto, local), so that
+    defaults, `exploitability`, `payoffs` and `executor` while they are the defaults (auto, exact, local), so that
     the stored config of an exact-oracle league names only the sections it uses.
     """
     data = dataclasses.asdict(config)
@@ -295,6 +326,8 @@ def config_to_dict(config: Config) -> dict[str, Any]:
         del data["rllib"]
     if config.exploitability == ExploitabilityConfig():
         del data["exploitability"]
+    if config.payoffs == PayoffsConfig():
+        del data["payoffs"]
     if config.executor == ExecutorConfig():
         del data["executor"]
     return data

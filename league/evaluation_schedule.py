@@ -45,7 +45,7 @@ from games.nash_lp import zero_sum_lp
 from league.errors import LeagueError
 from league.payoffs import PayoffTable
 
-__all__ = ["SCHEDULES", "Evaluation", "evaluate_meta_game", "nash_conv_bound", "openspiel_sampler"]
+__all__ = ["SCHEDULES", "Evaluation", "evaluate_meta_game", "nash_conv_bound", "openspiel_sampler", "sample_until_bound"]
 
 SCHEDULES = ("uniform", "bandit")
 
@@ -92,22 +92,32 @@ class Evaluation:
     trace: list[dict[str, float]] = field(default_factory=list)  # (samples, bound) as sampling went on
 
 
-def evaluate_meta_game(sample: Sampler, sizes: Sequence[int], schedule: str, epsilon: float, *, budget: int = 1_000_000,
-                       min_samples: int = 10, chunk: int = 20, seed: int = 0, trace_every: int = 1000) -> Evaluation:
-    """Estimate an n × m zero-sum meta-game by sampling until its Nash meta-strategy's bound B ≤ `epsilon`."""
+def _check(schedule: str, epsilon: float, min_samples: int, chunk: int, budget: int) -> None:
     if schedule not in SCHEDULES:
         raise LeagueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
-    if len(sizes) != 2 or min(sizes) < 1:
-        raise LeagueError(f"the meta-game needs two seats with at least one member each, got sizes {tuple(sizes)}")
     if not epsilon > 0 or min_samples < 2 or chunk < 1 or budget < 1:
         raise LeagueError("epsilon must be > 0, min_samples >= 2, chunk >= 1 and budget >= 1")
-    rng = np.random.default_rng(seed)
-    table = PayoffTable(2, sizes)
+
+
+def sample_until_bound(table: PayoffTable, sample: Sampler, schedule: str, epsilon: float, rng: np.random.Generator,
+                       *, budget: int = 1_000_000, min_samples: int = 10, chunk: int = 20,
+                       trace_every: int = 1000) -> Evaluation:
+    """Fill a two-seat `table` by sampling until its Nash meta-strategy's bound B ≤ `epsilon` or `budget` episodes.
+
+    Matchups with fewer than `min_samples` episodes (new members' rows and columns) are brought
+    up to it first; those episodes count towards the budget. `table` keeps what was sampled
+    before (a league's table grows by a row and a column a generation).
+    """
+    _check(schedule, epsilon, min_samples, chunk, budget)
+    if table.num_players != 2 or min(table.sizes) < 1 or table.exact.any():
+        raise LeagueError("sampling needs a two-seat table of sampled matchups with at least one member a seat")
     samples = 0
-    for i in range(sizes[0]):
-        for j in range(sizes[1]):
-            table.add_samples((i, j), sample(i, j, min_samples, rng))
-            samples += min_samples
+    for i in range(table.sizes[0]):
+        for j in range(table.sizes[1]):
+            missing = min_samples - int(table.count[i, j])
+            if missing > 0:
+                table.add_samples((i, j), sample(i, j, missing, rng))
+                samples += missing
     trace: list[dict[str, float]] = []
     next_trace = 0
     while True:
@@ -122,6 +132,16 @@ def evaluate_meta_game(sample: Sampler, sizes: Sequence[int], schedule: str, eps
         i, j = _choose(schedule, table, row, col, parts)
         table.add_samples((i, j), sample(i, j, chunk, rng))
         samples += chunk
+
+
+def evaluate_meta_game(sample: Sampler, sizes: Sequence[int], schedule: str, epsilon: float, *, budget: int = 1_000_000,
+                       min_samples: int = 10, chunk: int = 20, seed: int = 0, trace_every: int = 1000) -> Evaluation:
+    """Estimate an n × m zero-sum meta-game from scratch by sampling until its bound B ≤ `epsilon` (`sample_until_bound`)."""
+    _check(schedule, epsilon, min_samples, chunk, budget)
+    if len(sizes) != 2 or min(sizes) < 1:
+        raise LeagueError(f"the meta-game needs two seats with at least one member each, got sizes {tuple(sizes)}")
+    return sample_until_bound(PayoffTable(2, sizes), sample, schedule, epsilon, np.random.default_rng(seed),
+                              budget=budget, min_samples=min_samples, chunk=chunk, trace_every=trace_every)
 
 
 def openspiel_sampler(game: Any, row_tables: Sequence[dict[str, Sequence[float]]],

@@ -52,6 +52,7 @@ from league.errors import LeagueConfigError, LeagueError, LeagueStateError
 from league.manifest import read_manifest, write_manifest
 from league.meta_solvers import solve_meta_game
 from league.oracles import ResponseRequest, make_oracle
+from league.evaluation_schedule import openspiel_sampler, sample_until_bound
 from league.payoffs import PayoffTable, new_blocks
 from league.population import Member, Population, check_distribution
 from league.state import LeagueDirectory, LeagueState
@@ -92,6 +93,7 @@ class League:
         self._session_start = time.perf_counter()
         self._elapsed_before = 0.0
         self._mixtures: list[Any] | None = None
+        self._payoff_sampling: dict[str, Any] | None = None  # this generation's, with payoffs.method "sampled"
         self.path: Path | None = directory.path if directory is not None else None
         self.claim: Claim | None = None  # this process's claim on the directory while it writes it
 
@@ -341,7 +343,8 @@ class League:
     def _finish_generation(
         self, generation: int, added: list[str], best_response_values: list[float] | None, generations_in_step: int = 1
     ) -> dict[str, Any]:
-        self._evaluate_new_entries()
+        self._payoff_sampling = None
+        self._evaluate_new_entries(generation)
         shared = len(self.populations) == 1 and self.game.num_players > 1
         self.meta_strategy = solve_meta_game(
             self.config.league.meta_solver,
@@ -379,6 +382,8 @@ class League:
                 entry[key] = result[key]
         if generations_in_step > 1:
             entry["generations_in_step"] = generations_in_step
+        if self._payoff_sampling is not None:
+            entry["payoff_sampling"] = self._payoff_sampling
         self.history.append(entry)
         self.generation = generation
         target = self.config.league.target_exploitability
@@ -428,7 +433,10 @@ class League:
             values.append(float(value))
         return values
 
-    def _evaluate_new_entries(self) -> None:
+    def _evaluate_new_entries(self, generation: int) -> None:
+        if self.config.payoffs.method == "sampled":
+            self._sample_entries(generation)
+            return
         old = self.payoffs.sizes
         new = tuple(len(self.populations[p]) for p in self.seat_population)
         if new == old:
@@ -446,6 +454,20 @@ class League:
         for block, values in zip(blocks, results):
             self.payoffs.set_exact(block, values)
         self.counters["payoff_jobs"] += len(jobs)
+        self.payoffs_version += 1
+
+    def _sample_entries(self, generation: int) -> None:
+        """``payoffs.method: sampled``: episodes of the members until the meta-strategy's bound holds (or the budget)."""
+        settings = self.config.payoffs
+        self.payoffs.grow(tuple(len(self.populations[p]) for p in self.seat_population))
+        tables = [[self.game.job_policy(m.policy) for m in self.populations[self.seat_population[s]]] for s in (0, 1)]
+        sampler = openspiel_sampler(self.game.model, tables[0], tables[1])
+        # One generator per generation, from the league's seed: a resumed league samples the same episodes.
+        rng = np.random.default_rng([self.config.league.seed, generation, 7])
+        result = sample_until_bound(self.payoffs, sampler, settings.schedule, settings.epsilon, rng,
+                                    budget=settings.budget, min_samples=settings.min_samples, chunk=settings.chunk)
+        self._payoff_sampling = {"episodes": result.samples, "bound": result.bound, "bound_reached": result.stopped,
+                                 "total_episodes": int(self.payoffs.count.sum())}
         self.payoffs_version += 1
 
     def _current_mixtures(self) -> list[Any]:

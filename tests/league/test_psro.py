@@ -397,3 +397,46 @@ def test_a_one_player_game_is_refused_with_the_command_that_solves_it():
     with pytest.raises(LeagueError, match=r"^league.game: 'gym/FrozenLake-v1' has 1 player; a league needs at least 2 "
                                           r"\(for a one-player game's optimal policy: marl eval mdp\)$"):
         config_from_dict({"league": {"game": "gym/FrozenLake-v1"}})
+
+
+# --- sampled payoffs -----------------------------------------------------------------------------
+
+def _sampled_kuhn(schedule: str = "bandit", generations: int = 3):
+    return config_from_dict({"league": {"game": "openspiel/kuhn_poker", "generations": generations},
+                             "payoffs": {"method": "sampled", "schedule": schedule, "epsilon": 0.2}})
+
+
+def test_a_sampled_payoff_league_estimates_every_matchup_and_stops_at_the_bound():
+    league = League.create(_sampled_kuhn()).run()
+    table = league.payoffs
+    assert not table.exact.any() and table.count.min() >= 10
+    exact = League.create(config_from_dict({"league": {"game": "openspiel/kuhn_poker", "generations": 3}})).run()
+    # Here the sampled meta-strategies lead to the same members as the exact league's, so the two tables
+    # measure the same matchups: every estimate lies within 3 half-widths of the exact value.
+    assert [[m.policy.table for m in p] for p in league.populations] == \
+        [[m.policy.table for m in p] for p in exact.populations]
+    assert np.all(np.abs(table.mean[0] - exact.payoffs.mean[0]) <= 3 * table.half_width[0] + 1e-9)
+    for entry in league.history:
+        sampling = entry["payoff_sampling"]
+        assert sampling["bound_reached"] and sampling["bound"] <= 0.2 and sampling["episodes"] > 0
+    assert league.history[-1]["payoff_sampling"]["total_episodes"] == int(table.count.sum())
+    assert league.history[-1]["exploitability"] < league.history[0]["exploitability"]
+
+
+def test_a_resumed_sampled_league_ends_as_an_uninterrupted_one(tmp_path):
+    whole = League.create(_sampled_kuhn(generations=3), tmp_path / "whole").run()
+    part = League.create(_sampled_kuhn(generations=3), tmp_path / "part")
+    part.step()
+    resumed = League.load(tmp_path / "part").run()
+    np.testing.assert_array_equal(resumed.payoffs.count, whole.payoffs.count)
+    np.testing.assert_allclose(resumed.payoffs.mean, whole.payoffs.mean)
+    assert [h["exploitability"] for h in resumed.history] == [h["exploitability"] for h in whole.history]
+
+
+@pytest.mark.parametrize("league, message", [
+    ({"game": "matrix/rps"}, "two-player zero-sum OpenSpiel"),
+    ({"game": "openspiel/kuhn_poker", "meta_solver": "alpharank"}, "nash meta-solver"),
+])
+def test_sampled_payoffs_are_refused_where_the_bound_does_not_apply(league, message):
+    with pytest.raises(LeagueError, match=message):
+        config_from_dict({"league": league, "payoffs": {"method": "sampled"}})
