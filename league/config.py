@@ -42,6 +42,7 @@ from league import rl_oracle, rllib_oracle, search_oracle  # noqa: F401  (each r
 from league.approx_exploitability import ApproximateConfig, check_approximate_config
 from league.backends import BACKENDS, INITIAL_POLICIES
 from league.errors import LeagueConfigError
+from league.evaluation_schedule import SCHEDULES
 from league.meta_solvers import META_SOLVERS as _META_SOLVER_REGISTRY
 from league.oracles import ORACLES as _ORACLE_REGISTRY
 from marl.config import ExecutorConfig
@@ -53,7 +54,6 @@ ORACLES = tuple(_ORACLE_REGISTRY)
 POPULATION_MODES = ("auto", "per_seat", "shared")
 EXPLOITABILITY_METHODS = ("auto", "exact", "approximate")
 PAYOFF_METHODS = ("exact", "sampled")
-PAYOFF_SCHEDULES = ("bandit", "uniform")  # league.evaluation_schedule.SCHEDULES
 # The exact (non-iterative) methods of games.nash.solve_nash; iterative ones would make the
 # meta-strategy approximate without saying so.
 NASH_METHODS = EXACT_METHODS
@@ -178,7 +178,7 @@ class PayoffsConfig:
     """
 
     method: str = field(default="exact", metadata={"choices": PAYOFF_METHODS})
-    schedule: str = field(default="bandit", metadata={"choices": PAYOFF_SCHEDULES})
+    schedule: str = field(default="bandit", metadata={"choices": SCHEDULES})
     epsilon: float = field(default=0.1, metadata={"min": 0.0, "exclusive_min": True})
     min_samples: int = field(default=10, metadata={"min": 2})
     chunk: int = field(default=20, metadata={"min": 1})

@@ -49,10 +49,10 @@ from league.approx_exploitability import approximate_seat_job, combine, seat_gai
 from league.backends import exploitability_job, make_backend, payoff_block_job
 from league.config import Config, config_from_dict, dump_config, with_overrides
 from league.errors import LeagueConfigError, LeagueError, LeagueStateError
+from league.evaluation_schedule import openspiel_sampler, sample_until_bound
 from league.manifest import read_manifest, write_manifest
 from league.meta_solvers import solve_meta_game
 from league.oracles import ResponseRequest, make_oracle
-from league.evaluation_schedule import openspiel_sampler, sample_until_bound
 from league.payoffs import PayoffTable, new_blocks
 from league.population import Member, Population, check_distribution
 from league.state import LeagueDirectory, LeagueState
