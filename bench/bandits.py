@@ -2,8 +2,8 @@
 
 The instance: arm means 0.9, 0.8, ..., 0.0 (arm a pays 1 with probability 0.9 − 0.1 a), the
 same for every run; ``--runs`` independent runs of ``--horizon`` steps per learner, all runs of
-a learner in one vectorised `marl.exploration.bandits.simulate`. Reported per learner, at 50
-checkpoints spaced evenly in log T: the mean pseudo-regret and its median and full range over the
+a learner in one vectorised `marl.exploration.bandits.simulate`. Reported per learner, at up to 50
+checkpoints spaced evenly in log T (rounded to whole steps, repeats dropped: 47 at 10⁵): the mean pseudo-regret and its median and full range over the
 runs; the slope of the mean regret against ln T over the last decade of steps (``log_slope``),
 beside the Lai–Robbins constant Σ Δ/KL of the instance (`lai_robbins_constant`: the slope no
 uniformly good learner can beat asymptotically); for UCB1, the number of (run, checkpoint) pairs

@@ -341,7 +341,7 @@ def simulate(bandit: Bandit, learner: Learner, horizon: int, seed: int = 0,
     The pseudo-regret of a step is μ* − μ(a_t) from the bandit's expected rewards at that step,
     so an adversarial table gives the regret against the best arm of each step, and its
     `hindsight_regret` (against the best single arm over the whole table, EXP3's benchmark) is
-    filled in too. Checkpoints default to 50 steps spaced evenly in log T.
+    filled in too. Checkpoints default to 50 steps spaced evenly in log T, rounded (repeats dropped).
     """
     horizon = _positive_int(horizon, "horizon")
     if checkpoints is None:
