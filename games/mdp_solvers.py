@@ -1,4 +1,4 @@
-"""Dynamic programming on finite MDPs (seed A13.110–A13.116): policy evaluation, policy iteration, value iteration, GPI.
+"""Dynamic programming on finite MDPs (seed A13.110–A13.116, A13.188–A13.192): evaluation, policy and value iteration, GPI, soft DP.
 
 An MDP is a one-player `games.markov_model.MarkovGame` (A13.13; `games.mdp` builds gymnasium's
 toy-text tasks): p(s' | s, a) = ``transitions[s, a, s']``, r(s, a) = ``rewards[0, s, a]``, γ =
@@ -25,6 +25,12 @@ and vectorised over all states and actions: the backups are ``r + γ P V`` on wh
 - `modified_policy_iteration`: generalised policy iteration, Algorithm 9 (A13.116): N sweeps of
   B_π per greedy improvement (N = 1 is value iteration, N → ∞ policy iteration), stopped by the
   value criterion max_s |T V(s) − V(s)| < θ with T the Bellman optimality operator.
+
+Maximum-entropy DP at temperature α (A13.188–A13.192): `soft_policy_evaluation` (the linear
+solve with the reward r_π + α H(π)), `soft_value_iteration` (the log-sum-exp backup
+V(s) = α log Σ_a exp(Q(s, a)/α)) and `soft_policy_iteration` (exact soft evaluation, then the
+Boltzmann improvement π ∝ exp(Q_soft/α)); their policies are the Boltzmann policies of their
+soft Q, and as α → 0 they tend to the hard methods' values and greedy policies.
 
 Each returns an `MDPSolution` with its sweeps (full Bellman backups over the states), iterations
 (evaluations for policy iteration, improvements for modified policy iteration) and the Bellman
@@ -362,9 +368,132 @@ def modified_policy_iteration(game: Any, k: int = DEFAULT_SWEEPS_PER_IMPROVEMENT
     return _result(m, "modified-policy-iteration", values, _one_hot(m, choice), sweeps, iterations, theta, optimal=True)
 
 
+# --- maximum-entropy (soft) dynamic programming ----------------------------------------------------------
+
+
+def _soft_backup(m: _MDP, q: np.ndarray, alpha: float) -> np.ndarray:
+    """α log Σ_{legal a} exp(Q(s, a)/α) [S] (computed from the row maximum), 0 at terminal states."""
+    masked = np.where(m.legal, q, -np.inf)
+    top = masked.max(axis=1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    soft = top[:, 0] + alpha * np.log(np.where(m.legal, np.exp((masked - top) / alpha), 0.0).sum(axis=1))
+    return np.where(m.live, soft, 0.0)
+
+
+def _boltzmann(m: _MDP, q: np.ndarray, alpha: float) -> np.ndarray:
+    """π(a|s) ∝ exp(Q(s, a)/α) over the legal actions (A13.192); uniform over them at terminal states."""
+    masked = np.where(m.legal, q, -np.inf)
+    weights = np.where(m.legal, np.exp((masked - masked.max(axis=1, keepdims=True)) / alpha), 0.0)
+    policy = weights / weights.sum(axis=1, keepdims=True)
+    policy[~m.live] = m.legal[~m.live] / m.legal[~m.live].sum(axis=1, keepdims=True)
+    return policy
+
+
+def _entropy(policy: np.ndarray) -> np.ndarray:
+    """H(π(·|s)) = −Σ_a π log π [S], with 0 log 0 = 0 (A13.187)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return -np.where(policy > 0, policy * np.log(policy), 0.0).sum(axis=1)
+
+
+def _soft_result(m: _MDP, method: str, values: np.ndarray, policy: np.ndarray, alpha: float, sweeps: int,
+                 iterations: int, theta: float | None, optimal: bool) -> MDPSolution:
+    q = _q(m, values)
+    if optimal:
+        backed = _soft_backup(m, q, alpha)
+    else:
+        backed = np.where(m.live, (policy * np.where(m.legal, q, 0.0)).sum(axis=1) + alpha * _entropy(policy), 0.0)
+    shown = np.where(m.legal, q, np.nan)
+    shown[~m.live] = 0.0
+    for array in (values, policy, shown):
+        array.flags.writeable = False
+    return MDPSolution(method=method, values=values, policy=policy, q=shown, gamma=m.gamma, sweeps=sweeps,
+                       iterations=iterations, residual=float(np.abs(backed - values).max()), theta=theta,
+                       terminal=~m.live)
+
+
+def soft_policy_evaluation(game: Any, policy: Any, temperature: float) -> MDPSolution:
+    """V^π_soft of a stationary `policy` [S, A] at temperature α (A13.189–A13.191), by the linear solve.
+
+    The soft Bellman expectation equation V(s) = Σ_a π(a|s) [r(s, a) − α log π(a|s)] + γ Σ p V is
+    the ordinary one with the reward r_π(s) + α H(π(·|s)), so `exact_policy_evaluation`'s solve
+    applies; ``q`` holds Q_soft(s, a) = r + γ P V (A13.189's (6.9)).
+    """
+    m = _mdp(game)
+    alpha = _positive(temperature, "temperature")
+    pi = check_profile(game, [policy])[0]
+    r_pi, p_pi = _chain(m, pi)
+    values = _solve(m, r_pi + alpha * _entropy(pi), p_pi)
+    return _soft_result(m, "soft-policy-evaluation", values, pi, alpha, 0, 1, None, optimal=False)
+
+
+def soft_value_iteration(game: Any, temperature: float, theta: float = DEFAULT_THETA,
+                         max_sweeps: int = DEFAULT_MAX_SWEEPS) -> MDPSolution:
+    """V_{k+1}(s) = α log Σ_a exp([r(s, a) + γ Σ p V_k](s, a)/α) until max |V_{k+1} − V_k| < θ; π ∝ exp(Q/α).
+
+    The soft Bellman optimality operator is a γ-contraction like the hard one, whose max it
+    replaces by the log-sum-exp; as α → 0 it tends to value iteration (A13.115).
+    """
+    m = _mdp(game)
+    alpha = _positive(temperature, "temperature")
+    theta = _positive(theta, "theta")
+    values = np.zeros(m.live.shape)
+    for sweep in range(1, _count(max_sweeps, "max_sweeps") + 1):
+        new = _soft_backup(m, _q(m, values), alpha)
+        delta = float(np.abs(new - values).max())
+        values = new
+        if not math.isfinite(delta):
+            raise SolverError(f"soft value iteration of {_label(m)!r} diverged{_hint(m)}")
+        if delta < theta:
+            return _soft_result(m, "soft-value-iteration", values, _boltzmann(m, _q(m, values), alpha), alpha,
+                                sweep, sweep, theta, optimal=True)
+    raise SolverError(f"soft value iteration of {_label(m)!r} did not reach theta {theta:g} within {max_sweeps} "
+                      f"sweeps{_hint(m)}")
+
+
+def soft_policy_iteration(game: Any, temperature: float, theta: float = DEFAULT_THETA,
+                          max_iterations: int = 10_000) -> MDPSolution:
+    """Soft policy iteration (A13.191, A13.192): soft-evaluate π_k exactly, π_{k+1} ∝ exp(Q_soft^{π_k}/α).
+
+    Starts from the uniform policy; stops when max |π_{k+1} − π_k| < θ. Each improvement raises
+    V_soft in every state (A13.192), and the fixed point is the soft-optimal policy.
+    """
+    m = _mdp(game)
+    alpha = _positive(temperature, "temperature")
+    theta = _positive(theta, "theta")
+    policy = m.legal / m.legal.sum(axis=1, keepdims=True)
+    for iteration in range(1, _count(max_iterations, "max_iterations") + 1):
+        r_pi, p_pi = _chain(m, policy)
+        values = _solve(m, r_pi + alpha * _entropy(policy), p_pi)
+        improved = _boltzmann(m, _q(m, values), alpha)
+        change = float(np.abs(improved - policy).max())
+        policy = improved
+        if change < theta:
+            r_pi, p_pi = _chain(m, policy)
+            values = _solve(m, r_pi + alpha * _entropy(policy), p_pi)
+            return _soft_result(m, "soft-policy-iteration", values, policy, alpha, iteration + 1, iteration, theta,
+                                optimal=True)
+    raise SolverError(f"soft policy iteration of {_label(m)!r} did not settle within {max_iterations} improvements")
+
+
 def solve_mdp(game: Any, method: str = "value-iteration", *, theta: float = DEFAULT_THETA,
-              k: int = DEFAULT_SWEEPS_PER_IMPROVEMENT, policy: Any = None) -> MDPSolution:
-    """Run one of `METHODS`; "policy-evaluation" evaluates `policy` (default uniform over the legal actions)."""
+              k: int = DEFAULT_SWEEPS_PER_IMPROVEMENT, policy: Any = None,
+              temperature: float | None = None) -> MDPSolution:
+    """Run one of `METHODS`; "policy-evaluation" evaluates `policy` (default uniform over the legal actions).
+
+    With a `temperature` α, the maximum-entropy (soft) version of the method at that α:
+    `soft_value_iteration`, `soft_policy_iteration`, `soft_policy_evaluation`
+    (modified policy iteration has none).
+    """
+    if temperature is not None:
+        if method == "value-iteration":
+            return soft_value_iteration(game, temperature, theta)
+        if method == "policy-iteration":
+            return soft_policy_iteration(game, temperature, theta)
+        if method == "policy-evaluation":
+            _mdp(game)
+            return soft_policy_evaluation(game, uniform_profile(game)[0] if policy is None else policy, temperature)
+        raise SolverError(f"method {method!r} has no soft version (soft: value-iteration, policy-iteration, "
+                          "policy-evaluation)")
     if method == "value-iteration":
         return value_iteration(game, theta)
     if method == "policy-iteration":
@@ -379,5 +508,6 @@ def solve_mdp(game: Any, method: str = "value-iteration", *, theta: float = DEFA
 
 __all__ = [
     "METHODS", "MDPSolution", "exact_policy_evaluation", "modified_policy_iteration", "policy_evaluation",
-    "policy_iteration", "solve_mdp", "value_iteration",
+    "policy_iteration", "soft_policy_evaluation", "soft_policy_iteration", "soft_value_iteration", "solve_mdp",
+    "value_iteration",
 ]

@@ -52,6 +52,11 @@ def register(eval_sub: Any) -> None:
                              "Bellman residual is below theta; policy-iteration evaluates exactly) (default 1e-10)")
     parser.add_argument("--k", type=positive_int, default=5,
                         help="evaluation sweeps per improvement of modified-policy-iteration (default 5)")
+    parser.add_argument("--soft", action="store_true",
+                        help="maximum-entropy DP at --temperature: soft value iteration, soft policy iteration or soft "
+                             "policy evaluation (the Boltzmann policy of the soft Q)")
+    parser.add_argument("--temperature", type=positive_float, default=None,
+                        help="the entropy weight alpha of --soft (default 1)")
     parser.add_argument("--policy", metavar="FILE", default=None,
                         help="policy-evaluation: a JSON {\"policy\": [S][A] probabilities}, such as this command's "
                              "--json output (default: uniform over the legal actions)")
@@ -99,17 +104,21 @@ def _mdp(args: argparse.Namespace) -> int:
     if args.policy is not None and args.method != "policy-evaluation":
         raise SolverError(f"--policy is the policy that policy-evaluation evaluates; --method {args.method} finds "
                           "the optimal policy itself")
+    if args.temperature is not None and not args.soft:
+        raise SolverError("--temperature is the entropy weight of --soft; add --soft")
+    temperature = (1.0 if args.temperature is None else args.temperature) if args.soft else None
     game, label = _load_game(args)
     policy = _read_policy(args.policy) if args.policy is not None else None
     if policy is not None:
         from games.errors import PolicyError
 
         try:
-            solution = solve_mdp(game, args.method, theta=args.theta, k=args.k, policy=policy)
+            solution = solve_mdp(game, args.method, theta=args.theta, k=args.k, policy=policy, temperature=temperature)
         except PolicyError as error:
             raise PolicyError(f"policy file {args.policy}: {error}") from None
     else:
-        solution = solve_mdp(game, args.method, theta=args.theta, k=args.k)
+        solution = solve_mdp(game, args.method, theta=args.theta, k=args.k, temperature=temperature)
+    args.temperature = temperature
     emit(_document(game, label, solution, args), _text(game, label, solution, args), args.json)
     return 0
 
@@ -122,6 +131,7 @@ def _document(game: Any, label: str, solution: Any, args: argparse.Namespace) ->
         "gamma": solution.gamma,
         "theta": solution.theta,
         "k": args.k if args.method == "modified-policy-iteration" else None,
+        "temperature": args.temperature,
         "sweeps": solution.sweeps,
         "iterations": solution.iterations,
         "residual": solution.residual,
@@ -143,6 +153,9 @@ _DESCRIPTIONS = {
     "policy-iteration": "policy iteration (exact evaluation)",
     "modified-policy-iteration": "modified policy iteration",
     "policy-evaluation": "iterative policy evaluation",
+    "soft-value-iteration": "soft value iteration",
+    "soft-policy-iteration": "soft policy iteration (exact soft evaluation)",
+    "soft-policy-evaluation": "soft policy evaluation (linear solve)",
 }
 
 
@@ -152,13 +165,19 @@ def _header(game: Any, label: str, solution: Any, args: argparse.Namespace) -> l
     method = _DESCRIPTIONS[solution.method]
     if solution.method == "modified-policy-iteration":
         method += f", k = {args.k}"
-    if solution.method == "policy-evaluation":
+    if solution.method in ("policy-evaluation", "soft-policy-evaluation"):
         method += " of " + ("the uniform policy" if args.policy is None else f"policy {args.policy}")
+    if solution.method.startswith("soft-"):
+        method += f", temperature {args.temperature:g}"
     terminal = int(np.sum(game.terminal))
     lines = [f"{label}: {method}, gamma {solution.gamma:g}, {game.num_states} states ({terminal} terminal), "
              f"{game.num_actions[0]} actions"]
     if solution.method == "policy-iteration":
         steps = f"{solution.iterations} policies evaluated until the greedy policy was stable"
+    elif solution.method == "soft-policy-iteration":
+        steps = f"{solution.iterations} improvements until the Boltzmann policy moved less than theta {solution.theta:g}"
+    elif solution.method == "soft-policy-evaluation":
+        steps = "one linear solve"
     else:
         steps = f"{solution.sweeps} sweeps" + (f", {solution.iterations} improvements"
                                                if solution.method == "modified-policy-iteration" else "")

@@ -152,3 +152,19 @@ def test_help_is_light() -> None:
     )
     completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert completed.stdout.strip() == ""
+
+
+def test_soft_dp_from_the_command_line(cli: CLI) -> None:
+    args = ("eval", "mdp", "--game", "gym/FrozenLake-v1", "--gamma", "0.9", "--soft", "--temperature", "0.2")
+    runs = {method: cli.json(*args, "--method", method) for method in ("value-iteration", "policy-iteration")}
+    assert runs["value-iteration"]["method"] == "soft-value-iteration" and runs["value-iteration"]["temperature"] == 0.2
+    np.testing.assert_allclose(runs["value-iteration"]["values"], runs["policy-iteration"]["values"], atol=1e-8)
+    hard = cli.json("eval", "mdp", "--game", "gym/FrozenLake-v1", "--gamma", "0.9")
+    assert hard["temperature"] is None
+    assert all(s >= h - 1e-12 for s, h in zip(runs["value-iteration"]["values"], hard["values"]))
+    code, out, _ = cli(*args)
+    assert code == 0 and out.splitlines()[0].startswith("gym/FrozenLake-v1: soft value iteration, temperature 0.2")
+    code, _, err = cli("eval", "mdp", "--game", "gym/FrozenLake-v1", "--temperature", "0.2")
+    assert code == 2 and "add --soft" in err
+    code, _, err = cli("eval", "mdp", "--game", "gym/FrozenLake-v1", "--soft", "--method", "modified-policy-iteration")
+    assert code == 2 and "no soft version" in err

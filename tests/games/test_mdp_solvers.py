@@ -10,7 +10,8 @@ from games.errors import PolicyError, SolverError
 from games.markov import markov_game
 from games.markov_model import MarkovGame
 from games.mdp_solvers import (METHODS, exact_policy_evaluation, modified_policy_iteration, policy_evaluation,
-                               policy_iteration, solve_mdp, value_iteration)
+                               policy_iteration, soft_policy_evaluation, soft_policy_iteration, soft_value_iteration,
+                               solve_mdp, value_iteration)
 
 # A hand-solved MDP, γ = 0.9, with state-dependent actions:
 #   A: "safe" pays 1 and stays in A; "risky" pays 0 and goes to B w.p. 0.8, to the terminal T w.p. 0.2.
@@ -216,3 +217,67 @@ def test_bad_input_raises_typed_errors(tiny: MarkovGame) -> None:
         policy_evaluation(tiny, [[1.0, 0.0]])
     assert METHODS == ("value-iteration", "policy-iteration", "modified-policy-iteration", "policy-evaluation")
     assert solve_mdp(tiny, "policy-evaluation", theta=1e-12).values[0] == pytest.approx(14.0, abs=1e-9)
+
+
+# --- soft (maximum-entropy) dynamic programming ---------------------------------------------------
+
+def _one_state(rewards, gamma):
+    """One live state whose actions all loop back to it, paying `rewards`."""
+    n = len(rewards)
+    return MarkovGame(np.ones((1, n, 1)), np.asarray(rewards, dtype=float).reshape(1, 1, n), gamma=gamma,
+                      initial=[1.0], terminal=[False], players=["agent_0"])
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.5, 2.0])
+def test_soft_methods_reach_the_closed_form_of_a_one_state_mdp(alpha):
+    # V = α log Σ_a exp((r_a + γ V)/α) = γ V + α log Σ_a exp(r_a/α), so V = α log Σ exp(r_a/α) / (1 − γ),
+    # and the soft-optimal policy is the Boltzmann distribution of the rewards.
+    rewards, gamma = [1.0, 0.5, -0.2], 0.9
+    game = _one_state(rewards, gamma)
+    exact = alpha * np.log(np.exp(np.asarray(rewards) / alpha).sum()) / (1 - gamma)
+    boltzmann = np.exp(np.asarray(rewards) / alpha) / np.exp(np.asarray(rewards) / alpha).sum()
+    for solution in (soft_value_iteration(game, alpha, theta=1e-12), soft_policy_iteration(game, alpha)):
+        assert solution.values[0] == pytest.approx(exact, abs=1e-8)
+        np.testing.assert_allclose(solution.policy[0], boltzmann, atol=1e-9)
+        assert solution.residual < 1e-8
+
+
+def test_soft_policy_evaluation_adds_the_entropy_to_the_reward():
+    game = _one_state([1.0, 0.0], gamma=0.5)
+    policy = np.array([[0.25, 0.75]])
+    entropy = -(0.25 * np.log(0.25) + 0.75 * np.log(0.75))
+    solution = soft_policy_evaluation(game, policy, temperature=2.0)
+    assert solution.values[0] == pytest.approx((0.25 + 2.0 * entropy) / 0.5)
+    # Q_soft(s, a) = r(s, a) + γ V(s')
+    np.testing.assert_allclose(solution.q[0], [1.0 + 0.5 * solution.values[0], 0.5 * solution.values[0]])
+
+
+def test_soft_policy_iteration_tends_to_the_hard_optimum_as_the_temperature_falls():
+    game = mdp.with_gamma(mdp.frozen_lake(), 0.95)
+    hard = value_iteration(game, theta=1e-12)
+    gaps = []
+    for alpha in (1.0, 0.1, 0.01, 0.001):
+        soft = soft_policy_iteration(game, alpha)
+        np.testing.assert_allclose(soft.values, soft_value_iteration(game, alpha, theta=1e-12).values, atol=1e-8)
+        # Entropy only adds value, at most α ln 4 a step: V* ≤ V_soft ≤ V* + α ln 4 / (1 − γ).
+        assert np.all(soft.values >= hard.values - 1e-9)
+        assert np.all(soft.values <= hard.values + alpha * np.log(4) / (1 - 0.95) + 1e-9)
+        gaps.append(np.abs(soft.values - hard.values).max())
+    assert gaps == sorted(gaps, reverse=True) and gaps[-1] < 0.01
+    live = ~hard.terminal
+    np.testing.assert_array_equal(soft.actions[live], hard.actions[live])
+    # At α = 0.001 nearly all of each state's probability is on the hard-optimal actions (split where they tie).
+    q = np.where(np.isnan(hard.q), -np.inf, hard.q)
+    optimal = q >= q.max(axis=1, keepdims=True) - 1e-9
+    assert (soft.policy * optimal)[live].sum(axis=1).min() > 0.99
+
+
+def test_solve_mdp_runs_the_soft_methods_and_refuses_a_missing_one():
+    game = mdp.with_gamma(mdp.frozen_lake(), 0.9)
+    assert solve_mdp(game, "value-iteration", temperature=0.3).method == "soft-value-iteration"
+    assert solve_mdp(game, "policy-iteration", temperature=0.3).method == "soft-policy-iteration"
+    assert solve_mdp(game, "policy-evaluation", temperature=0.3).method == "soft-policy-evaluation"
+    with pytest.raises(SolverError, match="no soft version"):
+        solve_mdp(game, "modified-policy-iteration", temperature=0.3)
+    with pytest.raises(SolverError, match="temperature"):
+        soft_value_iteration(game, 0.0)
