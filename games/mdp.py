@@ -14,6 +14,7 @@ r(s, a), the expected reward of the step, and absorbing terminal states that pay
   environments' own dynamics; `blackjack` is built by enumeration (gymnasium's Blackjack has no
   table) with the rules of gymnasium's ``Blackjack-v1`` with ``sab=True``: Sutton & Barto
   (2018), Example 5.1 (described below).
+- `shaped` adds potential-based shaping γΦ(s') − Φ(s) to a model's rewards (A13.49).
 - `river_swim` is Strehl & Littman's (2008) RiverSwim chain, the standard test of exploration in
   finite MDPs (UCRL2, R-max, PSRL are measured on it; `marl.exploration.optimism`).
 - `gym_model` builds the model of a registered ``gym/<id>`` game from its options, refusing the
@@ -360,6 +361,33 @@ def river_swim(states: int = 6, gamma: float = 0.95) -> MarkovGame:
     )
 
 
+def shaped(game: MarkovGame, potential: Any) -> MarkovGame:
+    """The one-player `game` with potential-based shaping (A13.49, Ng, Harada & Russell 1999).
+
+    r̃(s, a) = r(s, a) + γ Σ_s' p(s'|s, a) Φ(s') − Φ(s), the expectation over s' of the shaped
+    reward r + γ Φ(s') − Φ(s), with Φ = 0 at terminal states (the telescoping sum then leaves only
+    −Φ(s_0), the same for every policy, so every optimal policy of the shaped game is optimal in
+    the original and back). `potential` is one number per state; the potential of a terminal
+    state is ignored. A reward change that is not of this form can change the optimal policy.
+    """
+    phi = np.asarray(potential, dtype=np.float64)
+    if phi.shape != (game.num_states,) or not np.all(np.isfinite(phi)):
+        raise MarkovGameError(f"a potential needs one finite number per state ({game.num_states}), got shape {phi.shape}")
+    if game.num_players != 1:
+        raise MarkovGameError(f"shaping here takes a one-player game; {game.name!r} has {game.num_players} players")
+    phi = np.where(np.asarray(game.terminal, dtype=bool), 0.0, phi)
+    P = np.asarray(game.transitions, dtype=np.float64)
+    live = ~np.asarray(game.terminal, dtype=bool)
+    bonus = np.where(live[:, None], game.gamma * (P @ phi) - phi[:, None], 0.0)
+    rewards = np.asarray(game.rewards, dtype=np.float64) + bonus[None]
+    return MarkovGame(
+        P, rewards, gamma=game.gamma, initial=game.initial, terminal=game.terminal,
+        num_actions=None if game.uniform_actions else game.state_actions.tolist(),
+        players=list(game.players), state_names=list(game.state_names),
+        action_names=[list(a) for a in game.action_names], name=f"{game.name} (shaped)",
+    )
+
+
 def gym_model(name: str, options: Mapping[str, Any]) -> MarkovGame:
     """The exact model of the registered game ``gym/<name>`` under its resolved options.
 
@@ -466,5 +494,5 @@ __all__ = [
     "CLIFF_WALKING_ACTIONS", "FROZEN_LAKE_ACTIONS", "FROZEN_LAKE_MAPS", "GridLayout", "RIVER_SWIM_ACTIONS",
     "TAXI_ACTIONS",
     "blackjack", "blackjack_state", "cliff_walking", "dealer_outcomes", "from_transition_table", "frozen_lake",
-    "grid_layout", "gym_model", "is_blackjack", "reachable_states", "river_swim", "taxi", "with_gamma",
+    "grid_layout", "gym_model", "is_blackjack", "reachable_states", "river_swim", "shaped", "taxi", "with_gamma",
 ]

@@ -13,6 +13,7 @@ from pettingzoo.test import parallel_api_test
 import games
 from games import mdp
 from games.errors import GameOptionError, MarkovGameError
+from games.markov_model import MarkovGame
 from games.gym_env import AGENT
 from games.mdp_solvers import exact_policy_evaluation, value_iteration
 
@@ -358,3 +359,32 @@ def test_river_swim_is_strehl_and_littmans_chain():
     assert games.model("markov/riverswim?states=8").num_states == 8
     with pytest.raises(GameOptionError):
         river_swim(states=1)
+
+
+def test_potential_shaping_keeps_the_optimal_policy_and_other_bonuses_need_not():
+    from games.mdp_solvers import value_iteration
+
+    game = mdp.with_gamma(mdp.cliff_walking(), 0.9)
+    hard = value_iteration(game, theta=1e-12)
+    live = ~hard.terminal
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        phi = rng.normal(0.0, 10.0, game.num_states)
+        solution = value_iteration(mdp.shaped(game, phi), theta=1e-12)
+        phi = np.where(game.terminal, 0.0, phi)
+        # Q̃(s, a) = Q*(s, a) − Φ(s) (A13.49's telescoping sum): the same optimal actions in every state.
+        np.testing.assert_allclose(solution.q[live] + phi[live, None], hard.q[live], atol=1e-8)
+        np.testing.assert_allclose(solution.values, hard.values - phi, atol=1e-8)
+        np.testing.assert_array_equal(solution.actions[live], hard.actions[live])
+    # The counterexample: +1 for "up" in the start cell, a bonus that is no potential difference. A
+    # loop start -> up -> back down now pays 0 then -1 every two steps, worth more (discounted) than the
+    # 13 steps to the goal, so the optimal policy walks in circles instead.
+    start = int(np.argmax(game.initial))
+    bonus = np.asarray(game.rewards, dtype=np.float64).copy()
+    bonus[0, start, mdp.CLIFF_WALKING_ACTIONS.index("up")] += 1.0
+    looping = value_iteration(MarkovGame(game.transitions, bonus, gamma=0.9, initial=game.initial,
+                                         terminal=game.terminal, players=["agent_0"]), theta=1e-12)
+    above = start - 12
+    assert looping.actions[above] == mdp.CLIFF_WALKING_ACTIONS.index("down") != hard.actions[above]
+    with pytest.raises(MarkovGameError):
+        mdp.shaped(game, np.zeros(3))
