@@ -48,7 +48,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.common import (  # noqa: E402
-    RESULTS, pyplot, save_figure, separated, spread, summarise_curves, write_results,
+    RESULTS, plot_median_bands, pyplot, save_figure, separated, spread, summarise_curves, write_results,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,22 +92,11 @@ def run_one(trainer: str, preset: str, seed: int, steps: int | None, eval_every:
             "run_dir": str(out)}
 
 
-
-
-
-
-
-
 def plot(summary: dict[str, list[dict[str, Any]]], anchor: float, path: Path, title: str) -> None:
     """Median curves with their min-max bands, and the random anchor."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for trainer, color in (("coma", "tab:blue"), ("iac", "tab:orange")):
-        points = summary[trainer]
-        x = [p["env_steps"] for p in points]
-        ax.plot(x, [p["median"] for p in points], color=color, marker="o", label=f"{trainer} (median)")
-        ax.fill_between(x, [p["min"] for p in points], [p["max"] for p in points], color=color, alpha=0.2,
-                        label=f"{trainer} (min-max over seeds)")
+    plot_median_bands(ax, summary, {"coma": "tab:blue", "iac": "tab:orange"})
     ax.axhline(anchor, color="grey", linestyle="--", label=f"uniform random {anchor:.1f}")
     save_figure(fig, ax, path, "env steps", "greedy mean return per agent", title)
 

@@ -109,6 +109,16 @@ def separated(summary: dict[str, list[dict[str, Any]]], first: str, second: str)
     return out
 
 
+def plot_median_bands(ax: Any, summary: dict[str, list[dict[str, Any]]], colors: dict[str, str]) -> None:
+    """Per method of `summary` (`summarise_curves` rows), its median curve and its min-max band over seeds."""
+    for method, color in colors.items():
+        points = summary[method]
+        x = [p["env_steps"] for p in points]
+        ax.plot(x, [p["median"] for p in points], color=color, marker="o", label=f"{method} (median)")
+        ax.fill_between(x, [p["min"] for p in points], [p["max"] for p in points], color=color, alpha=0.2,
+                        label=f"{method} (min-max over seeds)")
+
+
 def marl_greedy_returns(policy: Any, make_env: Any, episodes: int, seed: int, agent: str = "agent_0") -> list[float]:
     """Returns of `episodes` fresh episodes of a one-agent marl game played by `policy` (greedy), seeded from `seed`."""
     from marl.collector import VectorCollector

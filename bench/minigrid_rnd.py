@@ -47,7 +47,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.common import (  # noqa: E402
-    RESULTS, marl_greedy_returns, pyplot, save_figure, separated, spread, summarise_curves, write_results,
+    RESULTS, marl_greedy_returns, plot_median_bands, pyplot, save_figure, separated, spread, summarise_curves,
+    write_results,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,22 +122,11 @@ def run_one(method: str, seed: int, steps: int | None, eval_every: int | None, e
             "wall_seconds": wall, "cpu_seconds": cpu, "run_dir": str(out)}
 
 
-
-
-
-
-
-
 def plot(summary: dict[str, list[dict[str, Any]]], path: Path) -> None:
     """Median greedy curves with their min-max bands."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for method, color in (("ppo", "tab:orange"), ("ppo_rnd", "tab:blue")):
-        points = summary[method]
-        x = [p["env_steps"] for p in points]
-        ax.plot(x, [p["median"] for p in points], color=color, marker="o", label=f"{method} (median)")
-        ax.fill_between(x, [p["min"] for p in points], [p["max"] for p in points], color=color, alpha=0.2,
-                        label=f"{method} (min-max over seeds)")
+    plot_median_bands(ax, summary, {"ppo": "tab:orange", "ppo_rnd": "tab:blue"})
     save_figure(fig, ax, path, "env steps", "greedy mean return (20 layouts)", "PPO vs PPO + RND, MiniGrid DoorKey-6x6")
 
 
