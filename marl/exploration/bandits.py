@@ -294,7 +294,8 @@ class Exp3:
         self.gamma = float(gamma)
         self.log_weights = np.zeros((self.runs, self.num_arms))
         self._rows = np.arange(self.runs)
-        self._probs: np.ndarray | None = None
+        self._probs: np.ndarray | None = None  # the distribution `select` drew from, until `update`
+        self.last_probabilities: np.ndarray | None = None  # the distribution of the latest `select`
 
     def probabilities(self) -> np.ndarray:
         """p(a) = (1 − γ) w(a)/Σw + γ/K per run ``[runs, K]``."""
@@ -302,7 +303,7 @@ class Exp3:
         return (1.0 - self.gamma) * shifted / shifted.sum(axis=1, keepdims=True) + self.gamma / self.num_arms
 
     def select(self, rng: np.random.Generator) -> np.ndarray:
-        self._probs = self.probabilities()
+        self._probs = self.last_probabilities = self.probabilities()
         cumulative = np.cumsum(self._probs, axis=1)
         draws = rng.random((self.runs, 1)) * cumulative[:, -1:]
         return np.minimum((cumulative <= draws).sum(axis=1), self.num_arms - 1)
@@ -315,6 +316,8 @@ class Exp3:
 
 
 class Learner(Protocol):
+    runs: int
+
     def select(self, rng: np.random.Generator) -> np.ndarray: ...
 
     def update(self, arms: np.ndarray, rewards: np.ndarray) -> None: ...
@@ -350,7 +353,7 @@ def simulate(bandit: Bandit, learner: Learner, horizon: int, seed: int = 0,
     if marks.size == 0 or marks[0] < 1 or marks[-1] > horizon:
         raise ConfigError(f"checkpoints: expected step counts in 1..{horizon}")
     rng = np.random.default_rng(seed)
-    runs = getattr(learner, "runs")
+    runs = learner.runs
     regret = np.zeros(runs)
     reward = np.zeros(runs)
     pulls = np.zeros((runs, bandit.num_arms))
@@ -467,12 +470,11 @@ def exp3_self_play(game: Any, horizon: int, runs: int = 1, seed: int = 0, gamma:
     curve = np.zeros((runs, marks.size))
     next_mark = 0
     for t in range(horizon):
-        probs = [player.probabilities() for player in players]
         arms = [player.select(rng) for player in players]
+        for total, player in zip(totals, players):
+            total += player.last_probabilities
         players[0].update(arms[0], scaled[0][arms[0], arms[1]])
         players[1].update(arms[1], scaled[1][arms[0], arms[1]])
-        for total, p in zip(totals, probs):
-            total += p
         if next_mark < marks.size and t + 1 == marks[next_mark]:
             for r in range(runs):
                 profile = [totals[0][r] / (t + 1), totals[1][r] / (t + 1)]
