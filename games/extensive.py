@@ -181,7 +181,7 @@ def enumerate_info_states(game: pyspiel.Game) -> list[list[tuple[str, np.ndarray
 def _player_policies(game: pyspiel.Game, policy_or_profile: Any) -> list[Any]:
     """One policy per player from a shared policy or a mapping keyed by index or ``player_i``."""
     num_players = game.num_players()
-    if hasattr(policy_or_profile, "action_probabilities") and not isinstance(policy_or_profile, Mapping):
+    if _gives_probabilities(policy_or_profile) and not isinstance(policy_or_profile, Mapping):
         return [policy_or_profile] * num_players
     if not isinstance(policy_or_profile, Mapping):
         raise PolicyError(
@@ -200,13 +200,58 @@ def _player_policies(game: pyspiel.Game, policy_or_profile: Any) -> list[Any]:
             raise PolicyError(f"profile names player {key!r}, but {describe_game(game)} has {num_players} players")
         if index in by_player:
             raise PolicyError(f"profile gives player {index} twice")
-        if not hasattr(policy, "action_probabilities"):
+        if not _gives_probabilities(policy):
             raise PolicyError(f"the policy of player {index} has no action_probabilities(obs, legal_mask)")
         by_player[index] = policy
     missing = [p for p in range(num_players) if p not in by_player]
     if missing:
         raise PolicyError(f"profile has no policy for players {missing} of {describe_game(game)}")
     return [by_player[p] for p in range(num_players)]
+
+
+def _gives_probabilities(policy: Any) -> bool:
+    """Whether `policy` says how likely its actions are, without memory or with (``action_probabilities_recurrent``)."""
+    return hasattr(policy, "action_probabilities") or hasattr(policy, "action_probabilities_recurrent")
+
+
+def _recurrent_table(game: pyspiel.Game, player: int, policy: Any) -> dict[str, np.ndarray]:
+    """`player`'s probabilities at each of its information states from a policy with memory.
+
+    ``policy.action_probabilities_recurrent(obs, legal_mask, states)`` is stepped along every history
+    at the player's own decisions, from None at the root (what a collector hands an episode's first
+    move), so each decision sees the state the player's earlier observations left. Under perfect
+    recall every history of an information state has shown the player the same observations and so
+    gives the same probabilities; the walk checks that.
+    """
+    from games.openspiel_env import info_state_key, legal_mask, observation_vector
+
+    found: dict[str, np.ndarray] = {}
+    stack: list[tuple[Any, Any]] = [(game.new_initial_state(), None)]
+    while stack:
+        state, memory = stack.pop()
+        if state.is_terminal():
+            continue
+        if state.is_chance_node():
+            stack.extend((state.child(action), memory) for action, _ in state.chance_outcomes())
+            continue
+        if state.current_player() != player:
+            stack.extend((state.child(action), memory) for action in state.legal_actions())
+            continue
+        obs = np.asarray(observation_vector(state, player), dtype=np.float32)[None]
+        mask = np.asarray(legal_mask(state, player), dtype=np.int8)[None]
+        try:
+            probs, states = policy.action_probabilities_recurrent(obs, mask, [memory])
+        except (ValueError, RuntimeError, IndexError, TypeError) as error:
+            raise PolicyError(f"the policy of player {player} cannot act on {describe_game(game)}'s observations "
+                              f"(shape {obs.shape[1:]}): {error}") from None
+        probs = _checked_probabilities(probs, mask, f"action probabilities of player {player}")[0]
+        key = info_state_key(state, player)
+        seen = found.setdefault(key, probs)
+        if not np.allclose(seen, probs, atol=1e-6):
+            raise PolicyError(f"the recurrent policy of player {player} gives two histories of the information "
+                              f"state {key!r} different probabilities")
+        stack.extend((state.child(action), states[0]) for action in state.legal_actions())
+    return found
 
 
 def _checked_probabilities(probs: Any, masks: np.ndarray, what: str) -> np.ndarray:
@@ -236,11 +281,19 @@ def _checked_probabilities(probs: Any, masks: np.ndarray, what: str) -> np.ndarr
 
 
 def tabularize(game: pyspiel.Game, policy_or_profile: Any) -> PolicyTable:
-    """The table ``{info_state_key: probs[A]}`` of a policy or profile, one batched call per player."""
+    """The table ``{info_state_key: probs[A]}`` of a policy or profile, one batched call per player.
+
+    A policy with memory (``action_probabilities_recurrent``) is stepped along the game tree instead
+    (`_recurrent_table`).
+    """
     policies = _player_policies(game, policy_or_profile)
     table: PolicyTable = {}
     for player, info in enumerate(_player_info_states(game)):
         if not len(info):
+            continue
+        if hasattr(policies[player], "action_probabilities_recurrent"):
+            found = _recurrent_table(game, player, policies[player])
+            table.update((key, found[key]) for key in info.keys)
             continue
         # Fresh writable copies: the cache is shared, and torch warns on read-only arrays.
         try:

@@ -46,23 +46,10 @@ from marl.normalization import ValueNormalizer
 from marl.schema import validate
 
 __all__ = [
-    "ACTIVATIONS",
-    "ActorCritic",
-    "ActorCriticConfig",
-    "ActorCriticLearner",
-    "ActorCriticNetworkConfig",
-    "ActorCriticPolicy",
-    "ConvTorso",
-    "DiagonalGaussian",
-    "Estimates",
-    "action_distribution",
-    "action_tensor",
-    "actor_critic_loss",
-    "clipped_gradient_step",
-    "clipped_surrogate_loss",
-    "clipped_value_loss",
-    "explained_variance",
-    "normalize_advantages",
+    "ACTIVATIONS", "ActorCritic", "ActorCriticConfig", "ActorCriticLearner", "ActorCriticNetworkConfig",
+    "ActorCriticPolicy", "ConvTorso", "DiagonalGaussian", "Estimates", "action_distribution", "action_tensor",
+    "actor_critic_loss", "clipped_gradient_step", "clipped_surrogate_loss", "clipped_value_loss",
+    "explained_variance", "normalize_advantages",
 ]
 
 ACTIVATIONS: dict[str, Callable[[], nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
@@ -336,8 +323,8 @@ class ActorCriticPolicy:
             raise ConfigError("a row of the action mask has no legal action")
         return legal
 
-    def _probabilities(self, obs: np.ndarray, legal_mask: np.ndarray | None) -> np.ndarray:
-        logits = self._outputs(obs)
+    def probabilities_of_outputs(self, logits: np.ndarray, legal_mask: np.ndarray | None) -> np.ndarray:
+        """`action_probabilities` from the actor's logits `[B, A]` (what a recurrent actor reuses)."""
         # Without a mask every action is legal and the logits need no -inf filling.
         shifted = logits if legal_mask is None else np.where(self._legal(legal_mask, len(logits)), logits, -np.inf)
         if not self.explore:
@@ -353,18 +340,23 @@ class ActorCriticPolicy:
         """Probabilities `[B, A]` of the actions `act` takes (zero on illegal ones; one-hot when greedy)."""
         if not self.discrete:
             raise TypeError("action_probabilities is defined for Discrete action spaces only")
-        return self._probabilities(obs, legal_mask)
+        return self.probabilities_of_outputs(self._outputs(obs), legal_mask)
 
     def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
         """One action per observation: sampled with `rng` when exploring, the mode otherwise."""
+        return self.act_on_outputs(self._outputs(obs), legal_mask, rng=rng)
+
+    def act_on_outputs(self, outputs: np.ndarray, legal_mask: np.ndarray | None, *, rng: np.random.Generator) -> np.ndarray:
+        """`act` from the actor's outputs `[B, A]` (logits, or Gaussian means): what a recurrent actor reuses."""
+        outputs = np.asarray(outputs, dtype=np.float64)
         if self.discrete:
-            probs = self._probabilities(obs, legal_mask)
+            probs = self.probabilities_of_outputs(outputs, legal_mask)
             cumulative = probs.cumsum(axis=1)
             # Scaling the draw by the row total keeps rounding from landing past the last legal action;
             # an illegal action adds nothing to the cumulative sum, so `draw < cumulative` never first holds there.
             draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
             return (draws < cumulative).argmax(axis=1).astype(np.int64) + self.start
-        mean = self._outputs(obs)
+        mean = outputs
         if self.explore:
             actions = mean + self.std * rng.standard_normal(mean.shape)
         else:
@@ -490,11 +482,7 @@ class ActorCriticLearner:
             # Weight initialisation draws from torch's global generator: fork it so that the
             # network depends on `seed` alone and nobody else's random stream moves.
             torch.manual_seed(self.seed)
-            self.network = ActorCritic(
-                self.obs_dim, action_space, config.hidden_sizes, config.activation,
-                config.shared_network, config.initial_log_std,
-                config.conv_channels, config.conv_input_shape,
-            )
+            self.network = self._build_network()
         self._parameters = list(self.network.parameters())
         # foreach: one fused kernel per step over all tensors; with these small networks the
         # per-tensor Python loop otherwise costs about as much as the backward pass.
@@ -510,15 +498,10 @@ class ActorCriticLearner:
     def policy(self, explore: bool = True) -> ActorCriticPolicy:
         """A frozen numpy snapshot of the current actor: sampling (explore) or the mode / clipped mean."""
         log_std = None if self.discrete else self.network.log_std.detach().numpy().copy()
-        if self.network.convolutional:
-            return ActorCriticPolicy(
-                [], self.network.activation, self.observation_space, self.action_space, log_std, explore,
-                module=self.network.actor_module(),
-            )
-        return ActorCriticPolicy(
-            self.network.actor_layers(), self.network.activation, self.observation_space, self.action_space,
-            log_std, explore,
-        )
+        conv = self.network.convolutional
+        return ActorCriticPolicy([] if conv else self.network.actor_layers(), self.network.activation,
+                                 self.observation_space, self.action_space, log_std, explore,
+                                 module=self.network.actor_module() if conv else None)
 
     def observe(self, transitions: Transitions) -> None:
         """Check and store a batch; `update` learns once there is enough."""
@@ -590,6 +573,12 @@ class ActorCriticLearner:
             raise CheckpointError(f"{self.algorithm} learner state does not fit this learner: {first}") from None
 
     # --- what a method implements -----------------------------------------------------------
+
+    def _build_network(self) -> nn.Module:
+        """The config's `ActorCritic` (a method with another network, e.g. a recurrent one, overrides this)."""
+        c = self.config
+        return ActorCritic(self.obs_dim, self.action_space, c.hidden_sizes, c.activation, c.shared_network,
+                           c.initial_log_std, c.conv_channels, c.conv_input_shape)
 
     def _ready(self) -> bool:
         """Whether `update` learns now: once the rollout holds ``config.rollout_steps`` transitions."""
@@ -666,11 +655,14 @@ class ActorCriticLearner:
         of its stream's data (bootstrapped there) minus V(s): A2C's estimate (A13.174).
         """
         with torch.no_grad():
-            log_probs, _, raw_values = self.network.evaluate(
-                self.encode(transitions.obs), self.action_tensor(transitions.actions),
-                self.mask_tensor(transitions.legal_mask),
-            )
+            log_probs, _, raw_values = self.network.evaluate(self.encode(transitions.obs), self.action_tensor(
+                transitions.actions), self.mask_tensor(transitions.legal_mask))
             raw_next = self.network.value(self.encode(transitions.next_obs))
+        return self.estimates_from(transitions, log_probs, raw_values, raw_next, gae_lambda)
+
+    def estimates_from(self, transitions: Transitions, log_probs: torch.Tensor, raw_values: torch.Tensor,
+                       raw_next: torch.Tensor, gae_lambda: float) -> Estimates:
+        """`estimate` from the critic's raw outputs at s and s' `[N]` and log π(a|s) `[N]` (a recurrent actor-critic's)."""
         raw_values_np = raw_values.double().numpy()
         raw_next_np = raw_next.double().numpy()
         if self.value_normalizer is None:

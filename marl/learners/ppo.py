@@ -31,6 +31,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from marl.core import Transitions
 from marl.learners.actor_critic import (
     ActorCriticConfig,
     ActorCriticLearner,
@@ -43,6 +44,9 @@ from marl.learners.actor_critic import (
 )
 
 __all__ = ["PPO", "PPOConfig", "PPOUpdateConfig", "ppo_epochs"]
+
+# ``evaluate(idx)``: (log π_θ(a|s), entropy, V_θ(s)) of the minibatch `idx` under the current parameters.
+Evaluate = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
 
 
 @dataclass
@@ -89,9 +93,6 @@ class PPO(ActorCriticLearner):
         # 4-5. The dataset: s, a, Â, y = Â + V_old and log π_old as tensors. The value clip bounds how
         # far the critic's own output moves, so V_old is its raw output (standardised units when
         # values are normalised), as are the targets.
-        obs = self.encode(data.obs)
-        actions = self.action_tensor(data.actions)
-        masks = self.mask_tensor(data.legal_mask)
         old_log_probs = torch.from_numpy(estimates.log_probs).float()
         old_values = torch.from_numpy(estimates.raw_values).float()
         targets = torch.from_numpy(np.asarray(self.value_targets(estimates.returns))).float()
@@ -103,17 +104,11 @@ class PPO(ActorCriticLearner):
         for group in self.optimizer.param_groups:
             group["lr"] = learning_rate
 
-        # 6. n_epochs passes over the dataset in random minibatches of B (rows gathered with
-        # index_select: the same rows as indexing, several times faster on CPU).
-        def evaluate(idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-            return self.network.evaluate(
-                obs.index_select(0, idx), actions.index_select(0, idx),
-                None if masks is None else masks.index_select(0, idx),
-            )
-
+        # 6. n_epochs passes over the dataset in random minibatches of B.
+        units, evaluate, rows_of = self.minibatch_units(data)
         n = len(data)
         result = ppo_epochs(
-            config, self.rng, n, evaluate, old_log_probs, old_values, targets, advantages, self.gradient_step
+            config, self.rng, units, evaluate, old_log_probs, old_values, targets, advantages, self.gradient_step, rows_of
         )
         self.num_transitions += n
         self._data = []  # on-policy: the rollout is spent
@@ -125,22 +120,44 @@ class PPO(ActorCriticLearner):
             **self._std_metrics(),
         }
 
+    def minibatch_units(self, data: Transitions) -> tuple[int, Evaluate, Callable[[torch.Tensor], torch.Tensor] | None]:
+        """What step 6 draws minibatches of: (the number of units, ``evaluate(units)``, ``rows_of``; `ppo_epochs`).
+
+        Here the units are the rollout's rows (gathered with index_select: the same rows as
+        indexing, several times faster on CPU); a recurrent PPO draws sequences instead.
+        """
+        obs = self.encode(data.obs)
+        actions = self.action_tensor(data.actions)
+        masks = self.mask_tensor(data.legal_mask)
+
+        def evaluate(idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            return self.network.evaluate(
+                obs.index_select(0, idx), actions.index_select(0, idx),
+                None if masks is None else masks.index_select(0, idx),
+            )
+
+        return len(data), evaluate, None
+
 
 def ppo_epochs(
     config: PPOUpdateConfig,
     rng: np.random.Generator,
     rows: int,
-    evaluate: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
+    evaluate: Evaluate,
     old_log_probs: torch.Tensor,
     old_values: torch.Tensor,
     targets: torch.Tensor,
     advantages: torch.Tensor,
     gradient_step: Callable[[torch.Tensor], float],
+    rows_of: Callable[[torch.Tensor], torch.Tensor] | None = None,
 ) -> dict[str, float]:
     """Step 6 of A13.179: ``num_epochs`` passes over `rows` dataset rows in minibatches drawn with `rng`.
 
     ``evaluate(idx)`` gives (log π_θ(a|s), entropy, V_θ(s)) of the rows `idx` under the current
     parameters; ``gradient_step(loss)`` takes one optimiser step and returns the gradient norm.
+    With `rows_of`, the minibatches are drawn over `rows` units of several rows each (a recurrent
+    learner's sequences): ``rows_of(idx)`` names the dataset rows of units `idx`, in the order
+    ``evaluate(idx)`` returns them, and `old_log_probs` ... `advantages` are indexed by those rows.
     Metrics: the losses, approximate KL, clip fraction and gradient norm averaged over the
     minibatch steps taken, and the epochs and steps taken.
     """
@@ -150,8 +167,9 @@ def ppo_epochs(
     for _ in range(config.num_epochs):
         order = torch.from_numpy(rng.permutation(rows))
         for start in range(0, rows, config.minibatch_size):
-            idx = order[start : start + config.minibatch_size]
-            log_probs, entropy, values = evaluate(idx)
+            units = order[start : start + config.minibatch_size]
+            log_probs, entropy, values = evaluate(units)
+            idx = units if rows_of is None else rows_of(units)
             batch_old_log_probs = old_log_probs.index_select(0, idx)
             log_ratio = log_probs - batch_old_log_probs
             with torch.no_grad():

@@ -92,6 +92,7 @@ _LEARNERS: dict[str, LearnerEntry] = {
     "reinforce": LearnerEntry("marl.learners.pg", "Reinforce", "ReinforceConfig"),
     "a2c": LearnerEntry("marl.learners.pg", "A2C", "A2CConfig"),
     "ppo": LearnerEntry("marl.learners.ppo", "PPO", "PPOConfig"),
+    "recurrent_ppo": LearnerEntry("marl.learners.recurrent_ppo", "RecurrentPPO", "RecurrentPPOConfig"),
     "trpo": LearnerEntry("marl.learners.trpo", "TRPO", "TRPOConfig"),
     "ddpg": LearnerEntry("marl.learners.ddpg", "DDPG", "DDPGConfig"),
     "td3": LearnerEntry("marl.learners.td3", "TD3", "TD3Config"),

@@ -294,3 +294,35 @@ def test_mccfr_on_leduc(leduc, tmp_path):
     moved = [k for k in table if not np.allclose(table[k], uniform[k])]
     assert 0 < len(moved) < 936  # sampled states carry the average, the rest are uniform
     assert all(np.array_equal(table[k], v) for k, v in extensive.solve(leduc, "mccfr", 3, seed=0).items())
+
+
+class DecisionCountPolicy:
+    """A policy with memory: its state counts the player's own earlier decisions; first decision action 0, later 1."""
+
+    def __init__(self, consistent: bool = True) -> None:
+        self.consistent = consistent
+        self.calls = 0
+
+    def action_probabilities_recurrent(self, obs, legal_mask, states):
+        self.calls += 1
+        count = [0 if s is None else s for s in states]
+        probs = np.zeros(np.shape(legal_mask), dtype=np.float64)
+        for row, c in enumerate(count):
+            if self.consistent:
+                probs[row, int(c > 0)] = 1.0
+            else:  # it also reads how often it was called: two histories of one key disagree
+                probs[row] = [1.0 / (self.calls + 1), 1.0 - 1.0 / (self.calls + 1)]
+        return probs, [c + 1 for c in count]
+
+
+def test_a_policy_with_memory_is_tabulated_along_each_history(kuhn):
+    table = extensive.tabularize(kuhn, DecisionCountPolicy())
+    # Kuhn keys: the card, then the betting so far. Player 0 moves first ("0", "1", "2") and again after
+    # pass-bet ("0pb"); player 1 moves once. Action 0 at every first decision, action 1 at the second.
+    assert len(table) == 12
+    for key, row in table.items():
+        second = key[1:] == "pb"  # player 0's second decision
+        np.testing.assert_array_equal(row, [0.0, 1.0] if second else [1.0, 0.0])
+    assert sum(key[1:] == "pb" for key in table) == 3
+    with pytest.raises(PolicyError, match="different probabilities"):
+        extensive.tabularize(kuhn, DecisionCountPolicy(consistent=False))

@@ -135,3 +135,23 @@ def test_rl_presets_load():
     # Other learners plug in by name (validated by their own config classes).
     config = with_overrides(load_config(PRESETS / "kuhn_psro_rl.yaml"), {"rl.learner": "dqn", "rl.learner_config": {}})
     assert config.rl.learner == "dqn"
+
+
+def test_a_recurrent_learner_is_an_rl_oracle_whose_member_is_tabulated_along_the_tree(pickling_executor):
+    """recurrent_ppo trains against a fixed mixture and its LSTM policy becomes a valid table member."""
+    config = config_from_dict({**_short(1, steps=1500), "rl": {"steps_per_generation": 1500, "learner": "recurrent_ppo",
+                                                              "learner_config": {"rollout_steps": 256, "sequence_length": 4}}})
+    model = exact_model(KUHN)
+    form = sequence_form(model)
+    game = make_backend(KUHN)
+    other = _random_table(form, 1, np.random.default_rng(2))
+    request = ResponseRequest(0, 0, [None, other], seed=3)
+    (response,) = make_oracle("rl_br", config).respond(game, [request], pickling_executor)
+    game.check_policy(0, response.policy, "the recurrent RL response")
+    _, exact = tabular_best_response(model, form, 0, [None, other])
+    assert response.info["best_response_value"] == pytest.approx(exact, abs=1e-12)
+    from games.extensive import uniform_table
+    from league.approx_exploitability import exact_values
+
+    uniform = exact_values(model, [uniform_table(model), other])[0]  # 0.256; the exact best response 0.964
+    assert uniform + 0.3 < response.value <= exact + 1e-9  # it learned (0.81 after 1500 decisions)

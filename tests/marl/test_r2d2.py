@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
-from pettingzoo.utils.env import ParallelEnv
 
 import games
 from marl.checkpoint import load_checkpoint, save_checkpoint
@@ -20,6 +19,7 @@ from marl.independent import IndependentLearners
 from marl.learners.dqn import DQN, DQNConfig
 from marl.learners.r2d2 import R2D2, R2D2Config, inverse_value_rescale, n_step_targets, value_rescale
 from marl.sequence_replay import MASK, START, STATE, STREAM, sequence_priorities, sequence_slots
+from memory_tasks import CueRecall
 
 torch.set_num_threads(1)
 
@@ -363,42 +363,6 @@ def test_state_dict_round_trip_through_a_checkpoint_gives_identical_subsequent_u
 
 
 # --- learning: a memory task -------------------------------------------------------------------------
-
-
-class CueRecall(ParallelEnv):
-    """Step 0 shows a cue (one of two, one-hot); step 1 shows a blank query; reward 1 for naming the cue, then the end.
-
-    A feed-forward policy sees the same query whatever the cue, so it can expect at most 0.5.
-    """
-
-    metadata = {"name": "cue_recall"}
-
-    def __init__(self) -> None:
-        self.possible_agents = [AGENT]
-        self.agents: list[str] = []
-        self._observation_space = spaces.Box(0.0, 1.0, (3,), np.float32)
-        self._action_space = spaces.Discrete(2)
-
-    def observation_space(self, agent):
-        return self._observation_space
-
-    def action_space(self, agent):
-        return self._action_space
-
-    def reset(self, seed=None, options=None):
-        self.cue = int(np.random.default_rng(seed).integers(2))
-        self.t = 0
-        self.agents = [AGENT]
-        return {AGENT: np.eye(3, dtype=np.float32)[self.cue]}, {AGENT: {}}
-
-    def step(self, actions):
-        query = {AGENT: np.eye(3, dtype=np.float32)[2]}
-        if self.t == 0:
-            self.t = 1
-            return query, {AGENT: 0.0}, {AGENT: False}, {AGENT: False}, {AGENT: {}}
-        self.agents = []
-        reward = 1.0 if int(actions[AGENT]) == self.cue else 0.0
-        return query, {AGENT: reward}, {AGENT: True}, {AGENT: False}, {AGENT: {}}
 
 
 def greedy_cue_return(learner, episodes: int = 200) -> float:
