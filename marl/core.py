@@ -54,6 +54,20 @@ class RecurrentPolicy(Policy, Protocol):
 
 
 @runtime_checkable
+class RecurrentDiscretePolicy(RecurrentPolicy, Protocol):
+    """A policy with memory over a discrete action set that can say how likely each action is.
+
+    `games.extensive.tabularize` steps it along a game tree to turn it into an information-state table.
+    """
+
+    def action_probabilities_recurrent(
+        self, obs: np.ndarray, legal_mask: np.ndarray | None, states: list[Any]
+    ) -> tuple[np.ndarray, list[Any]]:
+        """Probabilities `[B, A]` (zero on illegal actions) of what `act_recurrent` takes, and each row's next state."""
+        ...
+
+
+@runtime_checkable
 class DiscretePolicy(Policy, Protocol):
     """A policy over a discrete action set that can say how likely each action is."""
 

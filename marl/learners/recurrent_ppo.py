@@ -1,10 +1,10 @@
-"""Recurrent PPO: PPO (A13.179) with a GRU or LSTM actor-critic for partially observed games (A13.254–A13.257).
+"""Recurrent PPO: PPO (A13.179) over a GRU or LSTM actor-critic, the recurrent policy gradient of A13.256.
 
-In a POMDP (A13.254) the observation o_t does not fix the state; a policy π(a | o≤t) conditions on
-the history through a recurrent state h_t = f(o_t, h_{t−1}), which stands in for the belief
-(A13.255) without a model. A13.256–A13.257 train such networks by backpropagation through time
-over stored sequences; this learner does so for PPO. The steps of one iteration, as `marl.learners.ppo`
-numbers them:
+In a POMDP (A13.254) the observation o_t does not fix the state; A13.256's policy π_θ(a_t | o≤t)
+conditions on the history through a recurrent state h_t = f_θ(o_t, h_{t−1}), which stands in for
+the belief (A13.255) without a model, and is trained by backpropagation through time over
+truncated sequences; the state is carried across updates, not reset. The steps of one iteration,
+as `marl.learners.ppo` numbers them:
 
 1. Collect. The policy (`RecurrentActorCriticPolicy`, a `marl.core.RecurrentPolicy`) samples
    a ~ π(· | o≤t) and carries h_t; `marl.collector.VectorCollector` hands every (episode, agent)
@@ -33,13 +33,16 @@ of width ``recurrent_size``, and linear heads for the policy and the value. With
 stored state then holds both paths', actor first). Discrete actions are masked categoricals, Box
 actions diagonal Gaussians with a learned log-std, as in the kit.
 
-Recurrent A2C (A13.174 with these networks) is this learner with ``num_epochs: 1``, one
-minibatch holding every sequence, ``clip_value_loss: false``: at the first and only step the
-ratio is 1 and the clipped surrogate's gradient is the policy gradient of A2C.
+Recurrent A2C (A13.174 with these networks) is this learner with ``num_epochs: 1``,
+``minibatch_size`` at least the rollout's number of sequences (``rollout_steps`` always is),
+``clip_value_loss: false`` and ``normalize_advantages: false``: at the first and only step the
+ratio is 1, so the clipped surrogate's gradient is A2C's policy gradient Â ∇ log π.
 
-Several agents: one learner per agent (``marl train``'s default), or one shared learner
-(``parameter_sharing``) with ``append_agent_id: false`` — the agent-id wrapper acts without
-memory, which this policy refuses; streams keep each agent's memory apart either way.
+Several agents: one learner per agent (``marl train``'s default), or one learner shared by a group
+(``parameter_sharing``; `marl.collector.VectorCollector` appends each agent's id when asked and
+keeps each agent's memory apart, as the learner's streams do). In a league, the RL best-response
+oracle (`league.rl_oracle`) plays the policy with its memory, and `games.extensive.tabularize`
+turns it into a member table by stepping it along the game tree (`action_probabilities_recurrent`).
 """
 
 from __future__ import annotations

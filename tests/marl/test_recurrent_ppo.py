@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 import games
 from marl.collector import VectorCollector
-from marl.core import Learner, RecurrentPolicy
+from marl.core import Learner, RecurrentDiscretePolicy, RecurrentPolicy
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.learners.ppo import PPO, PPOConfig
 from marl.learners.recurrent_ppo import STATE_IN, STATE_OUT, RecurrentPPO, RecurrentPPOConfig
@@ -111,7 +111,8 @@ def test_carried_memory_is_kept_per_stream_and_dropped_when_an_episode_ends(batc
 def test_policy_needs_the_collectors_memory_and_checks_state_shapes() -> None:
     learner = RecurrentPPO(small(), *masked_spaces(), seed=0)
     policy = learner.policy(False)
-    assert isinstance(policy, RecurrentPolicy) and isinstance(learner, Learner)
+    assert isinstance(policy, RecurrentPolicy) and isinstance(policy, RecurrentDiscretePolicy)
+    assert isinstance(learner, Learner)
     assert not hasattr(policy, "action_probabilities")  # probabilities depend on the history, not on obs alone
     with pytest.raises(MarlError, match="memory"):
         policy.act(np.zeros((1, 2), np.float32), rng=np.random.default_rng(0))
