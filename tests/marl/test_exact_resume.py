@@ -122,6 +122,12 @@ CASES = {
         "rollout_steps": 96, "minibatch_size": 32, "num_epochs": 2, "hidden_sizes": [16]}),
     "ppo_cartpole": preset("ppo_cartpole", num_env_steps=1200, learner_config={
         "rollout_steps": 96, "minibatch_size": 32, "num_epochs": 2, "lr_anneal_steps": 2000, "hidden_sizes": [16]}),
+    "recurrent_ppo_masked_cartpole": preset("recurrent_ppo_masked_cartpole", num_env_steps=1200, num_envs=4,
+                                            learner_config={"rollout_steps": 96, "minibatch_size": 4, "num_epochs": 2,
+                                                            "sequence_length": 8, "lr_anneal_steps": 2000,
+                                                            "hidden_sizes": [16], "recurrent_size": 8}),
+    "recurrent_ppo_switch3": preset("recurrent_ppo_switch3", num_env_steps=600, num_envs=4, learner_config={
+        "rollout_steps": 96, "minibatch_size": 8, "num_epochs": 2, "hidden_sizes": [16], "recurrent_size": 8}),
     "ippo_simple_spread": preset("ippo_simple_spread", num_env_steps=300, num_envs=2, learner_config={
         "rollout_steps": 90, "minibatch_size": 30, "num_epochs": 2, "lr_anneal_steps": 2000, "hidden_sizes": [16]}),
     "coma_simple_spread": preset("coma_simple_spread", num_env_steps=300, num_envs=2, trainer_config={
