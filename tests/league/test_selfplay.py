@@ -433,3 +433,15 @@ def test_an_executor_other_than_local_or_ray_is_refused_not_ignored(tmp_path):
     assert not (tmp_path / "run").exists()
     league = SelfPlayLeague.create(_tic_tac_toe(rounds=1), tmp_path / "run", executor=LocalExecutor())
     assert SelfPlayLeague.load(league.out, executor=LocalExecutor()).round == 0
+
+
+def test_a_recurrent_learner_plays_a_selfplay_league_and_resumes_identically(tmp_path):
+    """recurrent_ppo as the league's learner: it trains, its snapshots play as opponents, a resume changes nothing."""
+    torch.set_num_threads(1)
+    config = _tic_tac_toe(rounds=3, learner="recurrent_ppo", learner_config={
+        "rollout_steps": 128, "minibatch_size": 8, "num_epochs": 1, "sequence_length": 5, "recurrent_size": 16})
+    whole, resumed = whole_and_resumed(config, tmp_path)
+    assert comparable(whole) == comparable(resumed)
+    assert whole.learners["main"].state_dict()["num_updates"] > 0
+    assert whole.learners["main"].state_dict()["algorithm"] == "recurrent_ppo"
+    assert len(whole.populations[0]) >= 2  # a snapshot of the recurrent learner joined as a member
