@@ -18,7 +18,7 @@ One iteration, the steps of A13.179 as numbered in `PPO._learn`:
    and one Adam step with the gradient norm clipped.
 
 Options beyond A13.179: the learning rate annealed linearly to 0 over ``lr_anneal_steps``
-transitions, and stopping the epochs once a minibatch's approximate KL(π_old ‖ π_θ) exceeds
+transitions (with ``anneal_clip`` the ratio clip ϵ too, as rl-baselines3-zoo's ``lin_0.2``), and stopping the epochs once a minibatch's approximate KL(π_old ‖ π_θ) exceeds
 ``target_kl``. Networks, action distributions and value normalisation are the kit's.
 `ppo_epochs` is also MAPPO's update (`marl.ctde.mappo`).
 """
@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from marl.core import Transitions
+from marl.errors import ConfigError
 from marl.learners.actor_critic import (
     ActorCriticConfig,
     ActorCriticLearner,
@@ -71,6 +72,13 @@ class PPOConfig(PPOUpdateConfig, ActorCriticNetworkConfig):
     section = "ppo"
 
     lr_anneal_steps: int | None = field(default=None, metadata={"min": 1})  # decay lr to 0 over this many transitions
+    anneal_clip: bool = False  # decay the ratio clip ϵ with the learning rate (needs lr_anneal_steps)
+
+    def __post_init__(self) -> None:
+        """The field checks, then: annealing the clip follows the learning rate's schedule."""
+        super().__post_init__()
+        if self.anneal_clip and self.lr_anneal_steps is None:
+            raise ConfigError(f"{self.section}.anneal_clip: needs lr_anneal_steps, the schedule it follows")
 
 
 class PPO(ActorCriticLearner):
@@ -98,9 +106,12 @@ class PPO(ActorCriticLearner):
         targets = torch.from_numpy(np.asarray(self.value_targets(estimates.returns))).float()
         advantages = torch.from_numpy(estimates.advantages).float()
 
-        learning_rate = config.learning_rate
+        learning_rate, clip_coef = config.learning_rate, config.clip_coef
         if config.lr_anneal_steps is not None:
-            learning_rate *= max(0.0, 1.0 - self.num_transitions / config.lr_anneal_steps)
+            remaining = max(0.0, 1.0 - self.num_transitions / config.lr_anneal_steps)
+            learning_rate *= remaining
+            if config.anneal_clip:
+                clip_coef *= max(remaining, 1e-8)  # never 0: a zero clip would take no step at all
         for group in self.optimizer.param_groups:
             group["lr"] = learning_rate
 
@@ -108,7 +119,8 @@ class PPO(ActorCriticLearner):
         units, evaluate, rows_of = self.minibatch_units(data)
         n = len(data)
         result = ppo_epochs(
-            config, self.rng, units, evaluate, old_log_probs, old_values, targets, advantages, self.gradient_step, rows_of
+            config, self.rng, units, evaluate, old_log_probs, old_values, targets, advantages, self.gradient_step, rows_of,
+            clip_coef=clip_coef,
         )
         self.num_transitions += n
         self._data = []  # on-policy: the rollout is spent
@@ -116,6 +128,7 @@ class PPO(ActorCriticLearner):
             **result,
             "charts/explained_variance": explained_variance(estimates.values, estimates.returns),
             "charts/learning_rate": learning_rate,
+            "charts/clip_coef": clip_coef,
             "charts/rollout_size": float(n),
             **self._std_metrics(),
         }
@@ -150,6 +163,7 @@ def ppo_epochs(
     advantages: torch.Tensor,
     gradient_step: Callable[[torch.Tensor], float],
     rows_of: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    clip_coef: float | None = None,
 ) -> dict[str, float]:
     """Step 6 of A13.179: ``num_epochs`` passes over `rows` dataset rows in minibatches drawn with `rng`.
 
@@ -158,12 +172,14 @@ def ppo_epochs(
     With `rows_of`, the minibatches are drawn over `rows` units of several rows each (a recurrent
     learner's sequences): ``rows_of(idx)`` names the dataset rows of units `idx`, in the order
     ``evaluate(idx)`` returns them, and `old_log_probs` ... `advantages` are indexed by those rows.
+    `clip_coef` replaces ``config.clip_coef`` (an annealed ϵ).
     Metrics: the losses, approximate KL, clip fraction and gradient norm averaged over the
     minibatch steps taken, and the epochs and steps taken.
     """
     totals = {"policy": 0.0, "value": 0.0, "entropy": 0.0, "kl": 0.0, "clip": 0.0, "norm": 0.0}
     steps, epochs, stopped = 0, 0, False
     value_clip = config.value_clip_coef if config.clip_value_loss else None
+    ratio_clip = config.clip_coef if clip_coef is None else clip_coef
     for _ in range(config.num_epochs):
         order = torch.from_numpy(rng.permutation(rows))
         for start in range(0, rows, config.minibatch_size):
@@ -185,7 +201,7 @@ def ppo_epochs(
             if config.normalize_advantages:
                 batch_advantages = normalize_advantages(batch_advantages)
             # 6.3 actor: the clipped surrogate (A13.177), with the entropy bonus; one combined step.
-            policy_loss, clip_fraction = clipped_surrogate_loss(log_probs, batch_old_log_probs, batch_advantages, config.clip_coef)
+            policy_loss, clip_fraction = clipped_surrogate_loss(log_probs, batch_old_log_probs, batch_advantages, ratio_clip)
             entropy_mean = entropy.mean()
             totals["norm"] += gradient_step(actor_critic_loss(policy_loss, value_loss, entropy_mean, config))
             totals["policy"] += float(policy_loss.detach())

@@ -237,6 +237,26 @@ def test_target_kl_stops_the_epochs_and_the_learning_rate_anneals() -> None:
     second = learner.update()
     assert second["charts/learning_rate"] == pytest.approx(1e-3 * (1 - 100 / 1000))
     assert learner.optimizer.param_groups[0]["lr"] == pytest.approx(0.9e-3)
+    assert second["charts/clip_coef"] == pytest.approx(0.2)  # not annealed unless asked
+
+
+def test_an_annealed_clip_follows_the_learning_rate_and_clips_more_ratios() -> None:
+    runs = {}
+    for anneal in (True, False):
+        config = PPOConfig(rollout_steps=100, minibatch_size=100, num_epochs=10, learning_rate=1e-2,
+                           lr_anneal_steps=400, anneal_clip=anneal)
+        learner = PPO(config, *cartpole_spaces(), seed=0)
+        metrics = []
+        for part in cartpole_data(learner, seed=0, steps=150):  # the same three rollouts of 100 for both
+            learner.observe(part)
+            metrics.append(learner.update())
+        runs[anneal] = [(m["charts/clip_coef"], m["charts/clip_fraction"]) for m in metrics]
+    assert [c for c, _ in runs[True]] == pytest.approx([0.2, 0.15, 0.1])  # 0.2 × (1 − 0, 100, 200 of 400)
+    assert [c for c, _ in runs[False]] == pytest.approx([0.2, 0.2, 0.2])
+    assert runs[True][0] == runs[False][0]  # the same first update
+    assert runs[True][1][1] > runs[False][1][1] and runs[True][2][1] > runs[False][2][1]  # narrower: more clipped
+    with pytest.raises(ConfigError, match="ppo.anneal_clip"):
+        PPOConfig(anneal_clip=True)
 
 
 def test_value_normalizer_tracks_the_exact_running_mean_and_std() -> None:
