@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from marl.errors import ConfigError
+from marl.errors import ConfigError, MarlError
 
 
 def mlp(
@@ -132,3 +132,21 @@ def encode_obs(obs: np.ndarray, space: Any) -> np.ndarray:
     if isinstance(space, spaces.Discrete):
         return one_hot(np.asarray(obs).reshape(-1) - int(space.start), int(space.n))
     return flatten_obs(obs)
+
+
+def stack_states(states: list[Any], rows: int, size: int, who: str) -> np.ndarray:
+    """The recurrent states a collector handed a policy for `rows` observations, as float32 `[rows, size]` (None: zeros).
+
+    None is an episode's first move (`marl.core.RecurrentPolicy`); `who` names the policy in the
+    MarlError raised when the count or a state's size does not fit.
+    """
+    if len(states) != rows:
+        raise MarlError(f"{who}: {len(states)} recurrent states for {rows} observations")
+    out = np.zeros((rows, size), dtype=np.float32)
+    for i, state in enumerate(states):
+        if state is not None:
+            state = np.asarray(state, dtype=np.float32)
+            if state.shape != (size,):
+                raise MarlError(f"{who}: recurrent states have shape {state.shape}, the network {(size,)}")
+            out[i] = state
+    return out

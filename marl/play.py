@@ -14,7 +14,25 @@ import numpy as np
 
 from marl.core import AgentID, Policy
 
-__all__ = ["EpisodeStats", "UniformRandomPolicy", "play_episodes", "policy_table", "sample_actions", "split_observation"]
+__all__ = ["EpisodeStats", "NeedsEpisodes", "UniformRandomPolicy", "play_episodes", "policy_table", "sample_actions", "split_observation"]
+
+
+class NeedsEpisodes:
+    """A `marl.core.RecurrentPolicy` that cannot act on observations alone: its `act` refuses, naming why.
+
+    A subclass says in ``needs_episodes`` what it keeps per episode ("its per-episode memory");
+    it acts through ``act_recurrent``, which `marl.collector.VectorCollector` calls with each
+    (episode, agent)'s state.
+    """
+
+    needs_episodes = "its per-episode memory"
+
+    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
+        """Not defined without episodes: play it through `marl.collector.VectorCollector`, which keeps the states."""
+        from marl.errors import MarlError
+
+        raise MarlError(f"a {type(self).__name__} needs {self.needs_episodes}: play it through "
+                        "marl.collector.VectorCollector (act_recurrent), not act()")
 
 
 class UniformRandomPolicy:

@@ -43,7 +43,7 @@ import numpy as np
 from marl.core import Transitions
 from marl.errors import CheckpointError, ConfigError
 
-__all__ = ["MASK", "START", "STATE", "STREAM", "SequenceWriter", "sequence_priorities", "sequence_slots"]
+__all__ = ["MASK", "START", "STATE", "STREAM", "SequenceWriter", "sequence_priorities", "sequence_slots", "stream_waves"]
 
 MASK = "mask"  # info key: 1 on a sequence's real steps
 STATE = "state"  # info key: the stored recurrent state at the sequence's start
@@ -53,6 +53,20 @@ EPISODE = "episode_id"
 
 # Per-step fields a stream keeps until its sequences are complete, in this order.
 _STEP_FIELDS = ("obs", "action", "reward", "terminated", "truncated", "legal", "next_obs", "next_legal")
+
+
+def stream_waves(streams: np.ndarray) -> list[np.ndarray]:
+    """The rows of a batch in waves: wave k holds the k-th row of every stream (`stream_ids`), one step per stream.
+
+    Rows of a stream are in time order, so stepping a recurrent network wave by wave visits each
+    stream's steps in order while batching across streams.
+    """
+    position = np.empty(len(streams), dtype=np.int64)
+    seen: dict[int, int] = {}
+    for i, stream in enumerate(np.asarray(streams).tolist()):
+        position[i] = seen.get(stream, 0)
+        seen[stream] = int(position[i]) + 1
+    return [np.flatnonzero(position == wave) for wave in range(int(position.max()) + 1)] if len(position) else []
 
 
 def sequence_slots(batch: Transitions) -> tuple[np.ndarray, np.ndarray]:

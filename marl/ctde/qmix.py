@@ -62,13 +62,14 @@ from marl.buffers import ENV_INDEX, EPISODE_ID
 from marl.core import AgentID, GameHandle, Policy, Transitions
 from marl.ctde.maddpg import JointRows
 from marl.ctde.spaces import shared_spaces
-from marl.errors import CheckpointError, ConfigError, MarlError
+from marl.errors import CheckpointError, ConfigError
 from marl.independent import AgentIdPolicy
 from marl.learners.off_policy import (
     AT_LEAST_ONE, LEFT_OPEN_UNIT, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, FrozenMLP, build_mlp, polyak_update, seeded_generators,
 )
 from marl.normalization import ValueNormalizer, merge_moments
 from marl.networks import encode_obs, obs_size
+from marl.play import NeedsEpisodes
 from marl.schema import validate
 
 __all__ = ["EpisodeReplay", "QMIX", "QMIXConfig", "QMIXPolicy", "QMixer", "RecurrentAgentNet", "RecurrentQMIXPolicy", "VDNMixer"]
@@ -252,8 +253,10 @@ class RecurrentAgentNet(nn.Module):
         return torch.stack(qs, dim=1), torch.stack(hs, dim=1)
 
 
-class RecurrentQMIXPolicy:
+class RecurrentQMIXPolicy(NeedsEpisodes):
     """ε-greedy over a frozen copy of a `RecurrentAgentNet`; a `marl.core.RecurrentPolicy` (state: the GRU's hidden)."""
+
+    needs_episodes = "its per-episode memory"
 
     def __init__(self, net: RecurrentAgentNet, num_actions: int, start: int, epsilon: float) -> None:
         """Snapshot `net` (input: id-augmented flat observations)."""
@@ -269,11 +272,6 @@ class RecurrentQMIXPolicy:
             q, h = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)), h)
         actions = _epsilon_greedy(q.numpy(), _legal(legal_mask, len(obs), self.num_actions), self.epsilon, rng)
         return actions + self.start, list(h.numpy())
-
-    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
-        """Not defined without memory: play it through `marl.collector.VectorCollector`, which keeps the states."""
-        raise MarlError("a recurrent QMIX policy needs its per-episode memory: play it through "
-                        "marl.collector.VectorCollector (act_recurrent), not act()")
 
 
 def _legal(legal_mask: np.ndarray | None, batch: int, num_actions: int) -> np.ndarray:

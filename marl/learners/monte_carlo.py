@@ -54,6 +54,7 @@ from marl.buffers import EPISODE_ID, stream_ids
 from marl.core import Transitions
 from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.learners.tabular import StateTable, TabularPolicy, epsilon_greedy, table_keys
+from marl.play import NeedsEpisodes
 from marl.schema import validate
 
 __all__ = [
@@ -236,13 +237,15 @@ class OffPolicyMonteCarloConfig:
         validate(self, "mc_off_policy")
 
 
-class ExploringStartsPolicy:
+class ExploringStartsPolicy(NeedsEpisodes):
     """Monte Carlo ES's behaviour (a `marl.core.RecurrentPolicy`): uniform at an episode's first move, greedy after.
 
     A row's state is None at the agent's first move of an episode (`marl.collector.VectorCollector`
     keeps it per episode and agent); the policy then draws a legal action uniformly, and greedily
     (ties split evenly) at every later move. `action_probabilities` are those of the later moves.
     """
+
+    needs_episodes = "to know each episode's first move (it acts uniformly there)"
 
     def __init__(self, index: dict[Any, int], q: np.ndarray, initial_q: float) -> None:
         """A greedy (ε = 0) and a uniform (ε = 1) `TabularPolicy` over the table `q[index[key]]` (not copied)."""
@@ -268,11 +271,6 @@ class ExploringStartsPolicy:
             if len(rows):
                 actions[rows] = policy.act(obs[rows], None if mask is None else mask[rows], rng=rng)
         return actions, [True] * n
-
-    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
-        """Not defined without episodes: play it through a collector, which tells it each episode's first move."""
-        raise MarlError("an exploring-starts policy acts differently at an episode's first move: play it through "
-                        "marl.collector.VectorCollector (act_recurrent), not act()")
 
 
 # --- control: the learners -------------------------------------------------------------------------

@@ -65,7 +65,7 @@ from marl.learners.off_policy import (
     torch_generator,
 )
 from marl.networks import encode_obs, masked_logits, obs_size
-from marl.play import sample_actions
+from marl.play import NeedsEpisodes, sample_actions
 from marl.schema import validate
 
 __all__ = ["NFSP", "AveragePolicy", "BestResponseMoves", "NFSPBehaviour", "NFSPConfig", "ReservoirBuffer"]
@@ -279,13 +279,15 @@ class BestResponseMoves:
                         "cannot be sent to another process; collect with the local collector (executor kind local)")
 
 
-class NFSPBehaviour:
+class NFSPBehaviour(NeedsEpisodes):
     """NFSP's behaviour while it learns (a `marl.core.RecurrentPolicy`): per episode, the ε-greedy best response
     with probability η (its moves recorded for M_SL), the average policy Π otherwise.
 
     The state of a row is its episode's mode (True: best response); None, at an agent's first move
     of an episode, draws the mode from `rng`.
     """
+
+    needs_episodes = "its episode's mode, picked once per episode"
 
     def __init__(self, best_response: DQNPolicy, average: AveragePolicy, anticipatory: float,
                  moves: BestResponseMoves) -> None:
@@ -320,11 +322,6 @@ class NFSPBehaviour:
             rows = np.flatnonzero(~modes)
             actions[rows] = self.average.act(obs[rows], None if mask is None else mask[rows], rng=rng)
         return actions, modes.tolist()
-
-    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
-        """Not defined without episodes: play it through `marl.collector.VectorCollector`, which keeps each episode's mode."""
-        raise MarlError("an exploring NFSP policy picks its mode once per episode: play it through "
-                        "marl.collector.VectorCollector (act_recurrent), not act()")
 
 
 # --- the learner -------------------------------------------------------------------------------

@@ -66,15 +66,16 @@ from torch import nn
 
 from marl.buffers import EPISODE_ID, PrioritizedReplayBuffer, ReplayBuffer, index_transitions, stream_ids
 from marl.core import Transitions
-from marl.errors import ConfigError, MarlError
+from marl.errors import ConfigError
 from marl.learners.discrete_value import DiscreteValueLearner
 from marl.learners.dqn import dueling_q, epsilon_greedy_probabilities
 from marl.learners.off_policy import (
     AT_LEAST_ONE, LEFT_OPEN_UNIT, NON_NEGATIVE, POSITIVE, UNIT_INTERVAL, build_mlp, torch_generator,
 )
-from marl.networks import encode_obs
+from marl.networks import encode_obs, stack_states
+from marl.play import NeedsEpisodes
 from marl.schema import validate
-from marl.sequence_replay import MASK, START, STATE, SequenceWriter, sequence_priorities, sequence_slots
+from marl.sequence_replay import MASK, START, STATE, SequenceWriter, sequence_priorities, sequence_slots, stream_waves
 
 __all__ = [
     "R2D2", "R2D2Config", "R2D2Policy", "RecurrentQNetwork", "inverse_value_rescale", "n_step_targets", "value_rescale",
@@ -245,8 +246,10 @@ def _legal(legal_mask: np.ndarray | None, batch: int, num_actions: int) -> np.nd
     return legal
 
 
-class R2D2Policy:
+class R2D2Policy(NeedsEpisodes):
     """ε-greedy (ε = 0: greedy) over a frozen recurrent Q-network; a `marl.core.RecurrentPolicy` (state: h, or (h, c))."""
+
+    needs_episodes = "its per-episode memory"
 
     def __init__(self, net: RecurrentQNetwork, epsilon: float, observation_space: Any, action_start: int) -> None:
         """Wrap a frozen copy of the network (never trained; the learner steps it in `observe` too)."""
@@ -255,17 +258,10 @@ class R2D2Policy:
         self.observation_space = observation_space
         self.action_start = int(action_start)
         self.num_actions = net.num_actions
-        self._zeros = np.zeros(net.state_size, dtype=np.float32)
 
     def q_values_recurrent(self, obs: np.ndarray, states: list[Any]) -> tuple[np.ndarray, np.ndarray]:
         """(Q `[B, A]` float64, next states `[B, S]` float32) of one step from `states` (None: an episode's start)."""
-        n = len(obs)
-        if len(states) != n:
-            raise MarlError(f"r2d2: {len(states)} recurrent states for {n} observations")
-        stacked = np.stack([self._zeros if s is None else np.asarray(s, dtype=np.float32) for s in states]) if n else \
-            np.zeros((0, self._zeros.size), dtype=np.float32)
-        if stacked.shape[1:] != self._zeros.shape:
-            raise MarlError(f"r2d2: recurrent states have shape {stacked.shape[1:]}, the network {self._zeros.shape}")
+        stacked = stack_states(states, len(obs), self.net.state_size, "r2d2")
         x = torch.from_numpy(encode_obs(np.asarray(obs), self.observation_space))[:, None]
         with torch.no_grad():
             q, state = self.net.unroll(x, torch.from_numpy(stacked))
@@ -283,11 +279,6 @@ class R2D2Policy:
             draws = rng.random((len(probs), 1)) * cumulative[:, -1:]
             choice = (draws < cumulative).argmax(axis=1)
         return choice.astype(np.int64) + self.action_start, list(next_states)
-
-    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
-        """Not defined without memory: play it through `marl.collector.VectorCollector`, which keeps the states."""
-        raise MarlError("an R2D2 policy needs its per-episode memory: play it through "
-                        "marl.collector.VectorCollector (act_recurrent), not act()")
 
 
 # --- the learner -------------------------------------------------------------------------------
@@ -346,14 +337,7 @@ class R2D2(DiscreteValueLearner):
         streams = stream_ids(transitions)
         episodes = transitions.info.get(EPISODE_ID)
         episodes = None if episodes is None else np.asarray(episodes, dtype=np.int64)
-        # Wave k holds the k-th row of every stream in the batch: one step per stream, in time order.
-        position = np.empty(n, dtype=np.int64)
-        seen: dict[int, int] = {}
-        for i, stream in enumerate(streams.tolist()):
-            position[i] = seen.get(stream, 0)
-            seen[stream] = int(position[i]) + 1
-        for wave in range(int(position.max()) + 1):
-            rows = np.flatnonzero(position == wave)
+        for rows in stream_waves(streams):
             states_in = self.writer.begin(streams[rows], None if episodes is None else episodes[rows])
             with torch.no_grad():
                 _, states_out = self._acting.unroll(torch.from_numpy(steps.obs[rows][:, None]), torch.from_numpy(states_in))

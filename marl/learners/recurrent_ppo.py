@@ -58,12 +58,14 @@ from torch import nn
 
 from marl.buffers import EPISODE_ID, stream_ids
 from marl.core import Transitions
-from marl.errors import CheckpointError, MarlError
+from marl.errors import CheckpointError
 from marl.learners.actor_critic import (
     ACTIVATIONS, ActorCriticPolicy, ConvTorso, DiagonalGaussian, Estimates, action_distribution,
 )
 from marl.learners.ppo import PPO, Evaluate, PPOConfig
-from marl.networks import MaskedCategorical, encode_obs, mlp
+from marl.networks import MaskedCategorical, encode_obs, mlp, stack_states
+from marl.play import NeedsEpisodes
+from marl.sequence_replay import stream_waves
 
 __all__ = ["RecurrentActorCritic", "RecurrentActorCriticPolicy", "RecurrentPPO", "RecurrentPPOConfig"]
 
@@ -151,12 +153,14 @@ class RecurrentActorCritic(nn.Module):
         return action_distribution(outputs, mask, None if self.discrete else self.log_std)
 
 
-class RecurrentActorCriticPolicy:
+class RecurrentActorCriticPolicy(NeedsEpisodes):
     """A frozen `RecurrentActorCritic` acting from per-(episode, agent) states; a `marl.core.RecurrentPolicy`.
 
     Exploring it samples; greedy it takes the most likely legal action or the clipped mean — the
     choice of `ActorCriticPolicy`, applied to the recurrent actor's outputs.
     """
+
+    needs_episodes = "its per-episode memory"
 
     def __init__(self, network: RecurrentActorCritic, observation_space: spaces.Space, action_space: spaces.Space,
                  explore: bool) -> None:
@@ -166,17 +170,10 @@ class RecurrentActorCriticPolicy:
         self.explore = bool(explore)
         log_std = None if network.discrete else network.log_std.detach().numpy().copy()
         self._choose = ActorCriticPolicy([], network.activation, observation_space, action_space, log_std, explore)
-        self._zeros = np.zeros(network.state_size, dtype=np.float32)
 
     def step(self, obs: np.ndarray, states: list[Any]) -> tuple[np.ndarray, np.ndarray]:
         """(actor outputs `[B, A]`, next states `[B, S]` float32) of one step from `states` (None: an episode's start)."""
-        n = len(obs)
-        if len(states) != n:
-            raise MarlError(f"recurrent_ppo: {len(states)} recurrent states for {n} observations")
-        stacked = np.stack([self._zeros if s is None else np.asarray(s, dtype=np.float32) for s in states]) if n else \
-            np.zeros((0, self._zeros.size), dtype=np.float32)
-        if stacked.shape[1:] != self._zeros.shape:
-            raise MarlError(f"recurrent_ppo: recurrent states have shape {stacked.shape[1:]}, the network {self._zeros.shape}")
+        stacked = stack_states(states, len(obs), self.network.state_size, "recurrent_ppo")
         x = torch.from_numpy(np.ascontiguousarray(encode_obs(np.asarray(obs), self.observation_space), dtype=np.float32))
         with torch.no_grad():
             outputs, _, state = self.network.unroll(x[:, None], torch.from_numpy(stacked))
@@ -198,11 +195,6 @@ class RecurrentActorCriticPolicy:
             raise TypeError("action probabilities are defined for Discrete action spaces only")
         outputs, next_states = self.step(obs, states)
         return self._choose.probabilities_of_outputs(np.asarray(outputs, dtype=np.float64), legal_mask), list(next_states)
-
-    def act(self, obs: np.ndarray, legal_mask: np.ndarray | None = None, *, rng: np.random.Generator) -> np.ndarray:
-        """Not defined without memory: play it through `marl.collector.VectorCollector`, which keeps the states."""
-        raise MarlError("a recurrent_ppo policy needs its per-episode memory: play it through "
-                        "marl.collector.VectorCollector (act_recurrent), not act()")
 
 
 # --- the learner ---------------------------------------------------------------------------------
@@ -246,14 +238,7 @@ class RecurrentPPO(PPO):
         size = self.network.state_size
         states_in = np.zeros((n, size), dtype=np.float32)
         states_out = np.zeros((n, size), dtype=np.float32)
-        # Wave k holds the k-th row of every stream in the batch: one step per stream, in time order.
-        position = np.empty(n, dtype=np.int64)
-        seen: dict[int, int] = {}
-        for i, stream in enumerate(streams.tolist()):
-            position[i] = seen.get(stream, 0)
-            seen[stream] = int(position[i]) + 1
-        for wave in range(int(position.max()) + 1):
-            rows = np.flatnonzero(position == wave)
+        for rows in stream_waves(streams):
             for i in rows:
                 episode = None if episodes is None else int(episodes[i])
                 carried = self._carry.get(int(streams[i]))
