@@ -31,7 +31,7 @@ class NeedsEpisodes:
         """Not defined without episodes: play it through `marl.collector.VectorCollector`, which keeps the states."""
         from marl.errors import MarlError
 
-        raise MarlError(f"a {type(self).__name__} needs {self.needs_episodes}: play it through "
+        raise MarlError(f"{type(self).__name__} needs {self.needs_episodes}: play it through "
                         "marl.collector.VectorCollector (act_recurrent), not act()")
 
 
