@@ -440,6 +440,19 @@ def with_gamma(game: MarkovGame, gamma: float) -> MarkovGame:
     )
 
 
+def with_rewards(game: MarkovGame, rewards: Any, name: str | None = None) -> MarkovGame:
+    """The one-player `game` with r(s, a) = ``rewards[s, a]`` instead of its own (0 is required at terminal states)."""
+    R = np.asarray(rewards, dtype=np.float64)
+    if game.num_players != 1 or R.shape != np.asarray(game.rewards).shape[1:]:
+        raise MarkovGameError(f"rewards for {game.name!r} need shape {np.asarray(game.rewards).shape[1:]} "
+                              f"(one player), got {R.shape}")
+    return MarkovGame(
+        game.transitions, R[None], gamma=game.gamma, initial=game.initial, terminal=game.terminal,
+        num_actions=None if game.uniform_actions else game.state_actions.tolist(), players=game.players,
+        state_names=game.state_names, action_names=game.action_names, name=name or game.name,
+    )
+
+
 def reachable_states(game: Any) -> np.ndarray:
     """[S] booleans: the states some sequence of actions reaches from the initial distribution's support."""
     transitions = np.asarray(game.transitions)
@@ -495,4 +508,5 @@ __all__ = [
     "TAXI_ACTIONS",
     "blackjack", "blackjack_state", "cliff_walking", "dealer_outcomes", "from_transition_table", "frozen_lake",
     "grid_layout", "gym_model", "is_blackjack", "reachable_states", "river_swim", "shaped", "taxi", "with_gamma",
+    "with_rewards",
 ]
