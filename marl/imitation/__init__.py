@@ -1,1 +1,1 @@
-"""Learning from demonstrations (A13.226–A13.233): inverse RL so far (`marl.imitation.maxent_irl`)."""
+"""Learning from demonstrations (imitation learning, A13.226): inverse RL by maximum entropy so far (`marl.imitation.maxent_irl`)."""

@@ -12,7 +12,7 @@ tabular case of guided cost learning (A13.229, whose sampled trajectories and im
 stand in for it when the model is unknown). One iteration of `maxent_irl`:
 
 1. the reward r_ψ = Φψ, zero at terminal states (which pay nothing, `games.markov_model`);
-2. π_ψ ∝ exp(Q_soft/α): soft value iteration (A13.188–193) on the MDP with r_ψ
+2. π_ψ ∝ exp(Q_soft/α): soft value iteration (A13.188–A13.192) on the MDP with r_ψ
    (`games.mdp_solvers.soft_value_iteration`, temperature α);
 3. its discounted state occupancy d = ρ₀ᵀ(I − γP_π)⁻¹ from the demonstrations' empirical start
    distribution ρ₀, by one linear solve, and its feature expectations Σ_s d(s) Σ_a π(a|s) φ(s, a);
