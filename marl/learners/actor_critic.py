@@ -507,6 +507,12 @@ class ActorCriticLearner:
         """Check and store a batch; `update` learns once there is enough."""
         if not len(transitions):
             return
+        self.check_transitions(transitions)
+        self._rollout.append(transitions)
+        self._stored_rows += len(transitions)
+
+    def check_transitions(self, transitions: Transitions) -> None:
+        """A ConfigError unless the batch's actions and observations fit the spaces."""
         n = len(transitions)
         actions = np.asarray(transitions.actions)
         space = self.action_space
@@ -524,8 +530,6 @@ class ActorCriticLearner:
             shape = np.shape(getattr(transitions, name))
             if len(shape) == 0 or shape[0] != n or int(np.prod(shape[1:], dtype=np.int64)) != width:
                 raise ConfigError(f"transitions {name} has shape {shape}; the observation space is {self.observation_space}")
-        self._rollout.append(transitions)
-        self._stored_rows += n
 
     def update(self) -> dict[str, float]:
         """Learn if there is enough data (then drop it); metrics, or {} when there was not enough."""

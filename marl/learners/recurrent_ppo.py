@@ -48,6 +48,7 @@ turns it into a member table by stepping it along the game tree (`action_probabi
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -231,6 +232,7 @@ class RecurrentPPO(PPO):
         n = len(transitions)
         if n == 0:
             return
+        self.check_transitions(transitions)  # before the network meets the observations
         streams = stream_ids(transitions)
         episodes = transitions.info.get(EPISODE_ID)
         done = np.asarray(transitions.terminated, dtype=bool) | np.asarray(transitions.truncated, dtype=bool)
@@ -252,11 +254,8 @@ class RecurrentPPO(PPO):
                     self._carry.pop(int(streams[i]), None)
                 else:
                     self._carry[int(streams[i])] = (None if episodes is None else int(episodes[i]), states_out[i])
-        info = dict(transitions.info, **{STATE_IN: states_in, STATE_OUT: states_out})
-        super().observe(Transitions(
-            transitions.obs, transitions.actions, transitions.rewards, transitions.next_obs, transitions.terminated,
-            transitions.truncated, transitions.legal_mask, transitions.next_legal_mask, info,
-        ))
+        super().observe(dataclasses.replace(transitions, info={**transitions.info, STATE_IN: states_in,
+                                                                STATE_OUT: states_out}))
 
     # --- the update: PPO's `_learn`, with these estimates and sequence minibatches -------------------
 

@@ -192,3 +192,13 @@ def test_recurrent_ppo_remembers_the_cue_where_feed_forward_ppo_stays_at_chance(
     train_on_cues(feed_forward, 150)
     assert greedy_cue_return(recurrent) >= 0.95
     assert greedy_cue_return(feed_forward) <= 0.65
+
+
+def test_a_batch_that_does_not_fit_the_spaces_is_refused_before_the_network_sees_it(batch) -> None:
+    learner = RecurrentPPO(small(), *masked_spaces(), seed=0)
+    wrong = batch(np.zeros((2, 3)), [0, 1], [0.0, 0.0], np.zeros((2, 3)))  # masked CartPole observes 2 numbers
+    with pytest.raises(ConfigError, match="observation space"):
+        learner.observe(wrong)
+    with pytest.raises(ConfigError, match="actions must lie"):
+        learner.observe(batch(np.zeros((2, 2)), [0, 5], [0.0, 0.0], np.zeros((2, 2))))
+    assert learner._carry == {} and learner._stored_rows == 0
