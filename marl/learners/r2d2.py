@@ -3,8 +3,8 @@
 A13.257's notation: L the stored sequence length, B the burn-in, T = L − B the training window.
 One `R2D2` learner (a `marl.core.Learner`) per agent; `marl train` builds one per trained agent,
 so independent learners on partially observed marl games use it as they use DQN. A shared
-learner (``parameter_sharing``) needs ``append_agent_id: false``: the agent-id wrapper
-`marl.independent.AgentIdPolicy` acts without memory, which an R2D2 policy refuses.
+learner (``parameter_sharing``) works with or without agent ids: `marl.collector.VectorCollector`
+appends the ids itself and keeps each agent's memory.
 
   1. Q(o≤t, ·; θ) is a recurrent network (`RecurrentQNetwork`): a ReLU MLP encoder of o_t, a
      recurrent core h_t = f_θ(enc(o_t), h_{t−1}) and a linear head on h_t, or dueling value and
