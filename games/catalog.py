@@ -281,6 +281,29 @@ _add(
     )
 )
 
+# --- the bit-flipping task of hindsight experience replay -----------------------------------------
+
+
+def _bit_flipping_env(options: dict[str, Any]):
+    from games.bit_flipping import BitFlippingEnv
+
+    return BitFlippingEnv(n=options["n"])
+
+
+_add(
+    GameSpec(
+        id="goals/bit_flipping",
+        description="HER's bit flipping: flip n bits (?n=10) into a goal pattern in n steps, -1 a step until then; "
+                    "observation [state bits, goal bits]; single agent agent_0",
+        api="parallel",
+        kind="cooperative",
+        exact_model="none",
+        options={"n": 10},
+        players_fn=lambda options: 1,
+        env_fn=_bit_flipping_env,
+    )
+)
+
 # --- gymnasium single-agent environments, as one-agent ParallelEnvs (agent "agent_0") ----------
 # `max_episode_steps` is the TimeLimit, a truncation; the defaults are gymnasium's registered
 # limits, except CliffWalking-v1, which gymnasium registers without one: a uniformly random walk

@@ -69,6 +69,12 @@ class DiscreteValueLearner:
 
     def _count_steps(self, transitions: Transitions) -> int:
         """Check that the batch's actions are integers `[B]` of the action space, count its env steps, return B."""
+        n = self._check_actions(transitions)
+        self.num_env_steps += n
+        return n
+
+    def _check_actions(self, transitions: Transitions) -> int:
+        """B, once the batch's actions are integers `[B]` of the action space (a ConfigError otherwise)."""
         n = len(transitions)
         if n == 0:
             return 0
@@ -78,7 +84,6 @@ class DiscreteValueLearner:
         low, high = self.action_start, self.action_start + self.num_actions
         if actions.min() < low or actions.max() >= high:
             raise ConfigError(f"{self.algorithm}: actions must lie in [{low}, {high}), got {actions.min()}..{actions.max()}")
-        self.num_env_steps += n
         return n
 
     def _due_gradient_steps(self) -> int:

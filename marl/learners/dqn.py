@@ -445,6 +445,16 @@ class DQN(DiscreteValueLearner):
                 return
         self.buffer.add(self._encode(transitions))
 
+    def observe_relabeled(self, transitions: Transitions) -> None:
+        """Store rows that are not env steps (hindsight goals, `marl.learners.her`): ε, β and the training clock stay.
+
+        One-step rows only: the n-step accumulator and Retrace's windows follow the live streams.
+        """
+        if self.nstep is not None or self.retrace:
+            raise ConfigError(f"{self.algorithm}: relabelled rows need n_step 1 and no retrace")
+        if self._check_actions(transitions):
+            self.buffer.add(self._encode(transitions))
+
     def _observe_windows(self, transitions: Transitions, epsilon: float) -> None:
         """Retrace's replay rows: encoded steps with μ(a|s), cut into windows of n steps per stream."""
         rows = self._stored_rows(transitions)

@@ -101,6 +101,7 @@ _LEARNERS: dict[str, LearnerEntry] = {
     "dreamer": LearnerEntry("marl.learners.dreamer", "Dreamer", "DreamerConfig"),
     "intrinsic": LearnerEntry("marl.exploration.intrinsic", "IntrinsicLearner", "IntrinsicConfig"),
     "shaping": LearnerEntry("marl.learners.shaping", "ShapedLearner", "ShapingConfig"),
+    "her": LearnerEntry("marl.learners.her", "HindsightLearner", "HERConfig"),
 }
 
 # Config fields a tabular config takes from the game rather than from the user.
