@@ -1,4 +1,10 @@
-"""Hindsight experience replay (HER; Andrychowicz et al. 2017) around an off-policy learner with a replay.
+"""Hindsight experience replay (HER, A13.249; Andrychowicz et al. 2017) around an off-policy learner with a replay.
+
+The policy is goal-conditioned, π(a | s, g) (A13.246: the goal is part of the observation). HER's
+steps as A13.249 numbers them: 1-3 are the inner learner's (an episode with its goal, every step
+stored as it came); 4-5 are this wrapper's hindsight relabelling (A13.248, A13.250): goals the
+episode achieved, the rewards recomputed for each, the relabelled steps stored too; 6, minibatches
+from the shared replay, is the inner learner's update.
 
 `HindsightLearner` is a `marl.core.Learner` registered as ``"her"``. It builds the learner named
 by ``inner`` (the DQN family: ``dqn``, ``twin_dqn``, ``c51``, ... with one-step targets) and
