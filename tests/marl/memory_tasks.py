@@ -6,6 +6,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
+from marl.collector import VectorCollector
+
 AGENT = "agent_0"
 
 
@@ -43,3 +45,18 @@ class CueRecall(ParallelEnv):
         self.agents = []
         reward = 1.0 if int(actions[AGENT]) == self.cue else 0.0
         return query, {AGENT: reward}, {AGENT: True}, {AGENT: False}, {AGENT: {}}
+
+
+def greedy_cue_return(learner, episodes: int = 200) -> float:
+    """The mean return of `learner`'s greedy policy over `episodes` fixed CueRecall episodes."""
+    collector = VectorCollector(CueRecall, 8, seed=123)
+    collector.collect_episodes({AGENT: learner.policy(explore=False)}, episodes)
+    return float(np.mean(collector.episode_stats().returns[AGENT]))
+
+
+def train_on_cues(learner, iterations: int, copies: int = 4, steps: int = 1) -> None:
+    """`iterations` rounds of `steps` lockstep steps on `copies` CueRecall copies, each observed and then updated on."""
+    collector = VectorCollector(CueRecall, copies, seed=0)
+    for _ in range(iterations):
+        learner.observe(collector.collect({AGENT: learner.policy(explore=True)}, steps)[AGENT])
+        learner.update()

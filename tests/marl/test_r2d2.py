@@ -19,7 +19,7 @@ from marl.independent import IndependentLearners
 from marl.learners.dqn import DQN, DQNConfig
 from marl.learners.r2d2 import R2D2, R2D2Config, inverse_value_rescale, n_step_targets, value_rescale
 from marl.sequence_replay import MASK, START, STATE, STREAM, sequence_priorities, sequence_slots
-from memory_tasks import CueRecall
+from memory_tasks import CueRecall, greedy_cue_return, train_on_cues
 
 torch.set_num_threads(1)
 
@@ -363,19 +363,6 @@ def test_state_dict_round_trip_through_a_checkpoint_gives_identical_subsequent_u
 
 
 # --- learning: a memory task -------------------------------------------------------------------------
-
-
-def greedy_cue_return(learner, episodes: int = 200) -> float:
-    collector = VectorCollector(CueRecall, 8, seed=123)
-    collector.collect_episodes({AGENT: learner.policy(explore=False)}, episodes)
-    return float(np.mean(collector.episode_stats().returns[AGENT]))
-
-
-def train_on_cues(learner, iterations: int) -> None:
-    collector = VectorCollector(CueRecall, 4, seed=0)
-    for _ in range(iterations):
-        learner.observe(collector.collect({AGENT: learner.policy(explore=True)}, 1)[AGENT])
-        learner.update()
 
 
 def test_r2d2_remembers_the_cue_where_a_feed_forward_dqn_stays_at_chance() -> None:

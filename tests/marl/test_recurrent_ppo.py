@@ -15,7 +15,7 @@ from marl.errors import CheckpointError, ConfigError, MarlError
 from marl.learners.ppo import PPO, PPOConfig
 from marl.learners.recurrent_ppo import STATE_IN, STATE_OUT, RecurrentPPO, RecurrentPPOConfig
 from marl.learners.registry import build_learner
-from memory_tasks import AGENT, CueRecall
+from memory_tasks import AGENT, CueRecall, greedy_cue_return, train_on_cues
 
 torch.set_num_threads(1)
 
@@ -168,28 +168,15 @@ def test_config_errors_name_the_field_and_the_registry_builds_it() -> None:
 # --- learning: a memory task ---------------------------------------------------------------------
 
 
-def greedy_cue_return(learner, episodes: int = 200) -> float:
-    collector = VectorCollector(CueRecall, 8, seed=123)
-    collector.collect_episodes({AGENT: learner.policy(explore=False)}, episodes)
-    return float(np.mean(collector.episode_stats().returns[AGENT]))
-
-
-def train_on_cues(learner, iterations: int) -> None:
-    collector = VectorCollector(CueRecall, 8, seed=0)
-    for _ in range(iterations):
-        learner.observe(collector.collect({AGENT: learner.policy(explore=True)}, 4)[AGENT])
-        learner.update()
-
-
 def test_recurrent_ppo_remembers_the_cue_where_feed_forward_ppo_stays_at_chance() -> None:
     shared = dict(rollout_steps=64, num_epochs=4, learning_rate=3e-3, gamma=0.9, entropy_coef=0.0)
     recurrent = RecurrentPPO(RecurrentPPOConfig(hidden_sizes=(16,), recurrent_size=16, sequence_length=2,
                                                 minibatch_size=8, **shared),
                              CueRecall().observation_space(AGENT), spaces.Discrete(2), seed=0)
-    train_on_cues(recurrent, 150)
+    train_on_cues(recurrent, 150, copies=8, steps=4)
     feed_forward = PPO(PPOConfig(hidden_sizes=(32,), minibatch_size=16, **shared),
                        CueRecall().observation_space(AGENT), spaces.Discrete(2), seed=0)
-    train_on_cues(feed_forward, 150)
+    train_on_cues(feed_forward, 150, copies=8, steps=4)
     assert greedy_cue_return(recurrent) >= 0.95
     assert greedy_cue_return(feed_forward) <= 0.65
 
