@@ -72,12 +72,14 @@ def _preset_case(data: dict) -> tuple[str, str, list[str]]:
     name = train["learner"]
     _, config_class, _ = learners.resolve(name, "train")
     overrides = _quick_overrides("learner_config", config_class)
-    if name == "intrinsic":
-        # The wrapper's inner learner (learner_config.inner_config) and its bonus's model section
-        # (learner_config.<kind>) are nested configs: shorten them there too.
-        section = train["learner_config"]
+    section = train.get("learner_config", {})
+    if "inner" in section:
+        # A wrapper (intrinsic, shaping, her): its inner learner's config (learner_config.inner_config)
+        # is nested; shorten it there too.
         _, inner_class, _ = learners.resolve(section["inner"], "train")
         overrides += _quick_overrides("learner_config.inner_config", inner_class)
+    if name == "intrinsic":
+        # The bonus's model section (learner_config.<kind>) is nested too.
         model_class = typing.get_type_hints(config_class).get(section["kind"])
         if dataclasses.is_dataclass(model_class):
             overrides += _quick_overrides(f"learner_config.{section['kind']}", model_class)
