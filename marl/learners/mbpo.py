@@ -155,7 +155,12 @@ class MBPOConfig(SACConfig):
 
 
 class ImaginedReplay:
-    """D_model: a fixed-capacity ring of imagined transitions as tensors (unit-box actions, γ(1 − terminated))."""
+    """D_model: a fixed-capacity ring of imagined transitions as tensors (unit-box actions, γ(1 − terminated)).
+
+    Not `marl.buffers.ReplayBuffer`: that one stores environment `Transitions` (numpy, raw actions,
+    termination flags and stream info); these rows are born as tensors in the world model's rollouts
+    and are drawn many times per env step straight into SAC's `TensorBatch`, so they stay tensors.
+    """
 
     _FIELDS = ("obs", "actions", "rewards", "next_obs", "bootstrap")
 
