@@ -678,8 +678,8 @@ class TrainedRun:
     env_steps: int
 
 
-def load_policies(path: str | os.PathLike[str]) -> TrainedRun:
-    """Greedy policies from a run directory or its ``checkpoint.pt``, read-only (nothing is written)."""
+def load_policies(path: str | os.PathLike[str], *, explore: bool = False) -> TrainedRun:
+    """Greedy (or, with `explore`, exploring) policies from a run directory or its ``checkpoint.pt``, read-only."""
     from marl.checkpoint import load_checkpoint
 
     path = Path(path)
@@ -697,4 +697,4 @@ def load_policies(path: str | os.PathLike[str]) -> TrainedRun:
         env_steps = int(meta["env_steps"])
     except (KeyError, TypeError, ValueError) as error:
         raise CheckpointError(f"{checkpoint}: not a training checkpoint ({error})") from None
-    return TrainedRun(trainer.game_id, dict(trainer.game_options), trainer.learners.policies(explore=False), env_steps)
+    return TrainedRun(trainer.game_id, dict(trainer.game_options), trainer.learners.policies(explore=explore), env_steps)

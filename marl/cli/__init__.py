@@ -32,7 +32,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every subcommand registered."""
-    from marl.cli import eval_cmd, games_cmd, league_cmd, train_cmd
+    from marl.cli import demos_cmd, eval_cmd, games_cmd, league_cmd, train_cmd
 
     parser = _Parser(
         prog="marl",
@@ -46,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     eval_cmd.register(sub)
     league_cmd.register(sub)
     train_cmd.register(sub)
+    demos_cmd.register(sub)
     return parser
 
 

@@ -1,1 +1,7 @@
-"""Learning from demonstrations (imitation learning, A13.226): inverse RL by maximum entropy so far (`marl.imitation.maxent_irl`)."""
+"""Learning from demonstrations (A13.226–A13.233).
+
+- `marl.imitation.demonstrations`: the demonstrations file format, and recording one from any policies;
+- `marl.imitation.bc`: behavioural cloning (learner ``bc``);
+- `marl.imitation.gail`: GAIL and GAIfO around any generator learner (learners ``gail``, ``gaifo``);
+- `marl.imitation.maxent_irl`: maximum-entropy inverse RL on exact tabular models.
+"""

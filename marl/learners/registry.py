@@ -102,6 +102,9 @@ _LEARNERS: dict[str, LearnerEntry] = {
     "intrinsic": LearnerEntry("marl.exploration.intrinsic", "IntrinsicLearner", "IntrinsicConfig"),
     "shaping": LearnerEntry("marl.learners.shaping", "ShapedLearner", "ShapingConfig"),
     "her": LearnerEntry("marl.learners.her", "HindsightLearner", "HERConfig"),
+    "bc": LearnerEntry("marl.imitation.bc", "BehaviourCloning", "BCConfig"),
+    "gail": LearnerEntry("marl.imitation.gail", "AdversarialImitation", "GAILConfig"),
+    "gaifo": LearnerEntry("marl.imitation.gail", "AdversarialImitation", "GAIfOConfig"),
 }
 
 # Config fields a tabular config takes from the game rather than from the user.
