@@ -304,6 +304,27 @@ _add(
     )
 )
 
+
+def _point_reach_env(options: dict[str, Any]):
+    from games.bit_flipping import PointReachEnv
+
+    return PointReachEnv(max_steps=options["max_steps"], tolerance=options["tolerance"], speed=options["speed"])
+
+
+_add(
+    GameSpec(
+        id="goals/point_reach",
+        description="a point in [-1,1]^2 steered to a goal (Box(2) moves of 0.1), -1 a step until within 0.05 "
+                    "(?tolerance), 50 steps (?max_steps); observation [position, goal]; single agent agent_0",
+        api="parallel",
+        kind="cooperative",
+        exact_model="none",
+        options={"max_steps": 50, "tolerance": 0.05, "speed": 0.1},
+        players_fn=lambda options: 1,
+        env_fn=_point_reach_env,
+    )
+)
+
 # --- gymnasium single-agent environments, as one-agent ParallelEnvs (agent "agent_0") ----------
 # `max_episode_steps` is the TimeLimit, a truncation; the defaults are gymnasium's registered
 # limits, except CliffWalking-v1, which gymnasium registers without one: a uniformly random walk

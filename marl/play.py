@@ -14,7 +14,7 @@ import numpy as np
 
 from marl.core import AgentID, Policy
 
-__all__ = ["EpisodeStats", "NeedsEpisodes", "UniformRandomPolicy", "play_episodes", "policy_table", "sample_actions", "split_observation"]
+__all__ = ["EpisodeStats", "NeedsEpisodes", "UniformRandomPolicy", "act_in_env", "play_episodes", "policy_table", "sample_actions", "split_observation"]
 
 
 class NeedsEpisodes:
@@ -146,6 +146,19 @@ def _act(policy: Policy, observation: Any, mask: np.ndarray | None, rng: np.rand
     return action.item() if np.ndim(action) == 0 else action
 
 
+def act_in_env(policy: Any, env: Any, observation: Any, info: Mapping[str, Any] | None, rng: np.random.Generator) -> Any:
+    """One action of `policy` at the env's current turn: a search (``act_state`` on the env's game state) or `act`.
+
+    A policy with ``act_state`` (AlphaZero's search, an OpenSpiel bot) decides from the state of an
+    env that exposes one (marl's OpenSpiel games: ``env.state``); any other policy acts on the
+    observation and action mask, as the collector hands them.
+    """
+    if hasattr(policy, "act_state") and getattr(env, "state", None) is not None:
+        return int(policy.act_state(env.state, rng))
+    obs, mask = split_observation(observation, info)
+    return _act(policy, obs, mask, rng)
+
+
 def play_episodes(
     env: Any,
     policies: Mapping[AgentID, Policy] | None = None,
@@ -154,6 +167,8 @@ def play_episodes(
     seed: int,
 ) -> EpisodeStats:
     """Play `episodes` episodes; `policies=None` means uniform random for every agent.
+
+    In turn-based games a policy with ``act_state`` searches from the env's game state (`act_in_env`).
 
     Episode length counts environment steps: joint steps in a ParallelEnv, single moves in an
     AECEnv. Seeds: episode k resets with `seed + k`; actions are drawn from one generator seeded
@@ -206,7 +221,6 @@ def _aec_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.Gener
         if termination or truncation:
             env.step(None)
             continue
-        obs, mask = split_observation(observation, info)
-        env.step(_act(table[agent], obs, mask, rng))
+        env.step(act_in_env(table[agent], env, observation, info, rng))
         length += 1
     return totals, length

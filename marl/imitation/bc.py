@@ -22,24 +22,28 @@ Two ways to train. `fit(epochs)` is the offline fit of A13.227. In a `marl train
 (``learner: bc``) the learner's own policy plays the game, only so that the run evaluates it
 as it goes: the rows it observes are dropped, and every ``update()`` takes ``gradient_steps``
 minibatch steps on the demonstrations (the run's env steps are its clock, not its data).
+
+`clone` distils any policies — a search member of a league included — into one such network per
+agent: it records them playing each other and clones each agent's moves.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 import torch
 from gymnasium import spaces
 
-from marl.core import Transitions
+from marl.core import AgentID, Transitions
 from marl.errors import CheckpointError, ConfigError
 from marl.imitation.demonstrations import Demonstrations, DemonstrationsError, load_demonstrations
 from marl.learners.actor_critic import ActorCriticLearner, ActorCriticNetworkConfig
 
-__all__ = ["BCConfig", "BehaviourCloning", "demonstrations_for"]
+__all__ = ["BCConfig", "BehaviourCloning", "clone", "demonstrations_for"]
 
 
 @dataclass
@@ -181,3 +185,31 @@ class BehaviourCloning(ActorCriticLearner):
             raise CheckpointError(f"malformed bc state: {error!r}") from None
         super().load_state_dict(state)
         self._order, self.epochs = order, epochs
+
+
+def clone(game: str, game_options: Mapping[str, Any] | None, teachers: Mapping[AgentID, Any], *, episodes: int,
+          seed: int, steps: int, config: BCConfig | None = None, opening_moves: int = 0,
+          agents: Sequence[AgentID] | None = None) -> tuple[dict[AgentID, BehaviourCloning], Demonstrations]:
+    """Distil `teachers` (any policies: a search member's ``act_state`` too) into one fast network per agent by BC.
+
+    Records `episodes` episodes of the teachers playing each other
+    (`marl.imitation.demonstrations.record_demonstrations`, with `opening_moves` random first
+    moves where they search) and fits a `BehaviourCloning` learner for each of `agents` (default:
+    every agent) to its own rows for `steps` minibatch steps. Turn-based games get one network per
+    seat because their observations need not say whose move it is. Returns the learners (their
+    ``policy(explore=False)`` is the clone) and the demonstrations.
+    """
+    from marl.envs import game_handle
+    from marl.imitation.demonstrations import record_demonstrations
+
+    handle = game_handle(game, game_options)
+    demos = record_demonstrations(game, game_options, teachers, episodes=episodes, seed=seed, agents=agents,
+                                  source="marl.imitation.bc.clone", opening_moves=opening_moves)
+    base = config or BCConfig()
+    learners = {}
+    for agent in demos.agents:
+        learner = BehaviourCloning(dataclasses.replace(base, agent=agent), handle.observation_spaces[agent],
+                                   handle.action_spaces[agent], seed, demonstrations=demos)
+        learner.fit(steps=steps)
+        learners[agent] = learner
+    return learners, demos

@@ -196,12 +196,17 @@ def load_demonstrations(path: str | os.PathLike[str]) -> Demonstrations:
 
 def record_demonstrations(
     game: str, game_options: Mapping[str, Any] | None, policies: Mapping[AgentID, Policy], *, episodes: int, seed: int,
-    agents: Sequence[AgentID] | None = None, source: str = "",
+    agents: Sequence[AgentID] | None = None, source: str = "", opening_moves: int = 0,
 ) -> Demonstrations:
     """Play `episodes` complete episodes of `game` with `policies` (every agent's) and keep `agents`' rows (None: all).
 
     Episodes come from one `marl.collector.VectorCollector` copy seeded with `seed`, so the same
     arguments record the same data; the episode column numbers them in the order they finished.
+    Where a policy searches (``act_state``: an AlphaZero member, an OpenSpiel bot) the collector,
+    which hands out observations only, cannot play it: the episodes are played move by move on
+    the game's env instead (`marl.play.act_in_env`), episode k reset with ``seed + k``. There the
+    first `opening_moves` moves of every episode are uniform over the legal moves and not
+    recorded, so that a deterministic teacher is shown more than one game.
     """
     from marl.collector import VectorCollector
     from marl.envs import game_handle
@@ -214,12 +219,17 @@ def record_demonstrations(
     unknown = [a for a in chosen if a not in handle.agents]
     if unknown or not chosen:
         raise DemonstrationsError(f"agents {unknown or chosen} are not agents of {game} ({list(handle.agents)})")
-    collector = VectorCollector(handle.make_env, 1, seed)
-    try:
-        batches = collector.collect_episodes(dict(policies), episodes)
-        stats = collector.episode_stats()
-    finally:
-        collector.close()
+    if any(hasattr(policy, "act_state") for policy in policies.values()):
+        batches, stats = _play_turns(handle, policies, episodes, seed, opening_moves)
+    else:
+        if opening_moves:
+            raise DemonstrationsError("opening_moves applies to games played move by move (search policies) only")
+        collector = VectorCollector(handle.make_env, 1, seed)
+        try:
+            batches = collector.collect_episodes(dict(policies), episodes)
+            stats = collector.episode_stats()
+        finally:
+            collector.close()
     order = {int(episode_id): k for k, episode_id in enumerate(stats.episode_ids)}
     parts = []
     for index, agent in enumerate(chosen):
@@ -246,6 +256,74 @@ def record_demonstrations(
         agent=np.concatenate([np.full(len(batch), index, dtype=np.int64) for index, batch in parts]),
         legal_mask=None if masks[0] is None else np.concatenate(masks).astype(np.int8), meta=meta,
     )
+
+
+def _play_turns(handle: Any, policies: Mapping[AgentID, Policy], episodes: int, seed: int,
+                opening_moves: int) -> tuple[dict[AgentID, Transitions], Any]:
+    """Episodes of a turn-based game played move by move (search policies act on the env's state).
+
+    Each agent's transition runs from its move to its next move or the episode's end, with the
+    reward it received in between, as the collector builds them.
+    """
+    from marl.buffers import concat_transitions
+    from marl.collector import CollectorEpisodeStats
+    from marl.play import UniformRandomPolicy, act_in_env, split_observation
+
+    env = handle.make_env()
+    if not hasattr(env, "agent_iter"):
+        raise DemonstrationsError(f"{handle.game_id}: search policies need a turn-based game")
+    rng = np.random.default_rng(seed)
+    rows: dict[AgentID, list[Transitions]] = {agent: [] for agent in handle.agents}
+    returns: dict[AgentID, list[float]] = {agent: [] for agent in handle.agents}
+    lengths: list[int] = []
+    try:
+        for episode in range(int(episodes)):
+            env.reset(seed=seed + episode)
+            totals = {agent: 0.0 for agent in handle.agents}
+            pending: dict[AgentID, list[Any]] = {}  # agent -> [obs, mask, action, reward so far]
+            moves = 0
+            for agent in env.agent_iter():
+                observation, reward, termination, truncation, info = env.last()
+                totals[agent] += float(reward)
+                obs, mask = split_observation(observation, info)
+                if agent in pending:  # the reward env.last() reports is the agent's since its last move
+                    pending[agent][3] += float(reward)
+                    rows[agent].append(_row(pending.pop(agent), obs, termination, truncation, episode))
+                if termination or truncation:
+                    env.step(None)
+                    continue
+                teacher = policies[agent] if moves >= opening_moves else UniformRandomPolicy(env.action_space(agent))
+                action = act_in_env(teacher, env, observation, info, rng)
+                if moves >= opening_moves:
+                    pending[agent] = [np.asarray(obs), mask, action, 0.0]
+                env.step(action)
+                moves += 1
+            for agent in handle.agents:
+                returns[agent].append(totals[agent])
+            lengths.append(moves)
+    finally:
+        env.close()
+    batches = {agent: concat_transitions(parts) if parts else _no_rows() for agent, parts in rows.items()}
+    stats = CollectorEpisodeStats(returns=returns, lengths=lengths, episode_ids=list(range(int(episodes))),
+                                  env_indices=[0] * int(episodes))
+    return batches, stats
+
+
+def _row(entry: list[Any], next_obs: Any, terminated: bool, truncated: bool, episode: int) -> Transitions:
+    obs, mask, action, reward = entry
+    return Transitions(
+        obs=obs[None], actions=np.asarray([action]), rewards=np.asarray([reward], dtype=np.float64),
+        next_obs=np.asarray(next_obs)[None], terminated=np.asarray([bool(terminated)]),
+        truncated=np.asarray([bool(truncated and not terminated)]),
+        legal_mask=None if mask is None else np.asarray(mask, dtype=np.int8)[None],
+        info={"episode_id": np.asarray([episode], dtype=np.int64)},
+    )
+
+
+def _no_rows() -> Transitions:
+    empty = np.zeros(0)
+    return Transitions(obs=empty, actions=empty, rewards=empty, next_obs=empty, terminated=empty.astype(bool),
+                       truncated=empty.astype(bool), info={"episode_id": np.zeros(0, dtype=np.int64)})
 
 
 def record_from_run(run: str | os.PathLike[str], *, episodes: int, seed: int, agents: Sequence[AgentID] | None = None,

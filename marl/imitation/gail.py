@@ -7,10 +7,11 @@ and a discriminator D_ω, an MLP whose logit L_ω is high on expert data. It sit
 collector and the generator:
 
   1. ``observe(transitions)`` scores every row with the discriminator as it stands and hands
-     the generator the rows with the reward column replaced by r = −log(1 − D_ω) = softplus(L_ω)
-     (A13.232: the generator minimises E_π[log(1 − D)]; written as a reward it is positive, as
-     in the `imitation` package's GAIL). The environment's reward is never seen by the
-     generator; episode returns in a run stay the environment's.
+     the generator the rows with the reward column replaced by A13.231's surrogate reward
+     r = −log(1 − D_ω) = softplus(L_ω) (the `imitation` package's GAIL uses the same); the
+     optional entropy term λH(π_θ) of A13.231 is the generator's own entropy bonus. The
+     environment's reward is never seen by the generator; episode returns in a run stay the
+     environment's. A13.232 derives this game from regularised max-ent IRL.
   2. It keeps the rows' discriminator inputs in a buffer of the last ``buffer_rows`` rows.
   3. ``update()`` runs the generator's update, then, once ``round_rows`` new rows have arrived
      since the last round, takes ``disc_updates`` Adam steps on the discriminator's logistic
@@ -26,6 +27,10 @@ built; the `imitation` package keeps running statistics instead).
 Bias. softplus(L) > 0, so every step earns reward: in tasks whose episodes end on failure
 (CartPole) this is a survival bonus that helps, and in tasks with a goal that ends the episode
 it would hold the agent back (Kostrikov et al. 2019). Both implementations share it.
+
+A replay generator (SAC, TD3) works too: its rows keep the reward D gave them when they were
+stored, as the `imitation` package's reward wrapper does (DAC, Kostrikov et al. 2019, rescores
+them at sampling time instead); set ``round_rows`` then, since such a learner has no rollout.
 
 ``round_rows`` defaults to the generator's ``rollout_steps`` (its update period), ``buffer_rows``
 to ``round_rows``: the discriminator learns from the generator's latest rollout, as in
@@ -106,7 +111,7 @@ class GAIfOConfig(GAILConfig):
 
 
 def gail_reward(logits: torch.Tensor) -> torch.Tensor:
-    """r = −log(1 − D) = softplus(L) at discriminator logits L (A13.232, as a reward)."""
+    """r = −log(1 − D) = softplus(L) at discriminator logits L (A13.231's surrogate reward)."""
     return F.softplus(logits)
 
 

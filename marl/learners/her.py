@@ -7,7 +7,8 @@ episode achieved, the rewards recomputed for each, the relabelled steps stored t
 from the shared replay, is the inner learner's update.
 
 `HindsightLearner` is a `marl.core.Learner` registered as ``"her"``. It builds the learner named
-by ``inner`` (the DQN family: ``dqn``, ``twin_dqn``, ``c51``, ... with one-step targets) and
+by ``inner`` (the DQN family — ``dqn``, ``twin_dqn``, ``c51``, ... with one-step targets — or
+``ddpg``, ``td3``, ``sac``: any learner with ``observe_relabeled``) and
 hands it every batch as it comes. It also keeps each (env copy, agent) stream's current episode;
 when the episode ends (terminated, truncated, or cut by a new episode id) every step t of it is
 stored again with goals the episode did reach:
@@ -106,12 +107,13 @@ def relabel_episode(episode: Transitions, config: HERConfig, goal_size: int, rng
     truncated = np.asarray(episode.truncated, dtype=bool)[rows] & ~terminated
     masks = None if episode.legal_mask is None else np.asarray(episode.legal_mask)[rows]
     next_masks = None if episode.next_legal_mask is None else np.asarray(episode.next_legal_mask)[rows]
+    info = {key: np.asarray(value)[rows] for key, value in episode.info.items()}  # the original steps' stream ids
     return Transitions(new_obs, np.asarray(episode.actions)[rows], rewards, new_next, terminated, truncated,
-                       masks, next_masks)
+                       masks, next_masks, info)
 
 
 class HindsightLearner:
-    """Any replay learner of the DQN family, also fed the hindsight-relabelled steps of every episode (module docstring)."""
+    """A replay learner (DQN family, DDPG, TD3, SAC), also fed the hindsight-relabelled steps of every episode."""
 
     algorithm = "her"
 
@@ -132,7 +134,7 @@ class HindsightLearner:
         self.inner = build_inner("her", config.inner, config.inner_config, observation_space, action_space, self.seed)
         if not hasattr(self.inner, "observe_relabeled"):
             raise ConfigError(f"her.inner: learner {config.inner!r} cannot take relabelled rows into a replay "
-                              "(the DQN family can)")
+                              "(the DQN family and DDPG, TD3 and SAC can)")
         self.rng = np.random.default_rng(np.random.SeedSequence([self.seed, 1]))
         self._episodes: dict[int, tuple[int | None, list[Transitions]]] = {}  # stream -> (episode id, its steps)
         self.num_relabeled = 0

@@ -403,6 +403,11 @@ class ReplaySchedule:
         before, self.env_steps = self.env_steps, self.env_steps + n
         self._credit += max(0, self.env_steps - max(before, self.learning_starts))
 
+    def add_relabeled(self, transitions: Transitions) -> None:
+        """Store rows that are not env steps (hindsight goals): no env step counted, no training earned."""
+        if len(transitions):
+            self.buffer.add(transitions)
+
     def due(self) -> int:
         """Gradient steps earned since the last call (``gradient_steps`` per ``train_frequency`` env steps)."""
         rounds, self._credit = divmod(self._credit, self.train_frequency)
@@ -574,6 +579,11 @@ class OffPolicyLearner:
         self.replay.add(transitions)
         if self.noise is not None:
             self.noise.end_streams(transitions)
+
+    def observe_relabeled(self, transitions: Transitions) -> None:
+        """Store rows that are not env steps (hindsight goals, `marl.learners.her`): the training clock stays."""
+        check_actions(transitions, self.action_space)
+        self.replay.add_relabeled(transitions)
 
     def update(self) -> dict[str, float]:
         """Run the gradient steps due now, each on a fresh minibatch from D; metrics averaged over them, {} if none."""

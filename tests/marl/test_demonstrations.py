@@ -151,3 +151,35 @@ def test_marl_demos_reports_bad_input_in_one_line(tmp_path, capsys) -> None:
     assert main(["demos", "record", str(tmp_path / "norun"), "--episodes", "2", "--out", str(tmp_path / "o.npz")]) == 2
     assert "no training checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "o.npz").exists()
+
+
+class _FirstLegalSearch:
+    """A 'search' policy: decides from the game state (the lowest legal action), as AlphaZero's act_state does."""
+
+    def act_state(self, state, rng) -> int:
+        return int(state.legal_actions()[0])
+
+
+def test_search_policies_are_recorded_move_by_move_after_random_openings() -> None:
+    import games
+
+    env = games.make(TIC_TAC_TOE)
+    search = {a: _FirstLegalSearch() for a in env.possible_agents}
+    demos = record_demonstrations(TIC_TAC_TOE, None, search, episodes=6, seed=3, opening_moves=2)
+    # Every recorded action is the lowest legal one under its row's mask: the teacher's, never the opening's.
+    np.testing.assert_array_equal(demos.actions, np.argmax(demos.legal_mask == 1, axis=1))
+    # Two random opening moves leave seven empty cells at the first recorded move.
+    firsts = [np.flatnonzero(demos.episode == k)[0] for k in range(6)]
+    assert all(demos.legal_mask[i].sum() == 7 for i in firsts)
+    assert len({tuple(demos.obs[i].ravel()) for i in firsts}) > 1  # the openings differ between episodes
+    returns = demos.episode_returns().reshape(6, 2)
+    np.testing.assert_allclose(returns.sum(axis=1), 0.0)
+    np.testing.assert_allclose(returns.ravel(), np.asarray(demos.meta["episode_returns"]).ravel())
+    for k in range(6):
+        for a in range(2):
+            rows = np.flatnonzero((demos.episode == k) & (demos.agent == a))
+            assert demos.terminated[rows[-1]] and not demos.terminated[rows[:-1]].any()
+            np.testing.assert_array_equal(demos.next_obs[rows[:-1]], demos.obs[rows[1:]])
+    with pytest.raises(DemonstrationsError, match="opening_moves"):
+        record_demonstrations(CARTPOLE, None, {"agent_0": UniformRandomPolicy(env.action_space("player_0"))},
+                              episodes=1, seed=0, opening_moves=1)
