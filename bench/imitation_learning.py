@@ -1,7 +1,8 @@
 """BC, GAIL and GAIfO beside the `imitation` package on CartPole and Pendulum (issue 31).
 
-    python bench/imitation_learning.py [--tasks cartpole pendulum] [--demos 1 4 11 25] [--seeds 0 1 2]
-                              [--methods bc gail gaifo] [--imitation-python PY] [--name imitation]
+    python bench/imitation_learning.py [--tasks cartpole pendulum] [--demos 1 4 11 25] [--gail-demos N ...]
+                              [--seeds 0 1 2] [--methods bc gail gaifo] [--sides marl imitation]
+                              [--imitation-python PY] [--name imitation]
 
 Protocol (Ho & Ermon 2016, Figure 1): an expert that marl trained itself — PPO on CartPole
 (configs/train/ppo_cartpole.yaml, 150k env steps), SAC on Pendulum (configs/train/sac_pendulum.yaml)
@@ -18,7 +19,7 @@ Both sides learn from the same file with the same settings:
   differ: no value clipping, constant learning rate) or SAC (Pendulum: an off-policy generator,
   since PPO and TRPO generators did not leave random play within 150k steps here) — and a 32-32
   ReLU discriminator with Adam 10⁻³, rounds of one rollout, 4 discriminator steps per round on
-  512 expert and 512 generated rows. imitation standardises the discriminator's inputs by running
+  256 expert and 256 generated rows. imitation standardises the discriminator's inputs by running
   statistics, marl by the expert data's.
 - GAIfO (marl only; imitation has no state-only GAIL): GAIL with D(s, s′).
 
@@ -84,7 +85,7 @@ TASKS = {
         anchor_algorithm="sac", round_rows=1000, buffer_rows=10_000),
 }
 BC = {"steps": 3000, "batch_size": 32, "learning_rate": 1e-3, "ent_weight": 1e-3}
-GAIL = {"batch_size": 512, "disc_updates": 4, "disc_hidden_sizes": [32, 32], "disc_learning_rate": 1e-3}
+GAIL = {"batch_size": 256, "disc_updates": 4, "disc_hidden_sizes": [32, 32], "disc_learning_rate": 1e-3}
 
 
 def expert_demonstrations(name: str, task: Task) -> tuple[Path, str]:
@@ -186,6 +187,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", choices=sorted(TASKS), default=["cartpole", "pendulum"])
     parser.add_argument("--demos", nargs="+", type=int, default=[1, 4, 11, 25])
+    parser.add_argument("--gail-demos", nargs="+", type=int, help="demonstration counts for gail / gaifo (default --demos)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--methods", nargs="+", choices=("bc", "gail", "gaifo"), default=["bc", "gail", "gaifo"])
     parser.add_argument("--sides", nargs="+", choices=("marl", "imitation"), default=["marl", "imitation"])
@@ -224,7 +226,7 @@ def main() -> None:
                 if side == "imitation" and method == "gaifo":
                     continue
                 key = f"{side}_{method}"
-                for episodes in args.demos:
+                for episodes in (args.demos if method == "bc" or not args.gail_demos else args.gail_demos):
                     runs = []
                     for seed in args.seeds:
                         if side == "marl":

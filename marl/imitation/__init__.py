@@ -1,4 +1,4 @@
-"""Learning from demonstrations (A13.226–A13.233).
+"""Learning from demonstrations (imitation learning, A13.226).
 
 - `marl.imitation.demonstrations`: the demonstrations file format, and recording one from any policies;
 - `marl.imitation.bc`: behavioural cloning (learner ``bc``);

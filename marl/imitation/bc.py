@@ -63,6 +63,16 @@ class BCConfig(ActorCriticNetworkConfig):
     entropy_coef: float = 1e-3  # w_H, the entropy bonus's weight
     max_grad_norm: float | None = field(default=None, metadata={"min": 0.0, "exclusive_min": True})
 
+    _UNUSED: ClassVar[tuple[str, ...]] = ("gamma", "value_coef", "normalize_advantages", "normalize_values")
+
+    def __post_init__(self) -> None:
+        """The kit's checks; the kit's return and critic fields must keep their defaults (BC has neither)."""
+        super().__post_init__()
+        defaults = ActorCriticNetworkConfig()
+        for name in self._UNUSED:
+            if getattr(self, name) != getattr(defaults, name):
+                raise ConfigError(f"{self.section}.{name}: not used by behavioural cloning (no return, no critic)")
+
 
 def demonstrations_for(path: str | None, given: Demonstrations | None, *, agent: str | None, episodes: int | None,
                        section: str) -> Demonstrations:

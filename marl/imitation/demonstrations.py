@@ -211,6 +211,9 @@ def record_demonstrations(
     from marl.collector import VectorCollector
     from marl.envs import game_handle
 
+    for name, value, low in (("episodes", episodes, 1), ("opening_moves", opening_moves, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise DemonstrationsError(f"{name} must be an int >= {low}, got {value!r}")
     handle = game_handle(game, game_options)
     missing = [a for a in handle.agents if a not in policies]
     if missing:

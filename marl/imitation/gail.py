@@ -78,7 +78,7 @@ class GAILConfig:
     state_only: bool = False  # GAIfO: D(s, s') instead of D(s, a)
     hidden_sizes: tuple[int, ...] = field(default=(32, 32), metadata={"min": 1})  # the discriminator's ReLU MLP
     learning_rate: float = field(default=1e-3, metadata={"min": 0.0, "exclusive_min": True})
-    batch_size: int = field(default=512, metadata={"min": 1})  # expert rows (and as many generated) per step
+    batch_size: int = field(default=256, metadata={"min": 1})  # expert rows (and as many generated) per step
     disc_updates: int = field(default=4, metadata={"min": 1})  # discriminator steps per round
     round_rows: int | None = field(default=None, metadata={"min": 1})  # None: the generator's rollout_steps
     buffer_rows: int | None = field(default=None, metadata={"min": 1})  # None: round_rows

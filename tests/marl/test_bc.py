@@ -109,6 +109,8 @@ def test_marl_train_with_learner_bc_evaluates_the_clone_and_resumes_exactly(tmp_
 
 def test_bad_datasets_and_calls_raise_typed_errors(tmp_path) -> None:
     box, discrete = spaces.Box(-5, 5, (4,)), spaces.Discrete(2)
+    with pytest.raises(ConfigError, match="bc.gamma: not used"):
+        BCConfig(gamma=0.5)
     with pytest.raises(ConfigError, match="bc.demonstrations: a demonstrations file is required"):
         BehaviourCloning(BCConfig(), box, discrete, seed=0)
     demos = cartpole_demonstrations(1)

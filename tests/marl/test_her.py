@@ -86,6 +86,23 @@ def test_relabelled_rows_fill_the_replay_without_moving_the_clock() -> None:
     assert learner.num_relabeled == 3 * len(data) and learner._episodes == {}
 
 
+@pytest.mark.parametrize("inner", ["ddpg", "td3", "sac"])
+def test_continuous_learners_take_relabelled_rows_without_moving_their_clock(inner) -> None:
+    import games
+
+    env = games.make("goals/point_reach")
+    learner = build_learner("her", {"inner": inner, "k": 2, "tolerance": 0.05,
+                                    "inner_config": {"learning_starts": 10_000, "batch_size": 8}},
+                            env.observation_space(AGENT), env.action_space(AGENT), 0)
+    collector = VectorCollector(lambda: games.make("goals/point_reach"), 2, seed=0)
+    data = collector.collect_episodes({AGENT: learner.policy(True)}, 4)[AGENT]
+    learner.observe(data)
+    replay = learner.inner.replay
+    assert replay.env_steps == len(data) and replay.warming_up  # only the real steps count
+    assert len(replay.buffer) == 3 * len(data)  # each step as it came and k = 2 times relabelled
+    assert learner.update() == {}  # still warming up: relabelled rows earned no gradient step
+
+
 def test_a_cut_episode_is_relabelled_and_the_state_dict_keeps_episodes_in_flight(batch) -> None:
     env = bits(2)
     config = {"inner": "dqn", "strategy": "final", "inner_config": DQN}

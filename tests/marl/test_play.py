@@ -1,0 +1,23 @@
+"""Whole episodes with fixed policies (marl.play), search policies included."""
+
+from __future__ import annotations
+
+import games
+from marl.play import play_episodes
+
+
+class _FirstLegalSearch:
+    """Decides from the game state, as AlphaZero's search does: the lowest legal action."""
+
+    def act_state(self, state, rng) -> int:
+        return int(state.legal_actions()[0])
+
+
+def test_search_policies_decide_from_the_game_state_in_turn_based_games() -> None:
+    env = games.make("openspiel/tic_tac_toe")
+    policies = {agent: _FirstLegalSearch() for agent in env.possible_agents}
+    stats = play_episodes(env, policies, episodes=3, seed=0)
+    # Cells 0..6 in turn: the first player holds 0, 2, 4, 6 and wins on the 2-4-6 diagonal at move 7.
+    assert stats.lengths == [7, 7, 7]
+    first, second = env.possible_agents
+    assert stats.returns[first] == [1.0, 1.0, 1.0] and stats.returns[second] == [-1.0, -1.0, -1.0]
