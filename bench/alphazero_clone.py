@@ -76,29 +76,15 @@ class Timed:
 def match(first: dict[str, Any], second: dict[str, Any], games: int, seed: int) -> dict[str, Any]:
     """`games` games with `first`'s policy in seat 0 and `second`'s in seat 1 (policies by agent), random openings."""
     import games as registry
-    from marl.play import UniformRandomPolicy, act_in_env
+    from marl.play import play_episodes
 
     env = registry.make(GAME)
     agents = list(env.possible_agents)
-    table = {agents[0]: first[agents[0]], agents[1]: second[agents[1]]}
-    rng = np.random.default_rng(seed)
-    tally = {"win": 0, "draw": 0, "loss": 0}
-    for k in range(games):
-        env.reset(seed=seed + k)
-        moves = 0
-        totals = {agent: 0.0 for agent in agents}
-        for agent in env.agent_iter():
-            observation, reward, termination, truncation, info = env.last()
-            totals[agent] += float(reward)
-            if termination or truncation:
-                env.step(None)
-                continue
-            policy = table[agent] if moves >= OPENING_MOVES else UniformRandomPolicy(env.action_space(agent))
-            env.step(act_in_env(policy, env, observation, info, rng))
-            moves += 1
-        mine = totals[agents[0]]
-        tally["win" if mine > 0 else "draw" if mine == 0 else "loss"] += 1
+    stats = play_episodes(env, {agents[0]: first[agents[0]], agents[1]: second[agents[1]]}, episodes=games, seed=seed,
+                          opening_moves=OPENING_MOVES)
     env.close()
+    mine = np.asarray(stats.returns[agents[0]])
+    tally = {"win": int((mine > 0).sum()), "draw": int((mine == 0).sum()), "loss": int((mine < 0).sum())}
     return {**tally, "score": (tally["win"] + 0.5 * tally["draw"]) / games}
 
 

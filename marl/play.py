@@ -8,7 +8,7 @@ probabilities, and `play_episodes` plays seeded episodes with a table of policie
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -165,10 +165,13 @@ def play_episodes(
     *,
     episodes: int,
     seed: int,
+    opening_moves: int = 0,
 ) -> EpisodeStats:
     """Play `episodes` episodes; `policies=None` means uniform random for every agent.
 
-    In turn-based games a policy with ``act_state`` searches from the env's game state (`act_in_env`).
+    In turn-based games a policy with ``act_state`` searches from the env's game state
+    (`act_in_env`), and the first `opening_moves` moves of every episode are uniform over the legal
+    moves (so that deterministic players meet in more than one game).
 
     Episode length counts environment steps: joint steps in a ParallelEnv, single moves in an
     AECEnv. Seeds: episode k resets with `seed + k`; actions are drawn from one generator seeded
@@ -184,11 +187,13 @@ def play_episodes(
             table[agent] = UniformRandomPolicy(env.action_space(agent))
     returns: dict[AgentID, list[float]] = {agent: [] for agent in agents}
     lengths: list[int] = []
-    run: Callable[..., tuple[dict[AgentID, float], int]] = (
-        _parallel_episode if isinstance(env, ParallelEnv) else _aec_episode
-    )
+    if opening_moves and isinstance(env, ParallelEnv):
+        raise ValueError("opening_moves applies to turn-based (AEC) games")
     for episode in range(episodes):
-        totals, length = run(env, table, rng, seed + episode)
+        if isinstance(env, ParallelEnv):
+            totals, length = _parallel_episode(env, table, rng, seed + episode)
+        else:
+            totals, length = _aec_episode(env, table, rng, seed + episode, opening_moves)
         for agent in agents:
             returns[agent].append(totals.get(agent, 0.0))
         lengths.append(length)
@@ -211,7 +216,7 @@ def _parallel_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.
     return totals, length
 
 
-def _aec_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.Generator, seed: int):
+def _aec_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.Generator, seed: int, opening_moves: int = 0):
     env.reset(seed=seed)
     totals: dict[AgentID, float] = {}
     length = 0
@@ -221,6 +226,7 @@ def _aec_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.Gener
         if termination or truncation:
             env.step(None)
             continue
-        env.step(act_in_env(table[agent], env, observation, info, rng))
+        policy = table[agent] if length >= opening_moves else UniformRandomPolicy(env.action_space(agent))
+        env.step(act_in_env(policy, env, observation, info, rng))
         length += 1
     return totals, length

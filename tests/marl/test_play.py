@@ -21,3 +21,11 @@ def test_search_policies_decide_from_the_game_state_in_turn_based_games() -> Non
     assert stats.lengths == [7, 7, 7]
     first, second = env.possible_agents
     assert stats.returns[first] == [1.0, 1.0, 1.0] and stats.returns[second] == [-1.0, -1.0, -1.0]
+
+
+def test_opening_moves_are_uniform_and_the_policies_play_from_there() -> None:
+    env = games.make("openspiel/tic_tac_toe")
+    policies = {agent: _FirstLegalSearch() for agent in env.possible_agents}
+    stats = play_episodes(env, policies, episodes=20, seed=0, opening_moves=2)
+    assert len(set(zip(stats.lengths, stats.returns[env.possible_agents[0]]))) > 1  # the openings differ
+    assert all(5 <= length <= 9 for length in stats.lengths)
