@@ -19,6 +19,7 @@ EPILOG = """examples:
   marl eval exploitability --game openspiel/kuhn_poker --policy uniform --json
   marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn --set league.generations=40
   marl train configs/train/ppo_cartpole.yaml --out runs/ppo_cartpole
+  marl demos record runs/ppo_cartpole --episodes 25 --out demos/cartpole.npz
 """
 
 
