@@ -14,6 +14,7 @@ The runs recorded in docs/benchmarks.md:
         --presets cem_cartpole openai_es_cartpole snes_cartpole evolution_strategy_cartpole \
                   genetic_algorithm_cartpole simulated_annealing_cartpole metropolis_hastings_cartpole \
                   random_search_cartpole ppo_cartpole trpo_cartpole
+    python bench/presets.py --name her_point_reach --target -20 --presets td3_her_point_reach td3_point_reach
 
 (masked-velocity CartPole observes the cart position and the pole angle only, so a policy must
 infer both velocities from the history: R2D2 against a feed-forward DQN with the same budget).

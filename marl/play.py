@@ -153,8 +153,14 @@ def act_in_env(policy: Any, env: Any, observation: Any, info: Mapping[str, Any] 
     env that exposes one (marl's OpenSpiel games: ``env.state``); any other policy acts on the
     observation and action mask, as the collector hands them.
     """
-    if hasattr(policy, "act_state") and getattr(env, "state", None) is not None:
-        return int(policy.act_state(env.state, rng))
+    if hasattr(policy, "act_state"):
+        state = getattr(env, "state", None)
+        if state is None or callable(state):  # PettingZoo's AECEnv.state() is a method, not a game state
+            from marl.errors import MarlError
+
+            raise MarlError(f"{type(policy).__name__} searches from a game state; this env exposes none "
+                            "(an OpenSpiel game of the registry does)")
+        return int(policy.act_state(state, rng))
     obs, mask = split_observation(observation, info)
     return _act(policy, obs, mask, rng)
 

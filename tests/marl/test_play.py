@@ -29,3 +29,14 @@ def test_opening_moves_are_uniform_and_the_policies_play_from_there() -> None:
     stats = play_episodes(env, policies, episodes=20, seed=0, opening_moves=2)
     assert len(set(zip(stats.lengths, stats.returns[env.possible_agents[0]]))) > 1  # the openings differ
     assert all(5 <= length <= 9 for length in stats.lengths)
+
+
+def test_a_search_policy_in_a_game_without_a_state_is_refused_in_one_line() -> None:
+    import pytest
+
+    from marl.errors import MarlError
+
+    env = games.make("classic/tictactoe")
+    policies = {agent: _FirstLegalSearch() for agent in env.possible_agents}
+    with pytest.raises(MarlError, match="searches from a game state"):
+        play_episodes(env, policies, episodes=1, seed=0)
