@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-import numpy as np
-
 from marl.cli.args import add_command, add_command_group, bounded_int, output_file, seed_int
 from marl.cli.output import emit, table
 
@@ -43,6 +41,8 @@ def register(sub: Any) -> None:
 
 
 def _summary(demos: Any) -> dict[str, Any]:
+    import numpy as np
+
     returns = demos.episode_returns()
     return {
         "game": demos.meta.get("game"), "game_options": demos.meta.get("game_options", {}), "agents": demos.agents,

@@ -20,7 +20,7 @@ collector and the generator:
 
 What D sees. GAIL: the encoded observation and action (one-hot for Discrete actions), D(s, a).
 GAIfO (Torabi, Warnell & Stone 2018; ``state_only``): the encoded observation and the next one,
-D(s, s′), so the demonstrations need no actions at all — imitation from observation. Inputs are
+D(s, s′), so the demonstrations' actions are never read — imitation from observation. Inputs are
 standardised by the expert data's mean and standard deviation (fixed when the learner is
 built; the `imitation` package keeps running statistics instead).
 
