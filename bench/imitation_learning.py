@@ -17,11 +17,14 @@ Both sides learn from the same file with the same settings:
   of minibatch steps (marl `BehaviourCloning.fit(steps=...)`, imitation `BC.train(n_batches=...)`).
 - GAIL: the same generator on the same env steps — PPO (CartPole; sb3's defaults where marl's
   differ: no value clipping, constant learning rate) or SAC (Pendulum: an off-policy generator,
-  since PPO and TRPO generators did not leave random play within 150k steps here) — and a 32-32
+  since PPO and TRPO generators did not leave random play within 150k steps here; sb3's SAC has one
+  learning rate, 10⁻³, where marl's uses 10⁻³ for the critics and 3·10⁻⁴ for actor and
+  temperature) — and a 32-32
   ReLU discriminator with Adam 10⁻³, rounds of one rollout, 4 discriminator steps per round on
   256 expert and 256 generated rows. imitation standardises the discriminator's inputs by running
   statistics, marl by the expert data's.
-- GAIfO (marl only; imitation has no state-only GAIL): GAIL with D(s, s′).
+- GAIfO (marl only: imitation has no GAIfO trainer, though its GAIL with a reward net on (s, s′)
+  would be one; not run here): GAIL with D(s, s′).
 
 The anchor runs in its own venv (bench/imitation_learning_anchor.py says why and how to make it), in a
 subprocess per run. Results: bench/results/NAME.json, rewritten after every run.
