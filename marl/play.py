@@ -8,13 +8,13 @@ probabilities, and `play_episodes` plays seeded episodes with a table of policie
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from marl.core import AgentID, Policy
 
-__all__ = ["EpisodeStats", "NeedsEpisodes", "UniformRandomPolicy", "act_in_env", "play_episodes", "policy_table", "sample_actions", "split_observation"]
+__all__ = ["EpisodeStats", "NeedsEpisodes", "Turn", "UniformRandomPolicy", "act_in_env", "play_episodes", "policy_table", "sample_actions", "split_observation"]
 
 
 class NeedsEpisodes:
@@ -165,6 +165,21 @@ def act_in_env(policy: Any, env: Any, observation: Any, info: Mapping[str, Any] 
     return _act(policy, obs, mask, rng)
 
 
+@dataclass(frozen=True)
+class Turn:
+    """One agent's turn in a turn-based episode, as `play_episodes` hands it to ``on_turn``."""
+
+    episode: int  # 0, 1, ... in the order played
+    agent: AgentID
+    observation: Any  # as env.last() gives it (with the action mask, where the game has one)
+    info: Mapping[str, Any] | None
+    reward: float  # what the agent received since its previous turn
+    terminated: bool
+    truncated: bool
+    action: Any  # what it played; None where its episode is over
+    opening: bool  # a uniform opening move rather than its policy's
+
+
 def play_episodes(
     env: Any,
     policies: Mapping[AgentID, Policy] | None = None,
@@ -172,12 +187,14 @@ def play_episodes(
     episodes: int,
     seed: int,
     opening_moves: int = 0,
+    on_turn: Callable[[Turn], None] | None = None,
 ) -> EpisodeStats:
     """Play `episodes` episodes; `policies=None` means uniform random for every agent.
 
     In turn-based games a policy with ``act_state`` searches from the env's game state
-    (`act_in_env`), and the first `opening_moves` moves of every episode are uniform over the legal
-    moves (so that deterministic players meet in more than one game).
+    (`act_in_env`), the first `opening_moves` moves of every episode are uniform over the legal
+    moves (so that deterministic players meet in more than one game), and `on_turn`, if given,
+    sees every turn of every agent (`Turn`; recording demonstrations uses it).
 
     Episode length counts environment steps: joint steps in a ParallelEnv, single moves in an
     AECEnv. Seeds: episode k resets with `seed + k`; actions are drawn from one generator seeded
@@ -193,13 +210,13 @@ def play_episodes(
             table[agent] = UniformRandomPolicy(env.action_space(agent))
     returns: dict[AgentID, list[float]] = {agent: [] for agent in agents}
     lengths: list[int] = []
-    if opening_moves and isinstance(env, ParallelEnv):
-        raise ValueError("opening_moves applies to turn-based (AEC) games")
+    if (opening_moves or on_turn is not None) and isinstance(env, ParallelEnv):
+        raise ValueError("opening_moves and on_turn apply to turn-based (AEC) games")
     for episode in range(episodes):
         if isinstance(env, ParallelEnv):
             totals, length = _parallel_episode(env, table, rng, seed + episode)
         else:
-            totals, length = _aec_episode(env, table, rng, seed + episode, opening_moves)
+            totals, length = _aec_episode(env, table, rng, seed + episode, opening_moves, on_turn, episode)
         for agent in agents:
             returns[agent].append(totals.get(agent, 0.0))
         lengths.append(length)
@@ -222,17 +239,22 @@ def _parallel_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.
     return totals, length
 
 
-def _aec_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.Generator, seed: int, opening_moves: int = 0):
+def _aec_episode(env: Any, table: Mapping[AgentID, Policy], rng: np.random.Generator, seed: int, opening_moves: int = 0,
+                 on_turn: Callable[[Turn], None] | None = None, episode: int = 0):
     env.reset(seed=seed)
     totals: dict[AgentID, float] = {}
     length = 0
     for agent in env.agent_iter():
         observation, reward, termination, truncation, info = env.last()
         totals[agent] = totals.get(agent, 0.0) + float(reward)
-        if termination or truncation:
-            env.step(None)
-            continue
-        policy = table[agent] if length >= opening_moves else UniformRandomPolicy(env.action_space(agent))
-        env.step(act_in_env(policy, env, observation, info, rng))
-        length += 1
+        action, opening = None, length < opening_moves
+        if not (termination or truncation):
+            policy = UniformRandomPolicy(env.action_space(agent)) if opening else table[agent]
+            action = act_in_env(policy, env, observation, info, rng)
+        if on_turn is not None:
+            on_turn(Turn(episode, agent, observation, info, float(reward), bool(termination), bool(truncation), action,
+                         opening))
+        env.step(action)
+        if action is not None:
+            length += 1
     return totals, length

@@ -263,57 +263,42 @@ def record_demonstrations(
 
 def _play_turns(handle: Any, policies: Mapping[AgentID, Policy], episodes: int, seed: int,
                 opening_moves: int) -> tuple[dict[AgentID, Transitions], Any]:
-    """Episodes of a turn-based game played move by move (search policies act on the env's state).
+    """Episodes of a turn-based game played move by move (`marl.play.play_episodes`; search policies act on the state).
 
     Each agent's transition runs from its move to its next move or the episode's end, with the
     reward it received in between, as the collector builds them.
     """
     from marl.buffers import concat_transitions
     from marl.collector import CollectorEpisodeStats
-    from marl.play import UniformRandomPolicy, act_in_env, split_observation
+    from marl.play import Turn, play_episodes, split_observation
 
     env = handle.make_env()
     if not hasattr(env, "agent_iter"):
         raise DemonstrationsError(f"{handle.game_id}: search policies need a turn-based game")
-    rng = np.random.default_rng(seed)
     rows: dict[AgentID, list[Transitions]] = {agent: [] for agent in handle.agents}
-    returns: dict[AgentID, list[float]] = {agent: [] for agent in handle.agents}
-    lengths: list[int] = []
+    pending: dict[AgentID, list[Any]] = {}  # agent -> [obs, mask, action, episode] of its move awaiting the next turn
+
+    def on_turn(turn: Turn) -> None:
+        obs, mask = split_observation(turn.observation, turn.info)
+        if turn.agent in pending:  # the turn's reward is the agent's since that move
+            first, first_mask, action, episode = pending.pop(turn.agent)
+            rows[turn.agent].append(_row(first, first_mask, action, turn.reward, obs, turn.terminated, turn.truncated,
+                                         episode))
+        if turn.action is not None and not turn.opening:
+            pending[turn.agent] = [np.asarray(obs), mask, turn.action, turn.episode]
+
     try:
-        for episode in range(int(episodes)):
-            env.reset(seed=seed + episode)
-            totals = {agent: 0.0 for agent in handle.agents}
-            pending: dict[AgentID, list[Any]] = {}  # agent -> [obs, mask, action, reward so far]
-            moves = 0
-            for agent in env.agent_iter():
-                observation, reward, termination, truncation, info = env.last()
-                totals[agent] += float(reward)
-                obs, mask = split_observation(observation, info)
-                if agent in pending:  # the reward env.last() reports is the agent's since its last move
-                    pending[agent][3] += float(reward)
-                    rows[agent].append(_row(pending.pop(agent), obs, termination, truncation, episode))
-                if termination or truncation:
-                    env.step(None)
-                    continue
-                teacher = policies[agent] if moves >= opening_moves else UniformRandomPolicy(env.action_space(agent))
-                action = act_in_env(teacher, env, observation, info, rng)
-                if moves >= opening_moves:
-                    pending[agent] = [np.asarray(obs), mask, action, 0.0]
-                env.step(action)
-                moves += 1
-            for agent in handle.agents:
-                returns[agent].append(totals[agent])
-            lengths.append(moves)
+        stats = play_episodes(env, dict(policies), episodes=int(episodes), seed=seed, opening_moves=opening_moves,
+                              on_turn=on_turn)
     finally:
         env.close()
     batches = {agent: concat_transitions(parts) if parts else _no_rows() for agent, parts in rows.items()}
-    stats = CollectorEpisodeStats(returns=returns, lengths=lengths, episode_ids=list(range(int(episodes))),
-                                  env_indices=[0] * int(episodes))
-    return batches, stats
+    return batches, CollectorEpisodeStats(returns=stats.returns, lengths=stats.lengths,
+                                          episode_ids=list(range(int(episodes))), env_indices=[0] * int(episodes))
 
 
-def _row(entry: list[Any], next_obs: Any, terminated: bool, truncated: bool, episode: int) -> Transitions:
-    obs, mask, action, reward = entry
+def _row(obs: np.ndarray, mask: np.ndarray | None, action: Any, reward: float, next_obs: Any, terminated: bool,
+         truncated: bool, episode: int) -> Transitions:
     return Transitions(
         obs=obs[None], actions=np.asarray([action]), rewards=np.asarray([reward], dtype=np.float64),
         next_obs=np.asarray(next_obs)[None], terminated=np.asarray([bool(terminated)]),
