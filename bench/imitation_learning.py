@@ -17,7 +17,7 @@ Both sides learn from the same file with the same settings:
   of minibatch steps (marl `BehaviourCloning.fit(steps=...)`, imitation `BC.train(n_batches=...)`).
 - GAIL: the same generator on the same env steps — PPO (CartPole; sb3's defaults where marl's
   differ: no value clipping, constant learning rate) or SAC (Pendulum: an off-policy generator,
-  since PPO and TRPO generators did not leave random play within 150k steps here; sb3's SAC has one
+  since in exploratory runs here PPO and TRPO generators stayed near random play (−1471 at 90k, −946 at 110k env steps); sb3's SAC has one
   learning rate, 10⁻³, where marl's uses 10⁻³ for the critics and 3·10⁻⁴ for actor and
   temperature) — and a 32-32
   ReLU discriminator with Adam 10⁻³, rounds of one rollout, 4 discriminator steps per round on
