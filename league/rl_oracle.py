@@ -41,7 +41,8 @@ def rl_best_response_job(job: dict[str, Any]) -> dict[str, Any]:
     from gymnasium import spaces
 
     from games.extensive import tabularize
-    from league.approx_exploitability import TablePlayer, observation_shape, train_response
+    from league.approx_exploitability import observation_shape, train_response
+    from league.players import TablePlayer
     from marl.learners.registry import build_learner
 
     torch.set_num_threads(1)

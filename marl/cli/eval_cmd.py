@@ -160,9 +160,9 @@ def register(sub: Any) -> None:
     p = _eval_command(eval_sub, "exploitability", _exploitability)
     p.add_argument("--policy", required=True, metavar="uniform|FILE",
                    help="'uniform', a policy file, or (OpenSpiel games) a `marl train` run directory or checkpoint")
-    group = p.add_argument_group("approximate", "learned best responses; every number is a one-sided lower bound")
+    group = p.add_argument_group("approximate", "best responses without the exact tree walk; every number is a lower bound")
     group.add_argument("--approximate", action="store_true",
-                       help="learn each player's best response (OpenSpiel turn-based games); report lower bounds")
+                       help="find each player's best response approximately (OpenSpiel turn-based games); report lower bounds")
     for flag, kind, metavar, text in _APPROXIMATE_OPTIONS:
         group.add_argument(flag, type=kind, default=None, metavar=metavar, help=text)
     group.add_argument("--profile-values", choices=("auto", "exact", "sampled"), default=None,
@@ -202,6 +202,9 @@ def register(sub: Any) -> None:
 # The options of --approximate (each refused without it): flag, type, metavar, help. Defaults are
 # those of league.approx_exploitability.ApproximateConfig.
 _APPROXIMATE_OPTIONS = (
+    ("--response", str, "learned|sampled_tree", "learned responses, or exact ones of sampled chance trees (default learned)"),
+    ("--deals", positive_int, "D", "deals of each sampled chance tree: sampled_tree and walks (default 1000000)"),
+    ("--evaluation", str, "episodes|walks", "measure by episodes, or by walks of sampled chance trees (default episodes)"),
     ("--learner", str, "NAME", "the discrete learner of each response (marl.learners.registry; default dqn)"),
     ("--learner-config", str, "YAML", "its config overrides as a YAML mapping, e.g. '{learning_rate: 0.001, gamma: 1.0}' "
      "(replaces the defaults of league.approx_exploitability.learner_overrides)"),
@@ -504,7 +507,7 @@ def _approximate_exploitability(args: argparse.Namespace, settings: dict[str, An
                 "seed": 0 if args.seed is None else args.seed, **result.to_dict()}
     rows = [(f"player_{s.seat}", s.profile_value, s.profile_values, s.response_value, s.gain_estimate, s.gain_stderr,
              s.gain_lower_bound, s.selected) for s in result.seats]
-    headers = ["player", "value", "value from", "learned response value", "gain estimate", "stderr", f"gain {LABEL}",
+    headers = ["player", "value", "value from", "response value", "gain estimate", "stderr", f"gain {LABEL}",
                "seed kept"]
     text = "\n".join([f"{document['game']}: policy {args.policy}", f"approximate: {result.describe()}",
                       f"NashConv {LABEL} {result.nash_conv_lower_bound:.6g} (estimate {result.nash_conv_estimate:.6g}, "
