@@ -32,9 +32,10 @@ not, chance can be sampled and everything else enumerated:
   bound. As D grows it tends to the exact best response.
 
 A walk costs the distinct histories its deals reach, at most the whole tree; `node_limit` stops
-one past that many nodes. On Leduc poker (9,457 histories, 157 chance nodes) a few thousand deals
-reach every history, and only the frequencies are sampled. On liar's dice with many faces the
-bids make one deal's tree itself too big, and learned responses with sampled episodes remain.
+one past that many nodes. On Leduc poker (9,457 histories, 157 chance nodes) 1,000 deals already
+reach every history, and only the frequencies are sampled. On liar's dice with 8 faces one deal's
+tree of bids has 131,071 histories and there are 64 deals; learned responses with sampled
+episodes remain the method for games like it.
 OpenSpiel's `best_response.py` walks the tree with chance enumerated; it has no sampled variant,
 hence this module.
 """
