@@ -15,6 +15,7 @@ The runs recorded in docs/benchmarks.md:
                   genetic_algorithm_cartpole simulated_annealing_cartpole metropolis_hastings_cartpole \
                   random_search_cartpole ppo_cartpole trpo_cartpole
     python bench/presets.py --name her_point_reach --target -20 --presets td3_her_point_reach td3_point_reach
+    python bench/presets.py --name hierarchy_four_rooms --target 1 --presets hdqn_four_rooms dqn_four_rooms ppo_four_rooms
 
 (masked-velocity CartPole observes the cart position and the pole angle only, so a policy must
 infer both velocities from the history: R2D2 against a feed-forward DQN with the same budget).
@@ -58,7 +59,8 @@ def run(preset: str, seed: int, num_env_steps: int | None, target: float) -> dic
         train(config, out, progress=False)
         wall = time.perf_counter() - start
         rows = [json.loads(line) for line in (Path(out) / "metrics.jsonl").read_text(encoding="utf-8").splitlines()]
-    curve = [{"env_steps": int(r["env_steps"]), "mean_return": float(r["eval/mean_return"])}
+    curve = [{"env_steps": int(r["env_steps"]), "mean_return": float(r["eval/mean_return"]),
+              **({"mean_length": float(r["eval/mean_length"])} if "eval/mean_length" in r else {})}
              for r in rows if "eval/mean_return" in r]
     means = [p["mean_return"] for p in curve]
     reached = [p["env_steps"] for p in curve if p["mean_return"] >= target]

@@ -74,8 +74,11 @@ _MARKOV = {
                       "games.mazes.ChangingMazeEnv switches mid-run", "cooperative"),
     "shortcut_maze": ("Sutton & Barto's shortcut maze (Example 8.3), one layout (?layout=initial|changed); "
                       "games.mazes.ChangingMazeEnv switches mid-run", "cooperative"),
+    "four_rooms": ("Sutton, Precup & Singh's (1999) four rooms: 13x13, +1 in the far corner (20 steps at best), "
+                   "100 steps (?max_steps), in which a random walk arrives 0.7% of the time; ?scale=2: 26x26, "
+                   "40 steps at best (a random walk: 0.04% within 200)", "cooperative"),
 }
-_ONE_PLAYER_MARKOV = ("riverswim", "dyna_maze", "blocking_maze", "shortcut_maze")
+_ONE_PLAYER_MARKOV = ("riverswim", "dyna_maze", "blocking_maze", "shortcut_maze", "four_rooms")
 
 
 # Options of a Markov game beyond max_steps, passed to its builder (soccer's start possession, say).
@@ -84,6 +87,7 @@ _ONE_PLAYER_MARKOV = ("riverswim", "dyna_maze", "blocking_maze", "shortcut_maze"
 _MARKOV_OPTIONS: dict[str, dict[str, Any]] = {
     "soccer": {"start_ball": "random"}, "riverswim": {"states": 6}, "dyna_maze": {"max_steps": 100_000},
     "blocking_maze": {"max_steps": 100_000, "layout": "initial"}, "shortcut_maze": {"max_steps": 100_000, "layout": "initial"},
+    "four_rooms": {"max_steps": 100, "scale": 1},
 }
 
 
@@ -100,6 +104,10 @@ def _markov_game(name: str, options: dict[str, Any]):
         from games import mazes
 
         return mazes.dyna_maze() if name == "dyna_maze" else getattr(mazes, name)(layout=options["layout"])
+    if name == "four_rooms":
+        from games.mazes import four_rooms
+
+        return four_rooms(scale=options["scale"])
     return markov_game(name)
 
 

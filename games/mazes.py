@@ -1,4 +1,4 @@
-"""Sutton & Barto's (2018) Dyna mazes as one-player `MarkovGame`s, and an env that changes its maze mid-run.
+"""Sutton & Barto's (2018) Dyna mazes and the four rooms as one-player `MarkovGame`s, and an env that changes its maze mid-run.
 
 The planning benchmarks of chapter 8 (the model-based loop of A13.208: a learned model, A13.203,
 planned in, A13.205): a grid of 6 × 9 cells, four actions (up, down, right, left, the book's
@@ -14,6 +14,8 @@ goal, ``#`` wall, ``.`` open.
   (the 10-step path); after the change the gap is at the left end (16 steps).
 - `shortcut_maze` is Example 8.3 (Figure 8.5): the same wall with its gap at the left end (16
   steps); after the change a second gap opens at the right end (10 steps).
+- `four_rooms` is Sutton, Precup & Singh's (1999) options gridworld: four rooms joined by
+  hallways, start and goal in opposite corners (20 steps at best); the hierarchy benchmark's task.
 - `scaled_layout` enlarges a layout as in Example 8.4 (the same maze at a finer resolution).
 
 Every cell is a state, walls included, named ``"r{row}c{col} {letter}"`` so `games.mdp.grid_layout`
@@ -45,9 +47,9 @@ from games.errors import GameOptionError, MarkovGameError
 from games.markov_model import MarkovGame, MarkovGameEnv
 
 __all__ = [
-    "BLOCKING_MAZE", "BLOCKING_MAZE_CHANGED", "DYNA_MAZE", "LAYOUTS", "MAZE_ACTIONS", "SHORTCUT_MAZE",
-    "SHORTCUT_MAZE_CHANGED", "ChangingMazeEnv", "blocking_maze", "changing_maze_env", "dyna_maze", "maze_game",
-    "scaled_layout", "shortest_path_length", "shortcut_maze",
+    "BLOCKING_MAZE", "BLOCKING_MAZE_CHANGED", "DYNA_MAZE", "FOUR_ROOMS", "FOUR_ROOMS_HALLWAYS", "LAYOUTS",
+    "MAZE_ACTIONS", "SHORTCUT_MAZE", "SHORTCUT_MAZE_CHANGED", "ChangingMazeEnv", "blocking_maze", "changing_maze_env",
+    "dyna_maze", "four_rooms", "maze_game", "scaled_layout", "shortest_path_length", "shortcut_maze",
 ]
 
 MAZE_ACTIONS = ("up", "down", "right", "left")
@@ -89,6 +91,26 @@ SHORTCUT_MAZE_CHANGED = (
     ".........",
     "...S.....",
 )
+# Sutton, Precup & Singh (1999), Figure 2: four rooms joined by four one-cell hallways, inside a
+# wall. Start in the top-left room's corner, goal in the bottom-right room's corner: the shortest
+# path takes 20 steps through two hallways.
+FOUR_ROOMS = (
+    "#############",
+    "#S....#.....#",
+    "#.....#.....#",
+    "#...........#",
+    "#.....#.....#",
+    "#.....#.....#",
+    "##.####.....#",
+    "#.....###.###",
+    "#.....#.....#",
+    "#.....#.....#",
+    "#...........#",
+    "#.....#....G#",
+    "#############",
+)
+#: The hallway cells of FOUR_ROOMS as (row, col): top, left, right, bottom.
+FOUR_ROOMS_HALLWAYS = ((3, 6), (6, 2), (7, 9), (10, 6))
 # The layouts of each changing maze: (initial, changed), and the book's change time in steps.
 LAYOUTS = {"blocking": (BLOCKING_MAZE, BLOCKING_MAZE_CHANGED, 1000), "shortcut": (SHORTCUT_MAZE, SHORTCUT_MAZE_CHANGED, 3000)}
 
@@ -152,6 +174,18 @@ def shortcut_maze(layout: str = "initial", gamma: float = 0.95) -> MarkovGame:
     """The shortcut maze of Example 8.3 (Figure 8.5): `layout` ``initial`` (gap on the left) or ``changed`` (both)."""
     which = _layout_option(layout)
     return maze_game(LAYOUTS["shortcut"][which], gamma, name=f"shortcut maze ({layout}; Sutton & Barto Example 8.3)")
+
+
+def four_rooms(scale: int = 1, gamma: float = 0.95) -> MarkovGame:
+    """Sutton, Precup & Singh's (1999) four rooms (`FOUR_ROOMS`): 13 × 13 with walls, +1 at the far corner, 20 steps at best.
+
+    `scale` enlarges it as `scaled_layout` does: at 2, 26 × 26 with hallways two cells wide and a
+    2 × 2 goal, 40 steps at best.
+    """
+    if isinstance(scale, bool) or not isinstance(scale, int) or not 1 <= scale <= 4:
+        raise GameOptionError(f"option 'scale' must be an integer from 1 to 4, got {scale!r}")
+    layout = FOUR_ROOMS if scale == 1 else scaled_layout(FOUR_ROOMS, scale)
+    return maze_game(layout, gamma, name=f"four rooms (Sutton, Precup & Singh 1999), scale {scale}")
 
 
 def scaled_layout(layout: Sequence[str], factor: int) -> tuple[str, ...]:

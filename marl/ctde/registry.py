@@ -10,8 +10,9 @@ Unlike per-agent learners (`marl.learners.registry`), a joint trainer needs the 
 the centralised critic sees every agent (MADDPG, MAPPO, COMA and its counterfactual baseline;
 ``iac``, COMA's independent actor-critic baseline, learns from the same aligned joint rows), DIAL
 routes messages, AlphaZero searches a model (MuZero a learned one), minimax-Q, Nash-Q and friend-or-foe Q learn over
-joint actions (`marl.ctde.markov_q`), and the black-box policy searches (`marl.policy_search.trainer`)
-play whole episodes of every individual of a population.
+joint actions (`marl.ctde.markov_q`), the black-box policy searches (`marl.policy_search.trainer`)
+play whole episodes of every individual of a population, and h-DQN (`marl.hierarchy.hdqn`) runs two
+levels of DQN at two time scales.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ _TRAINERS: dict[str, tuple[str, str, str] | tuple[type, type]] = {
     "random_search": ("marl.policy_search.trainer", "PolicySearch", "RandomSearchTrainerConfig"),
     "cem_rl": ("marl.policy_search.cem_rl", "CEMRL", "CEMRLConfig"),
     "joint_mbpo": ("marl.learners.mbpo", "JointMBPO", "MBPOConfig"),
+    "hdqn": ("marl.hierarchy.hdqn", "HDQN", "HDQNConfig"),
 }
 
 

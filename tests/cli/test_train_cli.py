@@ -68,7 +68,14 @@ def _preset_case(data: dict) -> tuple[str, str, list[str]]:
     if train.get("trainer") is not None:
         name = train["trainer"]
         _, config_class = trainers.resolve(name, "train")
-        return "trainer", name, _quick_overrides("trainer_config", config_class)
+        overrides = _quick_overrides("trainer_config", config_class)
+        if name == "hdqn":
+            # h-DQN's two DQNs are configured in nested sections (trainer_config.meta / .controller).
+            from marl.learners.dqn import DQNConfig
+
+            overrides += [*_quick_overrides("trainer_config.meta", DQNConfig),
+                          *_quick_overrides("trainer_config.controller", DQNConfig)]
+        return "trainer", name, overrides
     name = train["learner"]
     _, config_class, _ = learners.resolve(name, "train")
     overrides = _quick_overrides("learner_config", config_class)

@@ -112,3 +112,21 @@ def test_the_changing_maze_checks_its_arguments() -> None:
         mazes.changing_maze_env("dyna")
     with pytest.raises(MarkovGameError, match="same states"):
         mazes.ChangingMazeEnv(mazes.dyna_maze(), mazes.maze_game(mazes.scaled_layout(mazes.DYNA_MAZE, 2)), 5)
+
+
+def test_four_rooms_is_sutton_precup_and_singh_figure_2() -> None:
+    game = mazes.four_rooms()
+    start = int(np.argmax(game.initial))
+    assert game.num_states == 169 and start == 1 * 13 + 1
+    assert int(mazes.shortest_path_length(game, start)) == 20
+    assert np.flatnonzero(game.terminal).tolist() == [11 * 13 + 11]
+    rows = mazes.FOUR_ROOMS
+    for r, c in mazes.FOUR_ROOMS_HALLWAYS:  # an open cell in a wall: walls on two opposite sides
+        assert rows[r][c] == "."
+        assert (rows[r - 1][c] == rows[r + 1][c] == "#") or (rows[r][c - 1] == rows[r][c + 1] == "#")
+    assert games.model("markov/four_rooms").num_states == 169
+    double = games.model("markov/four_rooms?scale=2")
+    assert double.num_states == 26 * 26 and int(double.terminal.sum()) == 4
+    assert int(mazes.shortest_path_length(double, int(np.argmax(double.initial)))) == 40
+    with pytest.raises(GameOptionError, match="option 'scale' must be an integer from 1 to 4"):
+        mazes.four_rooms(scale=5)
