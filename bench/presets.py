@@ -16,6 +16,7 @@ The runs recorded in docs/benchmarks.md:
                   random_search_cartpole ppo_cartpole trpo_cartpole
     python bench/presets.py --name her_point_reach --target -20 --presets td3_her_point_reach td3_point_reach
     python bench/presets.py --name hierarchy_four_rooms --target 1 --presets hdqn_four_rooms dqn_four_rooms ppo_four_rooms
+    python bench/presets.py --name hierarchy_four_rooms_hiro --target 1 --presets hiro_four_rooms
 
 (masked-velocity CartPole observes the cart position and the pole angle only, so a policy must
 infer both velocities from the history: R2D2 against a feed-forward DQN with the same budget).

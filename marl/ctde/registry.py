@@ -11,8 +11,8 @@ the centralised critic sees every agent (MADDPG, MAPPO, COMA and its counterfact
 ``iac``, COMA's independent actor-critic baseline, learns from the same aligned joint rows), DIAL
 routes messages, AlphaZero searches a model (MuZero a learned one), minimax-Q, Nash-Q and friend-or-foe Q learn over
 joint actions (`marl.ctde.markov_q`), the black-box policy searches (`marl.policy_search.trainer`)
-play whole episodes of every individual of a population, and h-DQN (`marl.hierarchy.hdqn`) runs two
-levels of DQN at two time scales.
+play whole episodes of every individual of a population, and h-DQN and HIRO (`marl.hierarchy.hdqn`) run
+two levels of DQN at two time scales.
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ _TRAINERS: dict[str, tuple[str, str, str] | tuple[type, type]] = {
     "cem_rl": ("marl.policy_search.cem_rl", "CEMRL", "CEMRLConfig"),
     "joint_mbpo": ("marl.learners.mbpo", "JointMBPO", "MBPOConfig"),
     "hdqn": ("marl.hierarchy.hdqn", "HDQN", "HDQNConfig"),
+    "hiro": ("marl.hierarchy.hdqn", "HDQN", "HIROConfig"),
 }
 
 

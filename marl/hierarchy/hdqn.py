@@ -22,6 +22,15 @@ through ``meta`` and ``controller``). One episode, in the paper's order:
 5. both DQNs learn on their own clocks: the controller's counts env steps, the meta-controller's
    options (``learning_starts``, ``train_frequency`` and the ε decay of each are in those units).
 
+HIRO (A13.253; Nachum et al. 2018), trainer ``hiro`` (`HIROConfig`), changes two things on the
+same levels. A subgoal is held for ``option_steps`` steps whether reached or not (the controller
+is rewarded at every step it is at g, and only the episode's end stops its return), and the
+meta-controller's replayed options are corrected: when a minibatch is drawn, each option's
+subgoal is replaced by the subgoal under which the current controller was likeliest to take the
+option's actions (`HDQN._correct`), since the controller that acted then is not the one now. HIRO's
+high level outputs continuous goal offsets (TD3) and its controller a dense distance reward; here
+goals stay the discrete subgoal states of h-DQN, and the likelihood is that of an ε-greedy DQN.
+
 Subgoals are states. The trainer is for single-agent games whose observation is a one-hot state
 (the tabular Markov games of `games.markov_model`: `markov/four_rooms` among them), so the state
 an observation is, is its argmax, and ``subgoals`` lists state indices (in the four-rooms task, the
@@ -33,6 +42,7 @@ so the last one may pass the run's step budget by less than one episode.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -44,7 +54,9 @@ from marl.errors import CheckpointError, ConfigError
 from marl.learners.dqn import DQN, DQNConfig
 from marl.schema import from_dict, validate
 
-__all__ = ["HDQN", "HDQNConfig", "HierarchicalPolicy"]
+__all__ = ["HDQN", "HDQNConfig", "HIROConfig", "HierarchicalPolicy"]
+
+SEGMENT = "hdqn_segment"  # the meta row's info key: the id of its option's states and actions
 
 # What each level's DQN starts from beneath its overrides: the meta-controller's clock counts
 # options, a few hundred per thousand env steps, so it starts and decays sooner than DQN's defaults.
@@ -64,6 +76,8 @@ class HDQNConfig:
     intrinsic_reward: float = field(default=1.0, metadata={"min": 0.0, "exclusive_min": True})
     steps_per_train_step: int = field(default=500, metadata={"min": 1})  # env steps of whole episodes per train step
     relabel_subgoals: bool = True  # store every controller step for every subgoal too (A13.248)
+    end_on_reach: bool = True  # a subgoal ends when reached (h-DQN); False: held for option_steps (HIRO)
+    off_policy_correction: bool = False  # relabel replayed options' subgoals by the controller's likelihood (HIRO)
     meta: dict = field(default_factory=dict)  # DQNConfig overrides of the meta-controller, over META_DEFAULTS
     controller: dict = field(default_factory=dict)  # DQNConfig overrides of the controller, over CONTROLLER_DEFAULTS
 
@@ -76,6 +90,14 @@ class HDQNConfig:
             raise ConfigError("train.trainer_config.subgoals: a state is listed twice")
 
 
+@dataclass
+class HIROConfig(HDQNConfig):
+    """HIRO's recipe on the same two levels (trainer ``hiro``): subgoals held for ``option_steps`` and corrected in replay."""
+
+    end_on_reach: bool = False
+    off_policy_correction: bool = True
+
+
 def _one_hot(index: int, size: int) -> np.ndarray:
     out = np.zeros(size, dtype=np.float32)
     out[index] = 1.0
@@ -85,11 +107,13 @@ def _one_hot(index: int, size: int) -> np.ndarray:
 class HierarchicalPolicy:
     """Both levels as one `marl.core.RecurrentPolicy`: the memory is (subgoal index, steps in it, state at its start)."""
 
-    def __init__(self, meta: Any, controller: Any, subgoals: np.ndarray, option_steps: int) -> None:
+    def __init__(self, meta: Any, controller: Any, subgoals: np.ndarray, option_steps: int,
+                 end_on_reach: bool = True) -> None:
         """`meta` and `controller` are the two DQNs' policies (exploring or greedy)."""
         self.meta, self.controller = meta, controller
         self.subgoals = subgoals
         self.option_steps = int(option_steps)
+        self.end_on_reach = bool(end_on_reach)
 
     def choose(self, obs: np.ndarray, rng: np.random.Generator) -> int:
         """Step 1: the meta-controller's subgoal for `obs` (a 1-D observation), never the state it already is."""
@@ -103,8 +127,10 @@ class HierarchicalPolicy:
         return np.concatenate([obs.astype(np.float32), _one_hot(goal, len(self.subgoals))])
 
     def ended(self, obs: np.ndarray, memory: tuple[int, int] | None) -> bool:
-        """Whether the running subgoal is over: none yet, reached, or out of steps."""
-        return memory is None or int(np.argmax(obs)) == int(self.subgoals[memory[0]]) or memory[1] >= self.option_steps
+        """Whether the running subgoal is over: none yet, reached (with `end_on_reach`), or out of steps."""
+        if memory is None or memory[1] >= self.option_steps:
+            return True
+        return self.end_on_reach and int(np.argmax(obs)) == int(self.subgoals[memory[0]])
 
     def act_recurrent(self, obs: np.ndarray, legal_mask: np.ndarray | None, states: list[Any], *,
                       rng: np.random.Generator) -> tuple[np.ndarray, list[Any]]:
@@ -154,11 +180,18 @@ class HDQN:
         self.env = game.make_env()
         self.episodes = 0
         self.env_steps = 0
+        # HIRO's correction: each option's states and actions, by the id its meta row carries.
+        self.segments: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.next_segment = 0
+        self.relabelled = [0, 0]  # replayed meta rows whose subgoal the correction changed, and all it saw
+        if config.off_policy_correction:
+            self.meta.kept_info = (SEGMENT,)
+            self.meta.minibatch_transform = self._correct
 
     def policy(self, explore: bool) -> HierarchicalPolicy:
         """Both levels' current policies as one recurrent policy."""
         return HierarchicalPolicy(self.meta.policy(explore), self.controller.policy(explore), self.subgoals,
-                                  self.config.option_steps)
+                                  self.config.option_steps, self.config.end_on_reach)
 
     def _episode(self, seed_words: list[int], learn: bool, explore: bool,
                  logs: dict[str, list[float]] | None = None) -> tuple[float, int, int]:
@@ -174,14 +207,20 @@ class HDQN:
         hierarchy = self.policy(explore)
         memory = None
         option_start, option_return = obs, 0.0
+        option_states: list[int] = []
+        option_actions: list[int] = []
+        end_on_reach = self.config.end_on_reach
         done = False
         while not done:
             if hierarchy.ended(obs, memory):  # 1. a new subgoal
                 memory = (hierarchy.choose(obs, rng), 0)
                 option_start, option_return = obs, 0.0
+                option_states, option_actions = [], []
             goal = memory[0]
             x = hierarchy.controller_obs(obs, goal)
             action = int(hierarchy.controller.act(x[None], None, rng=rng)[0])
+            option_states.append(int(np.argmax(obs)))
+            option_actions.append(action)
             observations, rewards, terms, truncs, _ = self.env.step({self.agent: action})
             next_obs = np.asarray(observations[self.agent], dtype=np.float32)
             reward = float(rewards[self.agent])
@@ -193,18 +232,22 @@ class HDQN:
             memory = (goal, memory[1] + 1)
             hit = int(np.argmax(next_obs)) == int(self.subgoals[goal])
             reached += int(hit)
-            option_over = hit or memory[1] >= self.config.option_steps or done
+            ends = (hit and end_on_reach) or terminated  # the controller's return for g stops here
+            option_over = ends or memory[1] >= self.config.option_steps or done
             if learn:  # 2. the controller's intrinsic transition (and the other subgoals' with relabelling)
                 self.controller.observe(_transition(x, action, self.config.intrinsic_reward if hit else 0.0,
-                                                    hierarchy.controller_obs(next_obs, goal), hit or terminated,
-                                                    not (hit or terminated) and option_over))
+                                                    hierarchy.controller_obs(next_obs, goal), ends,
+                                                    not ends and option_over))
                 if self.config.relabel_subgoals:
                     self.controller.observe_relabeled(self._relabelled(obs, action, next_obs, goal, terminated,
                                                                        truncated, hierarchy))
                 _log(logs, "hdqn_controller", self.controller.update())
                 if option_over:  # 3. the meta-controller's option transition
-                    self.meta.observe(_transition(option_start, goal, option_return, next_obs, terminated,
-                                                  truncated and not terminated))
+                    row = _transition(option_start, goal, option_return, next_obs, terminated,
+                                      truncated and not terminated)
+                    if self.config.off_policy_correction:
+                        row.info[SEGMENT] = np.asarray([self._store_segment(option_states, option_actions)])
+                    self.meta.observe(row)
                     _log(logs, "hdqn_meta", self.meta.update())
                     hierarchy = self.policy(explore)  # 4. new weights and ε for the next subgoal
             obs = next_obs
@@ -215,13 +258,47 @@ class HDQN:
         """The step as it would be for every other subgoal j: reward and end by whether s′ is j (A13.248)."""
         others = [j for j in range(len(self.subgoals)) if j != goal]
         hits = [int(np.argmax(next_obs)) == int(self.subgoals[j]) for j in others]
+        ends = [(h and self.config.end_on_reach) or terminated for h in hits]
         return Transitions(
             obs=np.stack([hierarchy.controller_obs(obs, j) for j in others]),
             actions=np.full(len(others), action, dtype=np.int64),
             rewards=np.asarray([self.config.intrinsic_reward if h else 0.0 for h in hits], dtype=np.float32),
             next_obs=np.stack([hierarchy.controller_obs(next_obs, j) for j in others]),
-            terminated=np.asarray([h or terminated for h in hits]),
-            truncated=np.asarray([not (h or terminated) and truncated for h in hits]))
+            terminated=np.asarray(ends),
+            truncated=np.asarray([not e and truncated for e in ends]))
+
+    def _store_segment(self, states: list[int], actions: list[int]) -> int:
+        """Keep an option's states and actions for the correction; forget those the meta replay has dropped."""
+        key = self.next_segment
+        self.segments[key] = (np.asarray(states, dtype=np.int64), np.asarray(actions, dtype=np.int64))
+        self.next_segment += 1
+        self.segments.pop(key - self.meta.config.buffer_size, None)
+        return key
+
+    def _correct(self, batch: Transitions) -> Transitions:
+        """HIRO's off-policy correction (A13.253) on a replayed minibatch of the meta-controller.
+
+        Each row's subgoal becomes the one under which the current controller was likeliest to
+        take the option's actions: ε-greedy with the controller's ε, the likelihood grows with the
+        number of steps whose action is the greedy one for g, so g̃ maximises that count over the
+        subgoals; the stored subgoal is kept on ties.
+        """
+        size = self.controller.obs_dim - len(self.subgoals)
+        greedy = self.controller.policy(explore=False)
+        actions = batch.actions.copy()
+        for i, key in enumerate(np.asarray(batch.info[SEGMENT]).tolist()):
+            states, taken = self.segments[int(key)]
+            inputs = np.zeros((len(self.subgoals), len(states), size + len(self.subgoals)), dtype=np.float32)
+            inputs[:, np.arange(len(states)), states] = 1.0
+            for j in range(len(self.subgoals)):
+                inputs[j, :, size + j] = 1.0
+            chosen = greedy.act(inputs.reshape(-1, inputs.shape[-1]), None, rng=np.random.default_rng(0))
+            matches = (chosen.reshape(len(self.subgoals), len(states)) == taken).sum(axis=1)
+            best = int(actions[i]) if matches[int(actions[i])] == matches.max() else int(np.argmax(matches))
+            self.relabelled[0] += int(best != int(actions[i]))
+            self.relabelled[1] += 1
+            actions[i] = best
+        return dataclasses.replace(batch, actions=actions)
 
     def train_step(self, max_env_steps: int) -> TrainStep:
         """Whole episodes until ``steps_per_train_step`` env steps (or the run's remainder) have been taken."""
@@ -240,6 +317,8 @@ class HDQN:
         metrics = {"hdqn/charts/subgoals_reached_per_episode": float(np.mean(reached)),
                    "hdqn/charts/meta_epsilon": float(self.meta.epsilon),
                    "hdqn/charts/controller_epsilon": float(self.controller.epsilon),
+                   **({"hdqn/charts/relabelled_fraction": self.relabelled[0] / self.relabelled[1]}
+                      if self.relabelled[1] else {}),
                    **{key: float(np.mean(values)) for key, values in logs.items()}}
         return TrainStep(env_steps=steps, metrics=metrics, returns={self.agent: returns}, lengths=lengths)
 
@@ -265,8 +344,13 @@ class HDQN:
 
     def state_dict(self) -> dict[str, Any]:
         """Both DQNs' states (networks, optimisers, replays) and the counters."""
+        keys = sorted(self.segments)
         return {"meta": self.meta.state_dict(), "controller": self.controller.state_dict(), "episodes": self.episodes,
-                "env_steps": self.env_steps}
+                "env_steps": self.env_steps, "next_segment": self.next_segment, "relabelled": list(self.relabelled),
+                "segment_keys": np.asarray(keys, dtype=np.int64),
+                "segment_lengths": np.asarray([len(self.segments[k][0]) for k in keys], dtype=np.int64),
+                "segment_states": np.concatenate([self.segments[k][0] for k in keys] or [np.zeros(0, np.int64)]),
+                "segment_actions": np.concatenate([self.segments[k][1] for k in keys] or [np.zeros(0, np.int64)])}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore `state_dict()`."""
@@ -275,6 +359,12 @@ class HDQN:
             self.controller.load_state_dict(state["controller"])
             self.episodes = int(state["episodes"])
             self.env_steps = int(state["env_steps"])
+            self.next_segment = int(state["next_segment"])
+            self.relabelled = [int(v) for v in state["relabelled"]]
+            bounds = np.cumsum([0, *np.asarray(state["segment_lengths"]).tolist()])
+            states, actions = np.asarray(state["segment_states"]), np.asarray(state["segment_actions"])
+            self.segments = {int(k): (states[a:b].copy(), actions[a:b].copy())
+                             for k, a, b in zip(np.asarray(state["segment_keys"]).tolist(), bounds[:-1], bounds[1:])}
         except (KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"hdqn: not a saved h-DQN state ({error})") from None
 

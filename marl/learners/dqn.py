@@ -66,7 +66,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -396,6 +396,10 @@ class DQN(DiscreteValueLearner):
         self.num_gradient_steps = 0
         self.num_target_updates = 0
         self._trained_until = 0  # env step up to which training rounds have been accounted for
+        # Hooks for a trainer that rewrites replayed rows (HIRO's goal relabelling, marl.hierarchy.hdqn):
+        # info keys stored with every row, and a function applied to each sampled minibatch.
+        self.kept_info: tuple[str, ...] = ()
+        self.minibatch_transform: Callable[[Transitions], Transitions] | None = None
 
     def _make_network(self, generator: torch.Generator) -> nn.Module:
         """The online network θ, initialised from `generator` (the target θ⁻ is a copy of it)."""
@@ -486,6 +490,8 @@ class DQN(DiscreteValueLearner):
         c = self.config
         # Step 3: a minibatch from D — uniform, or prioritised with importance weights (A13.154).
         batch, weights = self._sample_minibatch(self.beta)
+        if self.minibatch_transform is not None:
+            batch = self.minibatch_transform(batch)
         if c.noisy:  # A13.153: independent noise for the online and the target network at every step
             reset_noise(self.online, self._train_generator)
             reset_noise(self.target, self._train_generator)
@@ -599,7 +605,8 @@ class DQN(DiscreteValueLearner):
         discount = transitions.info.get(DISCOUNT)
         if discount is None:
             discount = np.full(len(transitions), self.config.gamma, dtype=np.float32)
-        return self._stored_rows(transitions, {DISCOUNT: np.asarray(discount, dtype=np.float32)})
+        kept = {key: np.asarray(transitions.info[key]) for key in self.kept_info}
+        return self._stored_rows(transitions, {DISCOUNT: np.asarray(discount, dtype=np.float32), **kept})
 
     # --- state -------------------------------------------------------------------------------
 

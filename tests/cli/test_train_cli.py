@@ -69,8 +69,8 @@ def _preset_case(data: dict) -> tuple[str, str, list[str]]:
         name = train["trainer"]
         _, config_class = trainers.resolve(name, "train")
         overrides = _quick_overrides("trainer_config", config_class)
-        if name == "hdqn":
-            # h-DQN's two DQNs are configured in nested sections (trainer_config.meta / .controller).
+        if name in ("hdqn", "hiro"):
+            # h-DQN's and HIRO's two DQNs are configured in nested sections (trainer_config.meta / .controller).
             from marl.learners.dqn import DQNConfig
 
             overrides += [*_quick_overrides("trainer_config.meta", DQNConfig),

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+import torch
 
 from games.mazes import FOUR_ROOMS_HALLWAYS, maze_game
 from marl.core import GameHandle
 from marl.envs import game_handle
 from marl.errors import ConfigError
-from marl.hierarchy.hdqn import HDQN, HDQNConfig
+from marl.hierarchy.hdqn import HDQN, SEGMENT, HDQNConfig, HIROConfig
 
 FOUR_ROOMS = "markov/four_rooms"
 WIDTH = 13
@@ -125,3 +128,40 @@ def test_hdqn_learns_two_rooms_and_resumes_exactly():
     copy.load_state_dict(trainer.state_dict())
     assert copy.train_step(300).returns == trainer.train_step(300).returns
     assert copy.evaluate(1, 5) == trainer.evaluate(1, 5)
+
+
+def test_hiro_holds_subgoals_and_corrects_replayed_ones():
+    trainer = HDQN(HIROConfig(subgoals=list(SUBGOALS), option_steps=8), game_handle(FOUR_ROOMS), 1)
+    meta_rows = []
+    observe = trainer.meta.observe
+    trainer.meta.observe = lambda rows: (meta_rows.append(rows), observe(rows))
+    _, length, _ = trainer._episode([1, 0, 0], learn=True, explore=True)
+    # Held for 8 steps whatever happens: 100 steps make 13 options (the last one 4 steps long).
+    assert [len(trainer.segments[int(r.info[SEGMENT][0])][0]) for r in meta_rows] == [8] * 12 + [4]
+    # The correction, with a linear controller whose greedy action for subgoal j is j mod 4: an option
+    # replayed with subgoal 0 whose actions were all 3 comes back with subgoal 3 (5 of 5 steps greedy
+    # for it, 0 for every other); one stored with 3 keeps it. Actions 0, 1, 2, 3, 0 are greedy at 2 steps
+    # for subgoals 0 and 4 and at 1 for the rest: stored with 1 they come back with 0 (the first
+    # best), stored with 4 they keep 4 (a best one already).
+    linear = HDQN(HIROConfig(subgoals=list(SUBGOALS), option_steps=8, controller={"hidden_sizes": []}),
+                  game_handle(FOUR_ROOMS), 1)
+    layer = [m for m in linear.controller.online.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.zero_()
+        for j in range(5):
+            layer.weight[j % 4, 169 + j] = 1.0
+    states = np.asarray([14, 15, 16, 27, 28], dtype=np.int64)
+    linear.segments[7] = (states, np.full(5, 3, dtype=np.int64))
+    linear.segments[8] = (states, np.asarray([0, 1, 2, 3, 0], dtype=np.int64))
+    row = meta_rows[0]
+    for stored, segment, expected in ((0, 7, 3), (3, 7, 3), (1, 8, 0), (4, 8, 4)):
+        batch = dataclasses.replace(row, actions=np.asarray([stored]), info={SEGMENT: np.asarray([segment])})
+        assert linear._correct(batch).actions.tolist() == [expected]
+    assert linear.relabelled == [2, 4]
+    # The segments travel with the state dict, so a resumed run corrects as the original does.
+    copy = HDQN(HIROConfig(subgoals=list(SUBGOALS), option_steps=8), game_handle(FOUR_ROOMS), 1)
+    copy.load_state_dict(trainer.state_dict())
+    assert copy.segments.keys() == trainer.segments.keys()
+    assert all(np.array_equal(copy.segments[k][1], trainer.segments[k][1]) for k in trainer.segments)
+    assert copy.train_step(300).returns == trainer.train_step(300).returns
