@@ -1,4 +1,4 @@
-"""Checks that the joint trainers sharing one network across agents make of a game's spaces."""
+"""Checks that joint trainers make of a game's agents and spaces: one network shared across agents, or a single agent."""
 
 from __future__ import annotations
 
@@ -23,3 +23,11 @@ def shared_spaces(game: GameHandle, trainer: str, network: str, key: str = "trai
                 "action spaces"
             )
     return game.observation_spaces[first], game.action_spaces[first]
+
+
+def only_agent(game: GameHandle, trainer: str) -> Any:
+    """The one agent of `game`, for a trainer of single-agent games; ConfigError (naming `trainer`) if it has more."""
+    if len(game.agents) != 1:
+        raise ConfigError(f"train.trainer: {trainer} trains the one agent of a single-agent game; {game.game_id!r} "
+                          f"has {len(game.agents)}")
+    return game.agents[0]

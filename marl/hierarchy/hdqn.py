@@ -50,6 +50,7 @@ import numpy as np
 from gymnasium import spaces
 
 from marl.core import AgentID, GameHandle, TrainStep, Transitions
+from marl.ctde.spaces import only_agent
 from marl.errors import CheckpointError, ConfigError
 from marl.learners.dqn import DQN, DQNConfig
 from marl.schema import from_dict, validate
@@ -155,10 +156,7 @@ class HDQN:
 
     def __init__(self, config: HDQNConfig, game: GameHandle, seed: int) -> None:
         """The two DQNs for the one agent of `game`; its observation must be a flat Box, its actions Discrete."""
-        if len(game.agents) != 1:
-            raise ConfigError(f"train.trainer: hdqn trains the one agent of a single-agent game; {game.game_id!r} "
-                              f"has {len(game.agents)}")
-        self.agent: AgentID = game.agents[0]
+        self.agent: AgentID = only_agent(game, "hdqn")
         observation_space, action_space = game.observation_spaces[self.agent], game.action_spaces[self.agent]
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ConfigError(f"train.trainer: hdqn needs a flat one-hot state observation, got {observation_space}")

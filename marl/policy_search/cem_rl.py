@@ -32,6 +32,7 @@ from gymnasium import spaces
 
 from marl.collector import VectorCollector
 from marl.core import AgentID, GameHandle, TrainStep, Transitions
+from marl.ctde.spaces import only_agent
 from marl.errors import CheckpointError, ConfigError
 from marl.learners.td3 import TD3, TD3Config
 from marl.policy_search.cem import CEM, CEMConfig
@@ -62,10 +63,7 @@ class CEMRL:
 
     def __init__(self, config: CEMRLConfig, game: GameHandle, seed: int) -> None:
         """TD3 (its config from ``config.td3``) for the one agent of `game`, and a CEM around TD3's initial actor."""
-        if len(game.agents) != 1:
-            raise ConfigError(f"train.trainer: cem_rl trains the one agent of a single-agent game; {game.game_id!r} "
-                              f"has {len(game.agents)}")
-        self.agent: AgentID = game.agents[0]
+        self.agent: AgentID = only_agent(game, "cem_rl")
         if not isinstance(game.action_spaces[self.agent], spaces.Box):
             raise ConfigError(f"train.trainer: cem_rl needs Box actions (TD3's), got {game.action_spaces[self.agent]}")
         self.config = config

@@ -30,7 +30,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from marl.core import AgentID, Executor, GameHandle, TrainStep, Transitions
-from marl.errors import CheckpointError, ConfigError
+from marl.ctde.spaces import only_agent
+from marl.errors import CheckpointError
 from marl.executors import LocalExecutor
 from marl.policy_search.kit import Population, SearchBase
 from marl.policy_search.policies import EpisodeJob, FlatPolicy, play_episodes, policy_spec
@@ -80,14 +81,11 @@ class PolicySearch:
 
     def __init__(self, config: Any, game: GameHandle, seed: int, executor: Executor | None = None) -> None:
         """The searcher `config.searcher` over a flat policy for the one agent of `game`."""
-        if len(game.agents) != 1:
-            raise ConfigError(f"train.trainer: policy search trains the one agent of a single-agent game; "
-                              f"{game.game_id!r} has {len(game.agents)}")
+        self.agent: AgentID = only_agent(game, "policy search")
         self.config = config
         self.handle = game
         self.seed = int(seed)
         self.executor: Executor = executor or LocalExecutor()
-        self.agent: AgentID = game.agents[0]
         self.trained_agents: list[AgentID] = [self.agent]
         self.action_shape = tuple(getattr(game.action_spaces[self.agent], "shape", ()) or ())
         self.spec = policy_spec(game.observation_spaces[self.agent], game.action_spaces[self.agent],

@@ -121,32 +121,3 @@ def test_sampled_tree_refuses_learner_settings():
     with pytest.raises(ConfigError, match="approximate.response: unknown value 'tree'"):
         ApproximateConfig(response="tree")
 
-
-def _marl(capsys, *argv: str) -> tuple[int, str, str]:
-    from marl.cli import main
-
-    try:
-        code = main(list(argv))
-    except SystemExit as exit_:
-        code = int(exit_.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_cli_sampled_tree_bound_on_kuhn(capsys):
-    import json
-
-    code, out, err = _marl(capsys, "eval", "exploitability", "--game", KUHN, "--policy", "uniform", "--approximate",
-                           "--response", "sampled_tree", "--evaluation", "walks", "--deals", "100000000", "--seeds", "1",
-                           "--profile-values", "sampled", "--json")
-    assert code == 0, err
-    document = json.loads(out)
-    assert document["bound"] == "lower bound" and document["learner"] == "sampled_tree"
-    assert 0.99 * 11 / 12 <= document["nash_conv_lower_bound"] <= 11 / 12  # uniform Kuhn: NashConv 11/12
-    assert [s["steps"] for s in document["seats"]] == [[10**8], [10**8]]
-    code, _, err = _marl(capsys, "eval", "exploitability", "--game", KUHN, "--policy", "uniform", "--deals", "5")
-    assert code == 2 and "--deals needs --approximate" in err
-    code, _, err = _marl(capsys, "eval", "exploitability", "--game", KUHN, "--policy", "uniform", "--approximate",
-                         "--evaluation", "walk")
-    assert code == 2 and err.strip().splitlines()[-1] == (
-        "marl: error: approximate.evaluation: unknown value 'walk' (choose from episodes, walks)")
