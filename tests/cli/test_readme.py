@@ -120,7 +120,7 @@ def test_extraction_finds_the_documented_commands() -> None:
     readme = _runnable_in("README.md")
     assert readme[0] == ".venv/bin/marl league run configs/league/kuhn_psro_exact.yaml --out runs/kuhn_psro"
     assert "marl games info openspiel/kuhn_poker --option players=3" in readme  # a trailing comment removed
-    assert len(readme) == 18 and len(_runnable_in("docs/algorithms.md")) == 15
+    assert len(readme) == 19 and len(_runnable_in("docs/algorithms.md")) == 15
     assert _runnable_in("docs/distributed.md") == [] and _runnable_in("docs/leagues.md") == []
 
 
