@@ -121,3 +121,16 @@ def test_sampled_tree_refuses_learner_settings():
     with pytest.raises(ConfigError, match="approximate.response: unknown value 'tree'"):
         ApproximateConfig(response="tree")
 
+
+
+def test_a_league_measures_with_sampled_trees():
+    from league.config import config_from_dict
+    from league.loop import League
+
+    approximate = {"response": "sampled_tree", "evaluation": "walks", "deals": 10**8, "seeds": 1, "walk_replicates": 4}
+    measured = League.create(config_from_dict({"league": {"game": KUHN, "generations": 2}, "exploitability": {
+        "method": "approximate", "approximate": approximate}})).run()
+    exact = League.create(config_from_dict({"league": {"game": KUHN, "generations": 2}})).run()
+    for bound, truth in zip(measured.history, exact.history):
+        assert bound["exploitability_bound"].startswith("lower bound (best responses of sampled chance trees")
+        assert 0.99 * truth["exploitability"] <= bound["exploitability"] <= truth["exploitability"]
