@@ -281,17 +281,21 @@ class HDQN:
         number of steps whose action is the greedy one for g, so g̃ maximises that count over the
         subgoals; the stored subgoal is kept on ties.
         """
-        size = self.controller.obs_dim - len(self.subgoals)
-        greedy = self.controller.policy(explore=False)
+        k = len(self.subgoals)
+        size = self.controller.obs_dim - k
+        segments = [self.segments[int(key)] for key in np.asarray(batch.info[SEGMENT]).tolist()]
+        states = np.concatenate([states for states, _ in segments])  # every row's steps, one after another
+        taken = np.concatenate([taken for _, taken in segments])
+        inputs = np.zeros((k, len(states), size + k), dtype=np.float32)  # each step under each subgoal
+        inputs[:, np.arange(len(states)), states] = 1.0
+        inputs[np.arange(k), :, size + np.arange(k)] = 1.0
+        greedy = self.controller.policy(explore=False)  # one network call for the whole minibatch
+        chosen = greedy.act(inputs.reshape(-1, size + k), None, rng=np.random.default_rng(0)).reshape(k, len(states))
+        hits = (chosen == taken).astype(np.int64)
+        bounds = np.cumsum([0, *(len(t) for _, t in segments)])
         actions = batch.actions.copy()
-        for i, key in enumerate(np.asarray(batch.info[SEGMENT]).tolist()):
-            states, taken = self.segments[int(key)]
-            inputs = np.zeros((len(self.subgoals), len(states), size + len(self.subgoals)), dtype=np.float32)
-            inputs[:, np.arange(len(states)), states] = 1.0
-            for j in range(len(self.subgoals)):
-                inputs[j, :, size + j] = 1.0
-            chosen = greedy.act(inputs.reshape(-1, inputs.shape[-1]), None, rng=np.random.default_rng(0))
-            matches = (chosen.reshape(len(self.subgoals), len(states)) == taken).sum(axis=1)
+        for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+            matches = hits[:, a:b].sum(axis=1)
             best = int(actions[i]) if matches[int(actions[i])] == matches.max() else int(np.argmax(matches))
             self.relabelled[0] += int(best != int(actions[i]))
             self.relabelled[1] += 1
